@@ -1,0 +1,24 @@
+// Shared lighting model: the geometry and the billboards both call shade(),
+// so a billboard lit from its normal texture matches the plant it replaces.
+uniform vec3 sun_dir;       // unit, world space, pointing toward the sun
+uniform vec3 sun_color;
+uniform vec3 sky_color;     // hemisphere ambient from above
+uniform vec3 ground_color;  // and from below
+
+vec3 srgb_to_linear(vec3 c) { return pow(c, vec3(2.2)); }
+vec3 linear_to_srgb(vec3 c) { return pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2)); }
+
+// n: surface normal; view_dir: unit vector from the surface to the eye.
+// two_sided leaves flip n toward the viewer (paper, sec. 3) so both faces light.
+// translucency lets light from behind a leaf through, tinted yellow-green.
+vec3 shade(vec3 albedo, vec3 n, vec3 view_dir, float specular, float shininess,
+           float translucency, bool two_sided, float shadow) {
+    if (two_sided && dot(n, view_dir) < 0.0) n = -n;
+    float ndl = dot(n, sun_dir);
+    vec3 ambient = albedo * mix(ground_color, sky_color, 0.5 + 0.5 * n.y);
+    vec3 diffuse = albedo * sun_color * max(ndl, 0.0) * shadow;
+    vec3 through = albedo * vec3(1.0, 1.0, 0.55) * sun_color * translucency * max(-ndl, 0.0) * shadow;
+    vec3 h = normalize(sun_dir + view_dir);
+    vec3 spec = sun_color * specular * pow(max(dot(n, h), 0.0), shininess) * step(0.0, ndl) * shadow;
+    return ambient + diffuse + through + spec;
+}

@@ -1,0 +1,25 @@
+#include "lighting.glsl"
+
+uniform sampler2D texture0;
+uniform float alpha_cutoff;
+uniform vec3 camera_pos;
+uniform vec3 view_forward;   // used for orthographic cameras, where all rays are parallel
+uniform bool ortho;
+uniform float specular;
+uniform float shininess;
+uniform float translucency;
+uniform bool two_sided;
+
+in vec3 v_world;
+in vec3 v_normal;
+in vec2 v_uv;
+out vec4 f_color;
+
+void main() {
+    vec4 tex = texture(texture0, v_uv);
+    if (tex.a < alpha_cutoff) discard;
+    vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
+    vec3 c = shade(srgb_to_linear(tex.rgb), normalize(v_normal), view_dir,
+                   specular, shininess, translucency, two_sided, 1.0);
+    f_color = vec4(linear_to_srgb(c), 1.0);
+}
