@@ -1,9 +1,13 @@
 """Import plant meshes (OBJ, glTF, GLB) through trimesh into a :class:`PlantModel`.
 
-Files made by tree generators usually carry no branch hierarchy (ez-tree OBJs
-are one ``branches`` and one ``leaves`` object), so :func:`recover_hierarchy`
-rebuilds one from the geometry alone: bark tubes are connected components,
-each tube hangs off the nearest thicker tube, each leaf off the nearest bark.
+:func:`load_model` reads a file, bakes its scene graph, turns its materials
+into bark or leaf :class:`Material` s and recovers the branch hierarchy.
+
+Files made by tree generators usually carry no hierarchy (ez-tree OBJs are one
+``branches`` and one ``leaves`` object), so :func:`recover_hierarchy` rebuilds
+one from the geometry alone: each connected bark tube is a branch; its centre
+line is traced; it hangs off the bigger branch its base sits in (or else the
+nearest bigger one); each leaf joins the branch its stem sits on.
 
 Shapes: V vertices, T triangles, B branches.
 """
@@ -18,7 +22,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from .model import BARK, LEAF, Material, PlantModel
+from .model import BARK, KIND_NAMES, LEAF, Material, PlantModel
 
 __all__ = ["load_model", "recover_hierarchy", "ModelImportError", "TextureWarning"]
 
@@ -274,19 +278,30 @@ def _nearest_bigger(tree: cKDTree, vrank: np.ndarray, q: np.ndarray, qrank: np.n
 def recover_hierarchy(positions, triangles, is_leaf, *, root_gap: float = 0.1):
     """Recover a branch hierarchy from a mesh that has none.
 
-    positions (V, 3) float, Y up.  triangles (T, 3) int indices.  is_leaf (T,) bool.
-    root_gap: a branch whose base is farther than ``root_gap * height`` from any
-    thicker branch and within that height of the ground becomes another root
-    (the stems of a bush).
+    positions (V, 3) float, Y up.  triangles (T, 3) int.  is_leaf (T,) bool.
+    root_gap: a branch whose base is farther than ``root_gap * height`` from
+    every bigger branch and that close to the ground becomes another root (the
+    stems of a bush); ``height`` is the model's Y extent.
 
-    Returns ``branch`` (T,) int64 owning branch of each triangle, ``parent``
-    (B,) int64 (-1 for roots), ``base`` (B, 3) float64 where each branch starts
-    and ``axis`` (B, 3) float64 unit direction from base to tip.  Branch ids
-    are in no particular order; :meth:`PlantModel.from_unordered` sorts them.
+    Returns ``branch`` (T,) int64, the branch of each triangle; ``parent``
+    (B,) int64, -1 for a root; ``base`` (B, 3) float64, where each branch
+    starts; ``axis`` (B, 3) float64, unit PCA direction from base to tip.
+    Branch ids are in no particular order (:meth:`PlantModel.from_unordered`
+    sorts them).
 
-    Bark triangles are grouped into branches by shared vertices; each branch
-    hangs off the nearest thicker branch; each leaf (connected group of leaf
-    triangles) joins the branch of the bark vertex nearest to it.
+    1. Bark triangles sharing vertices form one branch (a triangle soup is
+       welded by position first).
+    2. Each branch's centre line is traced in slices along its surface, which
+       gives its radius along its length and its two end points.
+    3. Branches are ranked by size (area times thickness).  A branch's base is
+       the end lying in or on a bigger branch (or, failing that, its thicker
+       end); its parent is the bigger branch holding the base deepest, else
+       the bigger branch with the bark vertex nearest to the base.  The
+       biggest is the root.
+    4. Each leaf (leaf triangles sharing vertices) joins the branch whose
+       centre line is nearest, relative to its radius, to one of the leaf's
+       corners or edge midpoints.  Without any bark one upright branch at the
+       bottom centre owns all the leaves.
     """
     positions = np.asarray(positions, dtype=np.float64)
     triangles = np.asarray(triangles)
@@ -301,8 +316,8 @@ def recover_hierarchy(positions, triangles, is_leaf, *, root_gap: float = 0.1):
         raise ValueError("there are no triangles")
     if triangles.min() < 0 or triangles.max() >= len(positions):
         raise ValueError(f"triangle indices must be in [0, {len(positions)}), got [{triangles.min()}, {triangles.max()}]")
-    if is_leaf.shape != (len(triangles),):
-        raise ValueError(f"is_leaf must have shape ({len(triangles)},), got {is_leaf.shape}")
+    if is_leaf.shape != (len(triangles),) or is_leaf.dtype.kind not in "bui":
+        raise ValueError(f"is_leaf must be bool with shape ({len(triangles)},), got {is_leaf.shape} {is_leaf.dtype}")
     if not (np.isfinite(root_gap) and root_gap > 0):
         raise ValueError(f"root_gap must be positive, got {root_gap!r}")
     triangles = triangles.astype(np.int64)
@@ -391,3 +406,268 @@ def recover_hierarchy(positions, triangles, is_leaf, *, root_gap: float = 0.1):
         leaf_branch[sample_leaf[first]] = owner[first]
         branch[leaf_t] = leaf_branch[leaf_label]
     return branch, parent.astype(np.int64), base, axis
+
+
+# ---- materials -----------------------------------------------------------------
+
+def _flat_texture(rgb) -> np.ndarray:
+    """A 4x4 opaque RGBA texture of one colour."""
+    tex = np.empty((4, 4, 4), np.uint8)
+    tex[..., :3] = np.asarray(rgb, np.uint8)[:3]
+    tex[..., 3] = 255
+    return tex
+
+
+def _to_rgba(image) -> np.ndarray:
+    """PIL image -> (H, W, 4) uint8; palette transparency becomes alpha."""
+    return np.array(image.convert("RGBA"), dtype=np.uint8)
+
+
+def _strip_map_options(tokens) -> str:
+    """The file name of an MTL ``map_*`` statement, without its options (``-bm 0.5`` ...)."""
+    if isinstance(tokens, str):
+        tokens = tokens.split()
+    n_args = {"-blendu": 1, "-blendv": 1, "-bm": 1, "-boost": 1, "-cc": 1, "-clamp": 1, "-imfchan": 1,
+              "-mm": 2, "-o": 3, "-s": 3, "-t": 3, "-texres": 1, "-type": 1}
+    tokens, i = list(tokens), 0
+    while i < len(tokens) and tokens[i].lower() in n_args:
+        i += 1 + n_args[tokens[i].lower()]
+    return " ".join(tokens[i:]).replace("\\", "/")
+
+
+def _mtl_texture_names(path: Path) -> dict:
+    """Material name -> map_Kd file name, read from the MTL files an OBJ names.
+
+    Only used to word a warning: trimesh drops the name of a texture it cannot load.
+    """
+    names: dict = {}
+    try:
+        text = path.read_text(errors="replace")
+        for lib in re.findall(r"^\s*mtllib\s+(.+?)\s*$", text, re.MULTILINE):
+            current = None
+            for line in (path.parent / lib).read_text(errors="replace").splitlines():
+                parts = line.split()
+                if len(parts) > 1 and parts[0] == "newmtl":
+                    current = " ".join(parts[1:])
+                elif len(parts) > 1 and parts[0].lower() == "map_kd" and current is not None:
+                    names[current] = _strip_map_options(parts[1:])
+    except OSError:
+        pass
+    return names
+
+
+def _alpha_map(path: Path, mat, shape) -> np.ndarray | None:
+    """The MTL ``map_d`` alpha mask of an OBJ material, resized to ``shape`` (H, W).
+
+    trimesh keeps ``map_d`` only as a raw keyword; None when there is none, or
+    when it is the colour texture itself (ez-tree's PNGs carry their alpha).
+    """
+    ref = getattr(mat, "kwargs", {}).get("map_d")
+    if not ref:
+        return None
+    name = _strip_map_options(ref)
+    image = getattr(mat, "image", None)
+    if image is not None and image.info.get("file_path", "").replace("\\", "/") == name:
+        return None
+    from PIL import Image
+
+    try:
+        with Image.open(path.parent / name) as img:
+            has_alpha = img.mode in ("RGBA", "LA", "PA") or "transparency" in img.info
+            mask = img.convert("RGBA").getchannel("A") if has_alpha else img.convert("L")
+            mask = mask.resize((shape[1], shape[0])) if mask.size != (shape[1], shape[0]) else mask
+            return np.asarray(mask, dtype=np.uint8)
+    except Exception as err:  # any unreadable image: keep the colour texture's own alpha
+        warnings.warn(f"{path}: alpha map {name!r} of material {getattr(mat, 'name', '')!r} could not be "
+                      f"loaded ({err}); using the colour texture's alpha", TextureWarning, stacklevel=4)
+        return None
+
+
+def _material_colour(mat, visual):
+    """The diffuse colour a material states, RGB uint8, or None."""
+    from trimesh.visual.material import PBRMaterial
+
+    colour = None
+    if isinstance(mat, PBRMaterial):
+        colour = mat.baseColorFactor
+    elif mat is not None:
+        colour = getattr(mat, "diffuse", None)
+    elif visual is not None and getattr(visual, "defined", False):
+        colour = visual.main_color
+    if colour is None:
+        return None
+    colour = np.asarray(colour).ravel()[:3]
+    if colour.dtype.kind == "f" and colour.max() <= 1.0:
+        colour = colour * 255  # a factor in [0, 1] rather than trimesh's usual uint8
+    rgb = tuple(int(c) for c in np.clip(np.round(colour), 0, 255))
+    return None if rgb in _NO_COLOUR else rgb
+
+
+def _build_material(mat, visual, names: list, path: Path, mtl_names) -> Material:
+    """A :class:`Material` from a trimesh material (or a bare colour visual).
+
+    names: geometry and node names that use the material, for the leaf test.
+    mtl_names: callable returning material name -> referenced texture file (OBJ).
+    """
+    from trimesh.visual.material import PBRMaterial
+
+    name = str(getattr(mat, "name", None) or (names[0] if names else "material"))
+    image = mat.baseColorTexture if isinstance(mat, PBRMaterial) else getattr(mat, "image", None)
+    texture, problem = None, None
+    if image is not None:
+        try:
+            texture = _to_rgba(image)
+        except Exception as err:  # a truncated or unsupported image file
+            problem = f"its texture could not be decoded ({err})"
+    elif mat is None:
+        problem = "it has no material"
+    else:
+        ref = mtl_names().get(name) if path.suffix.lower() == ".obj" else None
+        problem = f"its texture {ref!r} could not be loaded" if ref else "it has no texture image"
+    if texture is not None and isinstance(mat, PBRMaterial):
+        if mat.baseColorFactor is not None:
+            factor = np.asarray(mat.baseColorFactor, float).ravel()[:4]
+            factor = factor / 255.0 if factor.max() > 1.0 else factor
+            # trimesh writes its default grey as the factor of any untinted
+            # material it exports; multiplying that in would darken the texture.
+            if tuple(int(round(c * 255)) for c in factor[:3]) not in _NO_COLOUR:
+                texture = np.clip(np.round(texture * factor[None, None, : texture.shape[2]]), 0, 255).astype(np.uint8)
+        if str(getattr(mat, "alphaMode", None) or "").upper() == "OPAQUE":
+            texture[..., 3] = 255  # glTF ignores alpha in opaque mode (it often holds something else)
+    if texture is not None:
+        mask = _alpha_map(path, mat, texture.shape[:2])
+        if mask is not None:
+            texture[..., 3] = mask
+
+    by_alpha = texture is not None and float((texture[..., 3] < 128).mean()) >= _LEAF_ALPHA_FRACTION
+    by_name = any(_LEAF_NAME.search(n) for n in [name, *names] if n)
+    kind = LEAF if by_alpha or by_name else BARK
+    if texture is None:
+        rgb = _material_colour(mat, visual) or _FALLBACK_RGB[kind]
+        warnings.warn(f"{path}: material {name!r}: {problem}; using a flat {KIND_NAMES[kind]} colour {rgb}",
+                      TextureWarning, stacklevel=3)
+        texture = _flat_texture(rgb)
+    return Material(name=name, kind=kind, texture=texture, **_MATERIAL_LOOK[kind])
+
+
+# ---- loading -------------------------------------------------------------------
+
+SUFFIXES = (".obj", ".gltf", ".glb")
+
+
+def _load_scene(path: Path):
+    import trimesh
+
+    try:
+        return trimesh.load(str(path), force="scene", process=False)
+    except Exception as err:  # trimesh raises anything from KeyError to struct.error on bad input
+        detail = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ModelImportError(f"{path}: not a readable {path.suffix.lstrip('.').upper()} mesh ({detail})") from None
+
+
+def load_model(path, up: str = "y", scale: float = 1.0) -> PlantModel:
+    """Import an OBJ, glTF or GLB plant as a :class:`PlantModel`.
+
+    up: the file's up axis, "x", "y" or "z"; it is rotated onto +Y (a proper
+    rotation: for "z", (x, y, z) -> (x, z, -y)).  scale multiplies positions
+    (to get metres).  Scene-graph transforms are baked in; all meshes become
+    one model with one :class:`Material` per file material, classified as
+    LEAF (alpha-cut texture or a leaf-like name) or BARK.  The branch
+    hierarchy is recovered from the geometry (:func:`recover_hierarchy`).
+    UVs keep trimesh's convention: v up, texture row 0 is the image's top.
+
+    Raises ModelImportError (a ValueError) naming the file when it is missing,
+    not a mesh, has no triangles or is corrupt; ValueError for a bad ``up`` or
+    ``scale``.  Warns TextureWarning when a texture is missing and a flat
+    colour stands in.
+    """
+    if not isinstance(up, str) or up not in _UP:
+        raise ValueError(f"up must be 'x', 'y' or 'z', got {up!r}")
+    try:
+        scale_f = float(scale)
+    except (TypeError, ValueError):
+        raise ValueError(f"scale must be a positive finite number, got {scale!r}") from None
+    if not (np.isfinite(scale_f) and scale_f > 0):
+        raise ValueError(f"scale must be a positive finite number, got {scale!r}")
+    path = Path(path)
+    if not path.is_file():
+        raise ModelImportError(f"{path}: no such file")
+    if path.suffix.lower() not in SUFFIXES:
+        raise ModelImportError(f"{path}: unsupported file type {path.suffix!r} (expected .obj, .gltf or .glb)")
+
+    import trimesh
+
+    scene = _load_scene(path)
+    rot = _UP[up]
+    positions, normals, uvs, triangles, tri_material = [], [], [], [], []
+    materials, users, keys = [], [], {}
+    offset = 0
+    for node in scene.graph.nodes_geometry:
+        transform, gname = scene.graph[node]
+        geom = scene.geometry.get(gname)
+        if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
+            continue  # point clouds, paths: nothing to render
+        v = np.asarray(geom.vertices, np.float64)
+        f = np.asarray(geom.faces, np.int64)
+        if f.min() < 0 or f.max() >= len(v):
+            raise ModelImportError(f"{path}: mesh {gname!r} has faces that index missing vertices")
+        if not np.isfinite(v).all():
+            raise ModelImportError(f"{path}: mesh {gname!r} has non-finite vertex coordinates")
+        try:
+            n = np.asarray(geom.vertex_normals, np.float64)
+        except Exception:  # degenerate geometry trimesh cannot shade
+            n = np.zeros_like(v)
+        if n.shape != v.shape:
+            n = np.zeros_like(v)
+        visual = geom.visual
+        uv = getattr(visual, "uv", None)
+        uv = np.asarray(uv, np.float64) if uv is not None and len(uv) == len(v) else np.zeros((len(v), 2))
+        linear = np.asarray(transform, np.float64)[:3, :3]
+        to_world = rot @ linear
+        positions.append((v @ to_world.T + rot @ np.asarray(transform, np.float64)[:3, 3]) * scale_f)
+        normals.append(n @ (rot @ np.linalg.inv(linear).T).T if abs(np.linalg.det(linear)) > 1e-300 else n)
+        uvs.append(uv)
+        # A mirroring node turns triangles inside out; swap two corners back.
+        triangles.append((f[:, [0, 2, 1]] if np.linalg.det(linear) < 0 else f) + offset)
+        offset += len(v)
+        mat = getattr(visual, "material", None)
+        key = id(mat) if mat is not None else ("colour", gname)
+        if key not in keys:
+            keys[key] = len(materials)
+            materials.append((mat, visual))
+            users.append([])
+        # trimesh names an OBJ's only mesh after the file, which says nothing
+        # about what the mesh is ("leafless_oak.obj" is not a leaf).
+        users[keys[key]] += [n for n in (str(gname), str(node)) if n != path.name]
+        tri_material.append(np.full(len(f), keys[key], np.int64))
+    if not triangles:
+        raise ModelImportError(f"{path}: no triangles found (empty, not a mesh, or only points/lines)")
+    if len(materials) > 256:
+        raise ModelImportError(f"{path}: {len(materials)} materials, at most 256 are supported")
+
+    positions = np.concatenate(positions)
+    if not np.isfinite(positions).all():
+        raise ModelImportError(f"{path}: transforms produce non-finite vertex coordinates")
+    normals = np.concatenate(normals)
+    length = np.linalg.norm(normals, axis=1)
+    # Vertices trimesh could not shade (isolated, degenerate faces) point up.
+    normals = np.where(length[:, None] > 1e-12, normals / np.maximum(length, 1e-300)[:, None], [0.0, 1.0, 0.0])
+    triangles = np.concatenate(triangles)
+    tri_material = np.concatenate(tri_material)
+
+    mtl_cache: dict = {}
+
+    def mtl_names():
+        if "names" not in mtl_cache:
+            mtl_cache["names"] = _mtl_texture_names(path)
+        return mtl_cache["names"]
+
+    built = [_build_material(m, vis, names, path, mtl_names) for (m, vis), names in zip(materials, users)]
+    is_leaf = np.array([m.kind == LEAF for m in built])[tri_material]
+    branch, parent, base, axis = recover_hierarchy(positions, triangles, is_leaf)
+    return PlantModel.from_unordered(
+        branch=branch, parent=parent, base=base, axis=axis,
+        positions=positions, normals=normals, uvs=np.concatenate(uvs), triangles=triangles,
+        material=tri_material, materials=built, name=path.stem,
+        meta={"source": str(path), "up": up, "scale": scale_f, "importer": "trimesh"},
+    )

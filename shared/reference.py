@@ -26,7 +26,8 @@ def view_camera(model: PlantModel, view: str | tuple, ortho: bool = False, fov: 
 
 
 def render_model(model: PlantModel, cameras: dict[str, Camera], size=(512, 512), light: Light | None = None,
-                 ctx: moderngl.Context | None = None, background=(0.0, 0.0, 0.0, 0.0)) -> dict[str, np.ndarray]:
+                 ctx: moderngl.Context | None = None, background=(0.0, 0.0, 0.0, 0.0),
+                 only: int | None = None) -> dict[str, np.ndarray]:
     """Render ``model`` from each camera; returns name -> (H, W, 4) uint8 (alpha = coverage)."""
     ctx = ctx or create_context(window=False)
     light = light or Light()
@@ -36,16 +37,17 @@ def render_model(model: PlantModel, cameras: dict[str, Camera], size=(512, 512),
     with OffscreenTarget(ctx, size, samples=4) as target:
         for name, cam in cameras.items():
             target.use(clear=background)
-            passes.draw(gpu, cam, light, aspect=size[0] / size[1])
+            passes.draw(gpu, cam, light, aspect=size[0] / size[1], only=only)
             out[name] = target.read()
     passes.release_all()
     return out
 
 
 def render_views(model: PlantModel, size: int = 512, views=tuple(VIEWS), ortho: bool = False,
-                 light: Light | None = None, ctx: moderngl.Context | None = None) -> dict[str, np.ndarray]:
+                 light: Light | None = None, ctx: moderngl.Context | None = None,
+                 only: int | None = None) -> dict[str, np.ndarray]:
     cams = {v: view_camera(model, v, ortho=ortho) for v in views}
-    return render_model(model, cams, (size, size), light=light, ctx=ctx)
+    return render_model(model, cams, (size, size), light=light, ctx=ctx, only=only)
 
 
 def composite(rgba: np.ndarray, background=(200, 215, 230)) -> np.ndarray:

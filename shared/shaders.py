@@ -29,7 +29,7 @@ def shader_dir() -> Path:
         return checkout
     try:
         installed = Path(str(importlib.resources.files("cloudforest_shaders")))
-    except ModuleNotFoundError:
+    except (ModuleNotFoundError, NotADirectoryError, TypeError):
         installed = None
     if installed is not None and (installed / "lighting.glsl").is_file():
         return installed

@@ -81,7 +81,7 @@ OAK = Species(
         Level(children=9, length_ratio=0.45, length_var=0.25, start=0.2, down=40, down_var=15,
               curve=0, curve_var=15, gravity=0.02, segments=4, ring=3, taper=0.9),
     ),
-    leaves=Leaves(shape="lobed", per_branch=30, size=0.26, size_var=0.25, start=0.05, levels=2, droop=0.4),
+    leaves=Leaves(shape="lobed", per_branch=42, size=0.26, size_var=0.25, start=0.05, levels=2, droop=0.4),
 )
 
 SPRUCE = Species(

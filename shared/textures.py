@@ -299,44 +299,48 @@ def _to_uint8(rgb: np.ndarray, alpha: np.ndarray | None) -> np.ndarray:
 
 
 def _bark_oak(size, u, v, seed):
-    """Dark grey-brown: long rough ridges parted by deep, dark, meandering furrows."""
-    # Furrows are the zero crossings of noise stretched along v; a sideways
-    # warp makes them wander, split and rejoin as oak's do.
-    warp = fractal_noise(size, 3, 4, seed, 10, octaves=3) - _F(0.5)
-    cx = 9
-    n = value_noise(u * _F(cx) + warp * _F(2.4), v * _F(2), cx, 2, seed, 11)
-    n2 = value_noise(u * _F(2 * cx) + warp * _F(4.8), v * _F(4), 2 * cx, 4, seed, 12)
-    ridged = np.abs(n + _F(0.35) * n2 - _F(0.675))
-    depth = _F(0.06) + _F(0.1) * fractal_noise(size, 4, 3, seed, 13, octaves=2)
-    ridge = _smoothstep(0.0, 1.0, ridged / depth)
-    # Ridge tops break into blocks and are fibrous along the branch.
-    block = _smoothstep(0.8, 0.9, _grid_noise(size, min(12, size), min(20, size), seed, 14))
-    fibre = fractal_noise(size, 40, 5, seed, 15, octaves=2)
-    rough = fractal_noise(size, 16, 16, seed, 16, octaves=3)
-    height = ridge * (_F(0.55) + _F(0.2) * fibre + _F(0.35) * rough) * (1 - _F(0.5) * block)
-    rgb = _mix((24, 20, 17), (116, 104, 93), np.clip(height, 0, 1))
+    """Dark grey-brown: rough vertical ridges parted by deep, dark furrows."""
+    # Ridges follow a phase that runs around the branch; warping it makes
+    # them wander, pinch and widen, and the furrow width varies on its own.
+    warp = fractal_noise(size, 3, 3, seed, 10, octaves=4) - _F(0.5)
+    sway = fractal_noise(size, 8, 2, seed, 11, octaves=2) - _F(0.5)
+    phase = u * _F(10) + warp * _F(2.2) + sway * _F(1.5)
+    across = np.abs(phase - np.floor(phase) - _F(0.5)) * 2      # 0 on a ridge, 1 in a furrow
+    width = _F(0.4) + _F(0.45) * fractal_noise(size, 6, 3, seed, 12, octaves=2)
+    ridge = 1 - _smoothstep(0.0, 1.0, (across - width) * _F(1 / 0.35) + _F(0.6))
+    # Shallower fissures break the ridges across into long blocks.
+    c = _grid_noise(size, min(4, size), min(14, size), seed, 13)
+    breaks = (1 - _smoothstep(0.0, 0.08, np.abs(c - _F(0.5))))
+    breaks *= _smoothstep(0.55, 0.7, _grid_noise(size, 6, 6, seed, 14))
+    fibre = fractal_noise(size, 48, 6, seed, 15, octaves=2)
+    rough = fractal_noise(size, 24, 24, seed, 16, octaves=3)
+    top = _F(0.45) + _F(0.3) * fibre + _F(0.4) * rough - _F(0.25) * across
+    height = ridge * top * (1 - _F(0.55) * breaks) + _F(0.1) * rough
+    rgb = _mix((28, 22, 18), (118, 106, 94), np.clip(height * _F(1.1), 0, 1))
     tint = _F(0.88) + _F(0.24) * fractal_noise(size, 3, 3, seed, 17, octaves=2)
-    return rgb * (tint * _emboss(height, 2.2))
+    return rgb * (tint * _emboss(height, 3.0))
 
 
 def _bark_conifer(size, u, v, seed):
-    """Red-brown bark broken into irregular scaly plates with dark fissures."""
+    """Red-brown bark broken into irregular scaly plates by dark fissures."""
     wx = fractal_noise(size, 4, 4, seed, 20, octaves=3) - _F(0.5)
     wy = fractal_noise(size, 4, 4, seed, 21, octaves=3) - _F(0.5)
-    cx, cy = 6, 4
-    f1, f2, plate = _voronoi(u * _F(cx) + wx * _F(1.2), v * _F(cy) + wy * _F(1.0), cx, cy, seed, 22)
-    width = _F(0.04) + _F(0.1) * fractal_noise(size, 5, 5, seed, 23, octaves=2)
+    cx, cy = 7, 3   # plates taller than wide, as on pine
+    f1, f2, plate = _voronoi(u * _F(cx) + wx * _F(1.2), v * _F(cy) + wy * _F(0.8), cx, cy, seed, 22)
+    width = _F(0.08) + _F(0.16) * fractal_noise(size, 5, 5, seed, 23, octaves=2)
     crack = _smoothstep(0.0, 1.0, (f2 - f1) / width)
-    # Each plate peels in thin layered scales: terracing a noise field into a
-    # few levels gives their stepped edges.
-    flake = fractal_noise(size, 8, 16, seed, 24, octaves=3) + _F(0.3) * plate
-    steps = np.floor(flake * _F(5)) * _F(0.2)
-    height = crack * (_F(0.55) + _F(0.45) * steps)
-    rgb = _mix((36, 20, 15), (140, 74, 50), crack)
-    rgb = _mix(rgb, (178, 104, 70), crack * _smoothstep(0.45, 0.85, steps))  # fresh under-bark
-    grain = fractal_noise(size, 32, 32, seed, 25, octaves=2)
-    shade = (_F(0.82) + _F(0.3) * plate) * (_F(0.88) + _F(0.24) * grain)
-    return rgb * (shade * _emboss(height, 1.8))
+    # Plates peel in layered scales: terracing a noise field into a few
+    # levels gives their stepped edges.
+    flake = fractal_noise(size, 6, 24, seed, 24, octaves=3) * _F(0.8) + _F(0.4) * plate
+    steps = np.floor(flake * _F(3)) * _F(1 / 3)
+    rough = fractal_noise(size, 32, 32, seed, 25, octaves=2)
+    height = crack * (_F(0.5) + _F(0.35) * steps + _F(0.25) * rough)
+    rgb = _mix((30, 18, 14), (128, 70, 48), crack)
+    rgb = _mix(rgb, (176, 100, 66), crack * _smoothstep(0.4, 0.8, steps) * _F(0.8))  # fresh under-bark
+    weathered = _smoothstep(0.6, 0.9, fractal_noise(size, 3, 3, seed, 26, octaves=3))
+    rgb = _mix(rgb, (120, 100, 90), crack * weathered * _F(0.6))
+    shade = (_F(0.85) + _F(0.25) * plate) * (_F(0.88) + _F(0.24) * rough)
+    return rgb * (shade * _emboss(height, 2.2))
 
 
 def _bark_birch(size, u, v, seed):
@@ -533,10 +537,10 @@ def _leaf_ovate(x, y, px, seed, parts):
     base, tip = 0.05, 0.975 - 0.02 * r[0]
     t = np.clip((y - _F(base)) / _F(tip - base), 0, 1)
     n_veins = 8 + int(r[1] * 4)
-    width = 0.33 + 0.04 * r[2]
+    width = 0.355 + 0.04 * r[2]
     # A faint wave ending at each vein gives beech's slightly undulate margin.
     wave = 1 + _F(0.012) * np.cos(_F(2 * np.pi * n_veins) * t)
-    hw = _F(width) * _beta_profile(t, 0.75, 0.9) * wave
+    hw = _F(width) * _beta_profile(t, 0.7, 0.8) * wave
     centre = _F(0.02 * (r[3] - 0.5)) * np.sin(_F(np.pi) * t)
     X = x - centre
     veins = np.maximum(
@@ -566,28 +570,38 @@ def _leaf_lobed(x, y, px, seed, parts):
     length = tip - base
     t = np.clip((y - _F(base)) / _F(length), 0, 1)
     n = 4 + int(r[0] * 3)
-    env_p, env_q, env_w = 1.1, 0.5, 0.44   # widest ~2/3 of the way up, as oak is
+    spacing = 0.86 / n
 
-    def envelope(tt):
-        return _F(env_w) * _beta_profile(tt, env_p, env_q)
+    def envelope(tt):   # obovate: widest ~2/3 of the way up, as oak is
+        return _F(0.45) * _beta_profile(tt, 1.1, 0.5)
 
-    veins = np.zeros((y.shape[0], x.shape[1]), _F)
-    hws = []
-    for side, sign in ((0, -1.0), (1, 1.0)):
-        hw = envelope(t) * _F(0.3)                   # leaf body between the sinuses
-        offset = 0.0 if side == 0 else 0.3           # lobes alternate a little
+    body = envelope(t) * _F(0.4)                     # leaf body between the sinuses, (size, 1)
+    size = x.shape[1]
+    d_blade = np.empty((y.shape[0], size), _F)
+    veins = np.zeros_like(d_blade)
+    for side, sign, cols in ((0, -1.0, slice(0, size // 2)), (1, 1.0, slice(size // 2, size))):
+        ax = np.abs(x[:, cols])
+        hw = np.broadcast_to(body, (y.shape[0], ax.shape[1]))
+        offset = 0.0 if side == 0 else 0.45          # lobes alternate
         for k in range(n):
-            tk = 0.1 + 0.85 * (k + 0.5 + offset * (k < n - 1)) / n
-            ak = float(envelope(np.float32(tk))) * (0.88 + 0.24 * r[1 + k + 10 * side])
-            rk = 0.46 / n
-            lobe = _F(ak) * np.sqrt(np.clip(1 - ((t - _F(tk)) / _F(rk)) ** 2, 0, 1))
-            hw = _smax(hw, lobe, 0.025)
-            # A vein from the midrib out to each lobe.
-            yk, xk = base + tk * length, sign * ak * 0.8
-            _segment_into(veins, x, y, 0.0, yk - ak * 0.45, xk, yk, 0.0018, px, 0.5)
-        hws.append(hw)
+            tk = 0.1 + spacing * (k + 0.5 + offset * (k < n - 1))
+            env_k = float(envelope(np.float32(tk)))
+            reach = env_k * (0.85 + 0.3 * r[1 + k + 10 * side])
+            # A lobe is a half ellipse standing on the body, half as tall as
+            # the lobe spacing so neighbours just meet (the smooth maximum
+            # rounds the sinus); shearing it with |x| points it at the tip.
+            dt = (t - _F(tk) - _F(0.35) * ax) * _F(2 / spacing)
+            bump = np.sqrt(np.clip(1 - dt * dt, 0, 1))
+            lobe = (_F(0.4 * env_k) + _F(reach - 0.4 * env_k) * bump) * (np.abs(dt) < 1)
+            hw = _smax(hw, lobe, 0.035)
+            yk = base + (tk + 0.35 * reach * 0.8) * length
+            _segment_into(veins, x, y, 0.0, yk - 0.45 * reach, sign * reach * 0.8, yk, 0.0018, px, 0.5)
+        d_blade[:, cols] = ax - hw
+    d_blade = np.maximum(d_blade, np.maximum(_F(base) - y, y - _F(tip)))
     veins = np.maximum(veins, _midrib(x, y, px, base, tip, 0.0065, 0.0015))
-    _single_leaf(parts, x, y, px, hws[0], hws[1], _F(0), base, tip, veins)
+    pw = _F(_petiole_width(px))
+    parts.add(_strip(x, y, _F(0), pw, pw, -1.0, base + 0.02), vein=0.8)
+    parts.add(d_blade, vein=veins, shade=_F(1.03) - _F(0.08) * (x >= 0))
 
 
 def _leaf_small(x, y, px, seed, parts):
@@ -620,71 +634,73 @@ def _twig(parts, x, y, px, top, w0, w1, wiggle, seed, salt):
     return centre
 
 
-def _radiating(parts, X, y, px, n, y_start, spacing, angle, shift, table, bend, hw_fn, vein_w, vein_k):
-    """Thin organs (needles, pinnae) leaving a central axis at ``X = 0``.
+def _radiating(parts, X, y, px, n, y_start, spacing, angle, bend, shift, table, hw_fn,
+               vein_w, vein_k, cols=slice(None)):
+    """Union in thin organs (needles, pinnae) leaving a central axis at ``X = 0``.
 
-    Organ ``k`` on either side starts at ``y_start + k * spacing`` (+ ``shift``
-    on the right) and leaves at about ``angle``. A texel is projected back
-    onto the axis to find its nearest organ; that one and its two neighbours
-    are tested. ``table`` holds per-organ parameters, each (2 * n,) indexed
-    by ``2 * k + side``: "y" start, "sin"/"cos" of its angle, "len" and
-    "shade". ``hw_fn(s, k_index)`` gives the half width at fraction s of the length.
+    Organ ``k`` on each side starts near ``y_start + k * spacing`` (+ ``shift``
+    on the right), leaves at ``angle`` (radians from the axis, towards the
+    tip) and curves forward by ``bend``. A texel is projected back along that
+    curve onto the axis; the organs starting just below and just above the
+    projection are the only ones it can lie on, so two vectorised passes
+    cover them all. ``table`` holds per-organ "y" start, "len", "shade", each
+    (2 * n,) indexed by ``2 * k + side``; ``hw_fn(s, idx)`` is the half width
+    at fraction ``s`` of the length. ``X`` covers the texture columns ``cols``
+    only, so organs that cannot reach the edges cost less.
     """
     ax = np.abs(X)
     side = (X >= 0).astype(np.int32)
-    ya = y - ax * _F(1 / np.tan(angle)) - _F(y_start) - _F(shift) * side
-    k0 = np.rint(ya * _F(1 / spacing)).astype(np.int32)
-    for dk in (-1, 0, 1):
-        k = k0 + dk
+    sin_t, cos_t = _F(np.sin(angle)), _F(np.cos(angle))
+    ya = y - ax * (cos_t / sin_t) - _F(bend / sin_t ** 3) * ax * ax - _F(y_start) - _F(shift) * side
+    k_lo = np.floor(ya * _F(1 / spacing)).astype(np.int32)
+    for dk in (0, 1):
+        k = k_lo + dk
         valid = (k >= 0) & (k < n)
         idx = np.clip(k, 0, n - 1) * 2 + side
-        yk = np.take(table["y"], idx)
-        sin_t = np.take(table["sin"], idx)
-        cos_t = np.take(table["cos"], idx)
+        dy = y - np.take(table["y"], idx)
         lk = np.take(table["len"], idx)
-        dy = y - yk
         along = ax * sin_t + dy * cos_t
-        across = ax * cos_t - dy * sin_t + _F(bend) * along * along   # curve towards the tip
+        across = ax * cos_t - dy * sin_t + _F(bend) * along * along
         s = np.clip(along / lk, 0, 1)
-        hw = hw_fn(s, idx)
-        d = np.maximum(np.abs(across) - hw, np.maximum(-along, along - lk))
+        d = np.maximum(np.abs(across) - hw_fn(s, idx), np.maximum(-along, along - lk))
         d = d + _F(2 * _OUTSIDE) * ~valid        # never wins the union
-        parts.add(d, vein=_line(across, _F(vein_w), px) * _F(vein_k), shade=np.take(table["shade"], idx))
+        parts.add(d, vein=_line(across, _F(vein_w), px) * _F(vein_k),
+                  shade=np.take(table["shade"], idx), cols=cols)
 
 
-def _organ_table(y, angle, length, shade) -> dict:
-    """Per-organ parameter arrays for ``_radiating`` (all float32, same shape)."""
-    angle = np.asarray(angle, _F)
-    return {"y": np.asarray(y, _F), "sin": np.sin(angle), "cos": np.cos(angle),
-            "len": np.maximum(np.asarray(length, _F), _F(1e-3)), "shade": np.asarray(shade, _F)}
+def _organ_table(y, length, shade) -> dict:
+    """Per-organ float32 parameter arrays for ``_radiating``."""
+    return {"y": np.asarray(y, _F), "len": np.maximum(np.asarray(length, _F), _F(1e-3)),
+            "shade": np.asarray(shade, _F)}
 
 
 def _leaf_needles(x, y, px, seed, parts):
     """Conifer spray: a twig with thin needles on both sides, pointing forward."""
     top = 0.95
     centre = _twig(parts, x, y, px, top, 0.011, 0.004, 0.02, seed, 400)
-    X = x - centre
-    # (angle from twig, length, spacing, first attachment, half width, salt)
-    layers = ((72, 0.34, 0.017, 0.04, 0.0055, 410), (40, 0.24, 0.022, 0.05, 0.005, 420))
-    for angle_deg, length, spacing, y_start, hw0, salt in layers:
+    # Two ranks of needles at different angles, as on a real shoot seen from above.
+    # (angle from twig, length, spacing, first attachment, half width, forward curve, salt)
+    layers = ((72, 0.34, 0.016, 0.04, 0.0055, 0.5, 410), (42, 0.25, 0.02, 0.05, 0.005, 0.4, 420))
+    for angle_deg, length, spacing, y_start, hw0, bend, salt in layers:
         hw0 = _F(max(hw0, 0.7 * px))
         angle = np.radians(angle_deg)
         n = int((top - 0.04 - y_start) / spacing)
-        j = _rand(seed, salt, 6 * n).reshape(3, 2 * n)
+        j = _rand(seed, salt, 4 * n).reshape(2, 2 * n)
         k = np.repeat(np.arange(n), 2)
-        yk = y_start + k * spacing + (j[0] - 0.5) * 0.5 * spacing
-        th = angle + (j[1] - 0.5) * 0.35
-        lk = length * (1 - 0.45 * yk) * (0.8 + 0.3 * j[2])
-        lk = np.minimum(lk, (0.985 - yk) / np.cos(th))   # stay inside the texture
+        yk = y_start + k * spacing + (j[0] - 0.5) * 0.4 * spacing
+        lk = length * (1 - 0.45 * yk) * (0.8 + 0.3 * j[1])
+        lk = np.minimum(lk, (0.985 - yk) / np.cos(angle))   # stay inside the texture
         # New growth near the twig tip is lighter; each needle differs a bit.
-        shade = 0.82 + 0.3 * j[2] + 0.25 * np.clip((yk - 0.75) / 0.2, 0, 1)
-        table = _organ_table(yk, th, lk, shade)
+        shade = 0.82 + 0.3 * j[1] + 0.25 * np.clip((yk - 0.75) / 0.2, 0, 1)
+        table = _organ_table(yk, lk, shade)
+        reach = length * np.sin(angle) + 0.05
+        cols = _window(x.shape[1], -reach, reach, 0, 1)[1]
 
         def needle_width(s, idx, hw0=hw0):
             return hw0 * np.sqrt(np.clip((1 - s) * 3, 0, 1))   # pointed tip
 
-        _radiating(parts, X, y, px, n, y_start, spacing, angle, 0.0, table, 0.5,
-                   needle_width, hw0 * 0.3, 0.25)
+        _radiating(parts, x[:, cols] - centre, y, px, n, y_start, spacing, angle, bend, 0.0,
+                   table, needle_width, hw0 * 0.3, 0.25, cols)
 
 
 def _leaf_frond(x, y, px, seed, parts):
@@ -697,28 +713,27 @@ def _leaf_frond(x, y, px, seed, parts):
     parts.add(_strip(x, y, centre, hw_r, hw_r, -1.0, top), vein=1.0, shade=0.95)
     y_start, y_end, spacing = 0.09, 0.95, 0.041
     n = int((y_end - y_start) / spacing) + 1
-    angle = np.radians(64)
     j = _rand(seed, 510, 2 * n)
     k = np.repeat(np.arange(n), 2)
     side = np.tile([0, 1], n)
     yk = y_start + k * spacing + 0.5 * spacing * side        # sub-opposite pinnae
     tk = np.clip((yk - y_start) / (y_end - y_start), 0, 1)
     # Lanceolate outline of the whole frond: short pinnae at base and tip.
-    lk = (0.42 * np.clip(np.sin(np.pi * tk ** 0.7), 0, 1) ** 0.8 + 0.025) * (0.92 + 0.16 * j)
-    th = angle - 0.35 * tk                                    # more forward near the tip
-    table = _organ_table(yk, th, lk, 1.0 + 0.06 * (j - 0.5))
-    w0 = np.minimum(0.019, 0.006 + 0.035 * lk).astype(_F)
+    lk = (0.42 * np.clip(np.sin(np.pi * tk ** 0.5), 0, 1) ** 0.9 + 0.025) * (0.92 + 0.16 * j)
+    table = _organ_table(yk, lk, 1.0 + 0.06 * (j - 0.5))
+    w0 = np.minimum(0.02, 0.007 + 0.035 * lk).astype(_F)
     lobes = np.maximum(np.round(lk / 0.03), 1).astype(_F)
 
     def pinna_width(s, idx):
-        # Pinnules: the margin swells and pinches n_lobes times along the pinna.
+        # Pinnules: the margin swells and pinches ``lobes`` times along the pinna
+        # (a parabola per lobe: cheaper than a cosine on every texel).
         z = s * np.take(lobes, idx)
         g = z - np.rint(z)
         lobing = _F(0.6) + _F(0.4) * (1 - 4 * g * g)
         return np.take(w0, idx) * np.sqrt(np.clip(1 - s * s, 0, 1)) * lobing
 
-    _radiating(parts, x - centre, y, px, n, y_start, spacing, angle, 0.5 * spacing, table, 0.35,
-               pinna_width, 0.0012, 0.5)
+    _radiating(parts, x - centre, y, px, n, y_start, spacing, np.radians(62), 0.45, 0.5 * spacing,
+               table, pinna_width, 0.0012, 0.5)
 
 
 def _leaf_blade(x, y, px, seed, parts):
@@ -729,7 +744,7 @@ def _leaf_blade(x, y, px, seed, parts):
     for i in range(n):
         lean = spread[i] + 0.08 * (r[1 + i] - 0.5)
         length = 0.72 + 0.25 * r[8 + i]
-        w0 = 0.032 + 0.014 * r[16 + i]
+        w0 = 0.036 + 0.016 * r[16 + i]
         bend = np.sign(lean) * (0.08 + 0.2 * r[24 + i])
         x0 = 0.03 * (r[24 + i] - 0.5)
         slope = np.tan(lean)

@@ -49,8 +49,11 @@ class GeometryPass:
         return gpu
 
     def draw(self, gpu: GpuPlant, camera: Camera, light: Light, aspect: float,
-             model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5) -> int:
-        """Draw one uploaded model; returns the number of draw calls issued."""
+             model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, only: int | None = None) -> int:
+        """Draw one uploaded model; returns the number of draw calls issued.
+
+        ``only`` restricts the draw to one material kind (BARK or LEAF).
+        """
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
         set_uniforms(self.prog, {
@@ -62,7 +65,11 @@ class GeometryPass:
             "ortho": camera.is_ortho,
             **light.uniforms(),
         })
+        calls = 0
         for vao, _, tex, mat, n in gpu.parts:
+            if only is not None and mat.kind != only:
+                continue
+            calls += 1
             tex.use(0)
             set_uniforms(self.prog, {
                 "texture0": 0,
@@ -73,7 +80,7 @@ class GeometryPass:
                 "two_sided": mat.is_leaf,
             })
             vao.render(moderngl.TRIANGLES, vertices=n)
-        return len(gpu.parts)
+        return calls
 
     def release(self, gpu: GpuPlant) -> None:
         for vao, ibo, tex, _, _ in gpu.parts:
