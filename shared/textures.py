@@ -537,10 +537,10 @@ def _leaf_ovate(x, y, px, seed, parts):
     base, tip = 0.05, 0.975 - 0.02 * r[0]
     t = np.clip((y - _F(base)) / _F(tip - base), 0, 1)
     n_veins = 8 + int(r[1] * 4)
-    width = 0.355 + 0.04 * r[2]
+    width = 0.38 + 0.04 * r[2]
     # A faint wave ending at each vein gives beech's slightly undulate margin.
     wave = 1 + _F(0.012) * np.cos(_F(2 * np.pi * n_veins) * t)
-    hw = _F(width) * _beta_profile(t, 0.7, 0.8) * wave
+    hw = _F(width) * _beta_profile(t, 0.75, 1.05) * wave
     centre = _F(0.02 * (r[3] - 0.5)) * np.sin(_F(np.pi) * t)
     X = x - centre
     veins = np.maximum(
@@ -570,7 +570,7 @@ def _leaf_lobed(x, y, px, seed, parts):
     length = tip - base
     t = np.clip((y - _F(base)) / _F(length), 0, 1)
     n = 4 + int(r[0] * 3)
-    spacing = 0.86 / n
+    spacing = 0.8 / n
 
     def envelope(tt):   # obovate: widest ~2/3 of the way up, as oak is
         return _F(0.45) * _beta_profile(tt, 1.1, 0.5)
@@ -584,18 +584,21 @@ def _leaf_lobed(x, y, px, seed, parts):
         hw = np.broadcast_to(body, (y.shape[0], ax.shape[1]))
         offset = 0.0 if side == 0 else 0.45          # lobes alternate
         for k in range(n):
-            tk = 0.1 + spacing * (k + 0.5 + offset * (k < n - 1))
+            tk = 0.08 + spacing * (k + 0.35 + offset * (k < n - 1))
             env_k = float(envelope(np.float32(tk)))
             reach = env_k * (0.85 + 0.3 * r[1 + k + 10 * side])
             # A lobe is a half ellipse standing on the body, half as tall as
             # the lobe spacing so neighbours just meet (the smooth maximum
             # rounds the sinus); shearing it with |x| points it at the tip.
-            dt = (t - _F(tk) - _F(0.35) * ax) * _F(2 / spacing)
+            dt = (t - _F(tk) - _F(0.2) * ax) * _F(2 / spacing)
             bump = np.sqrt(np.clip(1 - dt * dt, 0, 1))
             lobe = (_F(0.4 * env_k) + _F(reach - 0.4 * env_k) * bump) * (np.abs(dt) < 1)
             hw = _smax(hw, lobe, 0.035)
-            yk = base + (tk + 0.35 * reach * 0.8) * length
+            yk = base + (tk + 0.2 * reach * 0.8) * length
             _segment_into(veins, x, y, 0.0, yk - 0.45 * reach, sign * reach * 0.8, yk, 0.0018, px, 0.5)
+        # Rounded terminal lobe.
+        dt = (t - _F(0.91)) * _F(1 / 0.09)
+        hw = _smax(hw, _F(0.13) * np.sqrt(np.clip(1 - dt * dt, 0, 1)), 0.03)
         d_blade[:, cols] = ax - hw
     d_blade = np.maximum(d_blade, np.maximum(_F(base) - y, y - _F(tip)))
     veins = np.maximum(veins, _midrib(x, y, px, base, tip, 0.0065, 0.0015))
