@@ -147,7 +147,6 @@ def _branch_shape(positions: np.ndarray, tris: np.ndarray, label: np.ndarray, nb
     keep = np.flatnonzero(gcount > 0)  # slices without vertices drop out
     kcount = gcount[keep]
     kc = _bincount3(g, p, n)[keep] / kcount[:, None]
-    ks = np.bincount(g, s, n)[keep] / kcount
     kb = keep // slices
     slot = np.full(n, -1, np.int64)
     slot[keep] = np.arange(len(keep))
@@ -181,9 +180,14 @@ def _branch_shape(positions: np.ndarray, tris: np.ndarray, label: np.ndarray, nb
 
     first = np.searchsorted(kb, np.arange(nb), side="left")
     last = np.searchsorted(kb, np.arange(nb), side="right") - 1
-    # Extend the centre line from the end slices' centroids to the very ends.
-    start = kc[first] - tangent[first] * ks[first, None]
-    stop = kc[last] + tangent[last] * (length - ks[last])[:, None]
+    # Extend the centre line from the end slices' centres to their farthest
+    # vertices along it, so it reaches the end rings (or caps).
+    along = np.einsum("ij,ij->i", p - kc[k_of_v], tangent[k_of_v])
+    lo, hi = np.zeros(len(keep)), np.zeros(len(keep))
+    np.minimum.at(lo, k_of_v, along)
+    np.maximum.at(hi, k_of_v, along)
+    start = kc[first] + tangent[first] * lo[first, None]
+    stop = kc[last] + tangent[last] * hi[last, None]
     sk_points = np.concatenate([start, kc, stop])
     sk_radius = np.concatenate([kr[first], kr, kr[last]])
     sk_branch = np.concatenate([np.arange(nb), kb, np.arange(nb)])
@@ -315,7 +319,8 @@ def recover_hierarchy(positions, triangles, is_leaf, *, root_gap: float = 0.1):
     if len(triangles) == 0:
         raise ValueError("there are no triangles")
     if triangles.min() < 0 or triangles.max() >= len(positions):
-        raise ValueError(f"triangle indices must be in [0, {len(positions)}), got [{triangles.min()}, {triangles.max()}]")
+        raise ValueError(f"triangle indices must be in [0, {len(positions)}), "
+                         f"got [{triangles.min()}, {triangles.max()}]")
     if is_leaf.shape != (len(triangles),) or is_leaf.dtype.kind not in "bui":
         raise ValueError(f"is_leaf must be bool with shape ({len(triangles)},), got {is_leaf.shape} {is_leaf.dtype}")
     if not (np.isfinite(root_gap) and root_gap > 0):
@@ -354,21 +359,26 @@ def recover_hierarchy(positions, triangles, is_leaf, *, root_gap: float = 0.1):
     # volume): thickness alone fails on ez-tree's oak, whose twigs start
     # thicker than the branch they grow from.  Rank 0 is the biggest; a strict
     # order means parent links cannot form a cycle.
-    e1, e2 = positions[bark_tris[:, 1]] - positions[bark_tris[:, 0]], positions[bark_tris[:, 2]] - positions[bark_tris[:, 0]]
-    area = np.bincount(label, np.linalg.norm(np.cross(e1, e2), axis=1) / 2, nb)
+    corner = positions[bark_tris]
+    doubled = np.linalg.norm(np.cross(corner[:, 1] - corner[:, 0], corner[:, 2] - corner[:, 0]), axis=1)
+    area = np.bincount(label, doubled / 2, nb)
     order = np.lexsort((np.arange(nb), -area * shape["thickness"]))
     rank = np.empty(nb, np.int64)
     rank[order] = np.arange(nb)
     ends = shape["ends"]
-    # A base held deep inside several bigger branches (siblings that start at
-    # one point) goes to the biggest of them.
+    # Depths within 0.2 of the deepest count as a tie (the centre lines are
+    # about that exact) and the biggest tied branch wins: of two siblings that
+    # start at one point, each holds the other's base as deep as the parent does.
     depth, owner = _containing(ends.reshape(2 * nb, 3), np.r_[rank, rank], shape, rank, tie=0.2)
     depth, owner = depth.reshape(2, nb), owner.reshape(2, nb)
 
     # The base is the end that sits in or on a bigger branch when only one
-    # does; otherwise (the trunk, or both ends touching) the thicker end.
+    # does; otherwise (the trunk, or both ends touching) the thicker end, and
+    # for an untapered tube the lower one: plants grow up.
     inside = np.isfinite(depth)
-    thick_end = (shape["end_radius"][1] > shape["end_radius"][0]).astype(np.int64)
+    r0, r1 = shape["end_radius"]
+    tapered = np.abs(r1 - r0) > 0.1 * np.maximum(r0, r1)
+    thick_end = np.where(tapered, r1 > r0, ends[1, :, 1] < ends[0, :, 1]).astype(np.int64)
     base_end = np.where(inside[0] != inside[1], inside[1].astype(np.int64), thick_end)
     cols = np.arange(nb)
     base = ends[base_end, cols]
@@ -475,7 +485,8 @@ def _alpha_map(path: Path, mat, shape) -> np.ndarray | None:
         with Image.open(path.parent / name) as img:
             has_alpha = img.mode in ("RGBA", "LA", "PA") or "transparency" in img.info
             mask = img.convert("RGBA").getchannel("A") if has_alpha else img.convert("L")
-            mask = mask.resize((shape[1], shape[0])) if mask.size != (shape[1], shape[0]) else mask
+            if mask.size != (shape[1], shape[0]):
+                mask = mask.resize((shape[1], shape[0]), Image.BILINEAR)
             return np.asarray(mask, dtype=np.uint8)
     except Exception as err:  # any unreadable image: keep the colour texture's own alpha
         warnings.warn(f"{path}: alpha map {name!r} of material {getattr(mat, 'name', '')!r} could not be "
@@ -511,7 +522,7 @@ def _build_material(mat, visual, names: list, path: Path, mtl_names) -> Material
     """
     from trimesh.visual.material import PBRMaterial
 
-    name = str(getattr(mat, "name", None) or (names[0] if names else "material"))
+    name = str(getattr(mat, "name", None) or (names[0] if names else "untextured"))
     image = mat.baseColorTexture if isinstance(mat, PBRMaterial) else getattr(mat, "image", None)
     texture, problem = None, None
     if image is not None:
@@ -520,7 +531,7 @@ def _build_material(mat, visual, names: list, path: Path, mtl_names) -> Material
         except Exception as err:  # a truncated or unsupported image file
             problem = f"its texture could not be decoded ({err})"
     elif mat is None:
-        problem = "it has no material"
+        problem = "the mesh has no material" + (" (is its MTL file missing?)" if path.suffix.lower() == ".obj" else "")
     else:
         ref = mtl_names().get(name) if path.suffix.lower() == ".obj" else None
         problem = f"its texture {ref!r} could not be loaded" if ref else "it has no texture image"
@@ -662,7 +673,9 @@ def load_model(path, up: str = "y", scale: float = 1.0) -> PlantModel:
             mtl_cache["names"] = _mtl_texture_names(path)
         return mtl_cache["names"]
 
-    built = [_build_material(m, vis, names, path, mtl_names) for (m, vis), names in zip(materials, users)]
+    built = []
+    for (mat, visual), names in zip(materials, users):  # a loop, not a comprehension: warning stack levels
+        built.append(_build_material(mat, visual, names, path, mtl_names))
     is_leaf = np.array([m.kind == LEAF for m in built])[tri_material]
     branch, parent, base, axis = recover_hierarchy(positions, triangles, is_leaf)
     return PlantModel.from_unordered(

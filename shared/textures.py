@@ -85,16 +85,28 @@ def _check_color(color) -> np.ndarray | None:
 # --------------------------------------------------------------------------- #
 
 
+def _mix32(h: int) -> int:
+    """Murmur3's 32-bit finaliser on a Python int (for the per-layer key)."""
+    h &= _MASK32
+    h ^= h >> 16
+    h = (h * 0x85EBCA6B) & _MASK32
+    h ^= h >> 13
+    h = (h * 0xC2B2AE35) & _MASK32
+    return h ^ (h >> 16)
+
+
 def _hash_u32(a, b, seed: int, salt: int) -> np.ndarray:
     """Well-mixed uint32 hash of integer arrays ``a`` and ``b`` (broadcast).
 
     A murmur3-style finaliser: a change in any input flips about half the
-    output bits, so neighbouring lattice points are uncorrelated.
+    output bits, so neighbouring lattice points are uncorrelated. The key is
+    mixed from seed and salt first, so no two (seed, salt) layers are shifted
+    copies of each other.
     """
     a = np.atleast_1d(np.asarray(a, dtype=np.int64)).astype(np.uint32)
     b = np.atleast_1d(np.asarray(b, dtype=np.int64)).astype(np.uint32)
-    key = np.uint32((seed * 0x27D4EB2F + salt * 0x165667B1 + 0x3C6EF372) & _MASK32)
-    h = a * np.uint32(0x8DA6B343) + b * np.uint32(0xD8163841) + key
+    key = np.uint32(_mix32(_mix32(seed + 0x3C6EF372) ^ (salt * 0x165667B1)))
+    h = (a * np.uint32(0x8DA6B343) + b * np.uint32(0xD8163841)) ^ key
     h ^= h >> np.uint32(16)
     h *= np.uint32(0x85EBCA6B)
     h ^= h >> np.uint32(13)
@@ -161,9 +173,13 @@ def value_noise(x: np.ndarray, y: np.ndarray, period_x: int, period_y: int,
     return top + (bot - top) * _fade(fy)
 
 
-def _axis(size: int, period: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-texel lattice cell, next cell and blend weight along one axis, each (size,)."""
-    t = (np.arange(size, dtype=np.float64) + 0.5) * (period / size)
+def _axis(size: int, period: int, shift: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-texel lattice cell, next cell and blend weight along one axis, each (size,).
+
+    ``shift`` (cells) moves the lattice: value noise is flat at lattice
+    points, so octaves that all shared u = 0 would leave a smooth line there.
+    """
+    t = (np.arange(size, dtype=np.float64) + 0.5) * (period / size) + shift
     i0 = np.floor(t).astype(np.int64)
     w = _fade((t - i0).astype(_F))
     return i0 % period, (i0 + 1) % period, w
@@ -176,9 +192,10 @@ def _grid_noise(size: int, cells_x: int, cells_y: int, seed: int, salt: int) -> 
     (a small (size, cells_x) array), then gather and blend columns.
     """
     lat = _lattice(cells_x, cells_y, seed, salt)
-    y0, y1, wy = _axis(size, cells_y)
+    shift_x, shift_y = (float(s) for s in _hash01([1, 2], 3, seed, salt))
+    y0, y1, wy = _axis(size, cells_y, shift_y)
     rows = lat[y0] + (lat[y1] - lat[y0]) * wy[:, None]
-    x0, x1, wx = _axis(size, cells_x)
+    x0, x1, wx = _axis(size, cells_x, shift_x)
     a = rows[:, x0]
     return a + (rows[:, x1] - a) * wx
 
@@ -195,10 +212,10 @@ def fractal_noise(size: int, cells_x: int, cells_y: int, seed: int = 0, salt: in
     total = np.zeros((size, size), _F)
     amp, norm = 1.0, 0.0
     for o in range(octaves):
-        cx, cy = cells_x << o, cells_y << o
-        if min(cx, cy) > size:
+        if o and min(cells_x, cells_y) << o > size:
             break
-        total += _F(amp) * _grid_noise(size, min(cx, size), min(cy, size), seed, salt * 31 + o)
+        cx, cy = min(cells_x << o, size), min(cells_y << o, size)
+        total += _F(amp) * _grid_noise(size, cx, cy, seed, salt * 31 + o)
         norm += amp
         amp *= gain
     return total * _F(1.0 / norm)
@@ -310,12 +327,12 @@ def _bark_oak(size, u, v, seed):
     ridge = 1 - _smoothstep(0.0, 1.0, (across - width) * _F(1 / 0.35) + _F(0.6))
     # Shallower fissures break the ridges across into long blocks.
     c = _grid_noise(size, min(4, size), min(14, size), seed, 13)
-    breaks = (1 - _smoothstep(0.0, 0.08, np.abs(c - _F(0.5))))
+    breaks = (1 - _smoothstep(0.02, 0.14, np.abs(c - _F(0.5))))
     breaks *= _smoothstep(0.55, 0.7, _grid_noise(size, 6, 6, seed, 14))
     fibre = fractal_noise(size, 48, 6, seed, 15, octaves=2)
     rough = fractal_noise(size, 24, 24, seed, 16, octaves=3)
     top = _F(0.45) + _F(0.3) * fibre + _F(0.4) * rough - _F(0.25) * across
-    height = ridge * top * (1 - _F(0.55) * breaks) + _F(0.1) * rough
+    height = ridge * top * (1 - _F(0.4) * breaks) + _F(0.1) * rough
     rgb = _mix((28, 22, 18), (118, 106, 94), np.clip(height * _F(1.1), 0, 1))
     tint = _F(0.88) + _F(0.24) * fractal_noise(size, 3, 3, seed, 17, octaves=2)
     return rgb * (tint * _emboss(height, 3.0))
@@ -362,19 +379,20 @@ def _bark_birch(size, u, v, seed):
 
 
 def _bark_shrub(size, u, v, seed):
-    """Mid brown, smoother and finer-grained than tree bark."""
-    warp = fractal_noise(size, 4, 6, seed, 40, octaves=2) - _F(0.5)
-    cx = 24
-    n = value_noise(u * _F(cx) + warp * _F(5), v * _F(4), cx, 4, seed, 41)
-    ridge = _smoothstep(0.0, 0.25, np.abs(2 * n - 1))
-    fine = fractal_noise(size, 64, 16, seed, 42, octaves=2)
+    """Mid brown, finer and smoother than tree bark: shallow striations, lenticels."""
+    warp = fractal_noise(size, 3, 3, seed, 40, octaves=3) - _F(0.5)
+    phase = u * _F(20) + warp * _F(2.0)
+    across = np.abs(phase - np.floor(phase) - _F(0.5)) * 2
+    width = _F(0.5) + _F(0.4) * fractal_noise(size, 8, 4, seed, 41, octaves=2)
+    ridge = 1 - _smoothstep(0.0, 1.0, (across - width) * _F(1 / 0.4) + _F(0.5))
+    fine = fractal_noise(size, 32, 8, seed, 42, octaves=2)
     height = _F(0.55) * ridge + _F(0.45) * fine
-    rgb = _mix((84, 62, 45), (140, 107, 79), height)
-    # Small pale lenticels, common on young shrub stems.
-    dot = _grid_noise(size, min(24, size), min(48, size), seed, 43)
-    rgb = _mix(rgb, (166, 146, 118), _smoothstep(0.86, 0.93, dot))
-    tint = _F(0.92) + _F(0.16) * fractal_noise(size, 3, 3, seed, 44, octaves=2)
-    return rgb * (tint * _emboss(height, 0.9))
+    rgb = _mix((78, 57, 41), (138, 104, 76), height)
+    # Small pale lenticels: short horizontal dashes, as on young stems.
+    dash = _grid_noise(size, min(16, size), min(64, size), seed, 43)
+    rgb = _mix(rgb, (170, 148, 118), _smoothstep(0.85, 0.92, dash) * _F(0.8))
+    tint = _F(0.9) + _F(0.2) * fractal_noise(size, 3, 3, seed, 44, octaves=2)
+    return rgb * (tint * _emboss(height, 1.2))
 
 
 def _bark_green(size, u, v, seed):
@@ -537,10 +555,12 @@ def _leaf_ovate(x, y, px, seed, parts):
     base, tip = 0.05, 0.975 - 0.02 * r[0]
     t = np.clip((y - _F(base)) / _F(tip - base), 0, 1)
     n_veins = 8 + int(r[1] * 4)
-    width = 0.38 + 0.04 * r[2]
-    # A faint wave ending at each vein gives beech's slightly undulate margin.
+    width = 0.37 + 0.04 * r[2]
+    # A faint wave ending at each vein gives beech's slightly undulate margin;
+    # the last fifth narrows faster into a short, acute tip.
     wave = 1 + _F(0.012) * np.cos(_F(2 * np.pi * n_veins) * t)
-    hw = _F(width) * _beta_profile(t, 0.75, 1.05) * wave
+    point = 1 - _F(0.3) * _smoothstep(0.78, 1.0, t)
+    hw = _F(width) * _beta_profile(t, 0.7, 0.85) * wave * point
     centre = _F(0.02 * (r[3] - 0.5)) * np.sin(_F(np.pi) * t)
     X = x - centre
     veins = np.maximum(
@@ -564,18 +584,18 @@ def _segment_into(out, x, y, x0, y0, x1, y1, width, px, strength) -> None:
 
 
 def _leaf_lobed(x, y, px, seed, parts):
-    """Oak-like: obovate, narrow base, 4-6 rounded lobes a side, deep rounded sinuses."""
+    """Oak-like: obovate, narrow base, 4-5 rounded lobes a side, rounded sinuses."""
     r = _rand(seed, 200, 40)
     base, tip = 0.05, 0.975
     length = tip - base
     t = np.clip((y - _F(base)) / _F(length), 0, 1)
-    n = 4 + int(r[0] * 3)
+    n = 4 + int(r[0] * 2)
     spacing = 0.8 / n
 
     def envelope(tt):   # obovate: widest ~2/3 of the way up, as oak is
-        return _F(0.45) * _beta_profile(tt, 1.1, 0.5)
+        return _F(0.44) * _beta_profile(tt, 1.1, 0.5)
 
-    body = envelope(t) * _F(0.4)                     # leaf body between the sinuses, (size, 1)
+    body = envelope(t) * _F(0.5)                     # leaf body between the sinuses, (size, 1)
     size = x.shape[1]
     d_blade = np.empty((y.shape[0], size), _F)
     veins = np.zeros_like(d_blade)
@@ -587,14 +607,15 @@ def _leaf_lobed(x, y, px, seed, parts):
             tk = 0.08 + spacing * (k + 0.35 + offset * (k < n - 1))
             env_k = float(envelope(np.float32(tk)))
             reach = env_k * (0.85 + 0.3 * r[1 + k + 10 * side])
-            # A lobe is a half ellipse standing on the body, half as tall as
-            # the lobe spacing so neighbours just meet (the smooth maximum
-            # rounds the sinus); shearing it with |x| points it at the tip.
-            dt = (t - _F(tk) - _F(0.2) * ax) * _F(2 / spacing)
+            # A lobe is a half ellipse standing on the body, a little less
+            # tall than the lobe spacing so a sinus stays open between
+            # neighbours (the smooth maximum rounds it); shearing it with |x|
+            # points the lobe at the tip.
+            dt = (t - _F(tk) - _F(0.25) * ax) * _F(1 / (0.42 * spacing))
             bump = np.sqrt(np.clip(1 - dt * dt, 0, 1))
-            lobe = (_F(0.4 * env_k) + _F(reach - 0.4 * env_k) * bump) * (np.abs(dt) < 1)
+            lobe = (_F(0.5 * env_k) + _F(reach - 0.5 * env_k) * bump) * (np.abs(dt) < 1)
             hw = _smax(hw, lobe, 0.035)
-            yk = base + (tk + 0.2 * reach * 0.8) * length
+            yk = base + (tk + 0.25 * reach * 0.8) * length
             _segment_into(veins, x, y, 0.0, yk - 0.45 * reach, sign * reach * 0.8, yk, 0.0018, px, 0.5)
         # Rounded terminal lobe.
         dt = (t - _F(0.91)) * _F(1 / 0.09)
@@ -820,15 +841,28 @@ _LEAF = {
 _TWIG_RGB = (96, 72, 52)
 
 
+def _one_sided_slope(d: np.ndarray, axis: int) -> np.ndarray:
+    """|d'| along ``axis`` per texel: the smaller of the forward and backward step.
+
+    Where two parts meet, or a profile steps between rows, ``d`` jumps; the
+    jump shows on one side only, so taking the smaller step ignores it.
+    """
+    step = np.abs(np.diff(d, axis=axis))
+    first = np.take(step, [0], axis=axis)
+    last = np.take(step, [-1], axis=axis)
+    return np.minimum(np.concatenate([step, last], axis=axis), np.concatenate([first, step], axis=axis))
+
+
 def _coverage(d: np.ndarray, px: float) -> np.ndarray:
     """Anti-aliased coverage (0..1) from a signed distance field, (size, size).
 
     The builders' distances are exact across a strip but stretched where its
     edge slopes; dividing by the gradient length turns them into texel
-    distances. The clamp keeps jumps between parts from faking an edge.
+    distances. The clamp keeps any leftover jump from faking an edge.
     """
-    gy, gx = np.gradient(d, _F(px))
-    g = np.clip(np.sqrt(gx * gx + gy * gy), 1, 3)
+    gx = _one_sided_slope(d, 1)
+    gy = _one_sided_slope(d, 0)
+    g = np.clip(np.sqrt(gx * gx + gy * gy) * _F(1 / px), 1, 64)
     return np.clip(_F(0.5) - d / (_F(px) * g), 0, 1)
 
 

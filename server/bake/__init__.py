@@ -1,0 +1,1 @@
+"""Baking: billboard-cloud textures and atlases, rendered with GL."""

@@ -1,0 +1,80 @@
+"""Atlas layout and post-processing (pure numpy).
+
+Texel density is the same for every billboard, so a rectangle's area is
+proportional to its billboard's. Shelf packing, power-of-two atlas.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage
+
+
+def shelf_pack(sizes: np.ndarray, width: int, padding: int) -> np.ndarray | None:
+    """Place (N, 2) integer (w, h) rectangles on shelves in a ``width``-wide strip.
+
+    Returns (N, 2) lower-left corners, or None when a rectangle is wider than the strip.
+    The strip's height is the caller's to check: max(y + h).
+    """
+    order = np.argsort(-sizes[:, 1], kind="stable")
+    pos = np.zeros_like(sizes)
+    x = y = shelf_h = 0
+    for i in order:
+        w, h = sizes[i]
+        if w + 2 * padding > width:
+            return None
+        if x + w + 2 * padding > width:
+            y += shelf_h
+            x, shelf_h = 0, 0
+        pos[i] = (x + padding, y + padding)
+        x += w + 2 * padding
+        shelf_h = max(shelf_h, h + 2 * padding)
+    return pos
+
+
+def layout(extents: np.ndarray, atlas_size: int = 1024, padding: int = 4, min_texels: int = 4):
+    """Rectangles for billboards of the given (N, 2) metric extents in a square atlas.
+
+    Returns (rects_px (N, 4) int x, y, w, h with origin bottom-left, texels_per_metre).
+    The density is the largest that fits (within 3 %).
+    """
+    ext = np.asarray(extents, np.float64)
+    if ext.ndim != 2 or ext.shape[1] != 2 or np.any(~np.isfinite(ext)) or np.any(ext <= 0):
+        raise ValueError(f"extents must be (N, 2) positive, got shape {ext.shape}")
+    if atlas_size & (atlas_size - 1) or atlas_size < 16:
+        raise ValueError(f"atlas_size {atlas_size!r} must be a power of two >= 16")
+    area = float((ext[:, 0] * ext[:, 1]).sum())
+    density = np.sqrt(0.85 * atlas_size ** 2 / area)  # start optimistic, shrink until it fits
+    for _ in range(200):
+        sizes = np.maximum(np.ceil(ext * density).astype(np.int64), min_texels)
+        pos = shelf_pack(sizes, atlas_size, padding)
+        if pos is not None and (pos[:, 1] + sizes[:, 1] + padding).max() <= atlas_size:
+            return np.hstack([pos, sizes]), float(density)
+        density *= 0.97
+    raise ValueError(f"{len(ext)} billboards do not fit a {atlas_size}^2 atlas")
+
+
+def interleaved_noise(h: int, w: int) -> np.ndarray:
+    """(H, W) float in [0, 1): interleaved gradient noise (Jimenez 2014).
+
+    Well spread at every threshold, so lowering the alpha test reveals a
+    billboard evenly rather than in blobs.
+    """
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    return np.mod(52.9829189 * np.mod(0.06711056 * x + 0.00583715 * y, 1.0), 1.0)
+
+
+def dither_alpha(coverage: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 alpha: 0 outside, 0.5 + noise / 2 inside (128..254, never 255),
+    so an alpha test at 1.0 shows nothing and one at 0.5 shows the full coverage."""
+    noise = interleaved_noise(*coverage.shape)
+    a = np.round(128.0 + noise * 126.0).astype(np.uint8)
+    return np.where(coverage, a, 0).astype(np.uint8)
+
+
+def dilate(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Fill texels outside ``mask`` with the colour of the nearest texel inside,
+    so filtering near edges never mixes in the clear colour."""
+    if not mask.any():
+        return rgb
+    _, (iy, ix) = ndimage.distance_transform_edt(~mask, return_indices=True)
+    return rgb[iy, ix]

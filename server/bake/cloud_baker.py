@@ -1,0 +1,198 @@
+"""Build and bake a billboard cloud for a plant model.
+
+plan (shared.billboards) -> atlas layout -> one GL pass per billboard into
+three atlas attachments -> read back, dither the alpha, dilate the colours.
+"""
+from __future__ import annotations
+
+import time
+
+import moderngl
+import numpy as np
+
+from shared.billboards import METHODS, plan_billboards
+from shared.camera import look_at, orthographic
+from shared.cloud import BillboardCloud, cloud_id
+from shared.gl import create_context
+from shared.lighting import Light, sun_direction
+from shared.model import PlantModel
+from shared.passes.common import set_uniforms, upload_texture
+from shared.shaders import load_program
+
+from .atlas import dilate, dither_alpha, layout
+
+DEFAULTS = {
+    "method": "hierarchy",
+    "n_billboards": 64,
+    "atlas_size": 1024,
+    "random_state": 0,
+    "flat_threshold": 0.25,
+    "crossed_triangles": "all",
+    "box_method": "jitter",
+    "prelit_sun": (35.0, 50.0),  # azimuth, elevation in degrees
+}
+
+
+def build_params(**overrides) -> dict:
+    """The full, validated parameter set (what the content id hashes)."""
+    unknown = set(overrides) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown cloud parameters: {sorted(unknown)}")
+    p = {**DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
+    if p["method"] not in METHODS:
+        raise ValueError(f"method {p['method']!r} must be one of {METHODS}")
+    if not isinstance(p["n_billboards"], int) or not 1 <= p["n_billboards"] <= 4096:
+        raise ValueError(f"n_billboards {p['n_billboards']!r} must be an int in 1..4096")
+    p["prelit_sun"] = [float(x) for x in p["prelit_sun"]]
+    return p
+
+
+def _shadow_map(ctx, prog, vao_parts, model: PlantModel, sun: np.ndarray, size: int = 2048):
+    lo, hi = model.bounds()
+    c = 0.5 * (lo + hi)
+    r = 0.5 * float(np.linalg.norm(hi - lo)) + 1e-3
+    m_light = orthographic(r, r, 0.0, 2 * r) @ look_at(c + sun * r, c)
+    depth = ctx.depth_texture((size, size))
+    depth.compare_func = "<="
+    depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
+    fbo = ctx.framebuffer(depth_attachment=depth)
+    fbo.use()
+    ctx.viewport = (0, 0, size, size)
+    fbo.clear(depth=1.0)
+    set_uniforms(prog, {"m_light": m_light, "texture0": 0})
+    for vao, tex, mat, first, count in vao_parts:
+        tex.use(0)
+        set_uniforms(prog, {"is_leaf": mat.is_leaf})
+        vao.render(moderngl.TRIANGLES, vertices=count, first=first)
+    fbo.release()
+    return depth, m_light
+
+
+def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress=None, **params) -> BillboardCloud:
+    """Build the cloud of ``model``; ``params`` as :data:`DEFAULTS`.
+
+    ``progress`` is an optional callable(stage: str, done: int, total: int).
+    """
+    p = build_params(**params)
+    timings = {}
+    t0 = time.perf_counter()
+    plans, info = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
+                                  flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
+                                  box_method=p["box_method"])
+    timings["plan_s"] = time.perf_counter() - t0
+    if progress:
+        progress("plan", 1, 1)
+    corners = np.array([pl.corners for pl in plans])
+    normals = np.array([pl.normal for pl in plans])
+    ext = np.stack([np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1),
+                    np.linalg.norm(corners[:, 3] - corners[:, 0], axis=1)], 1)
+    size = p["atlas_size"]
+    rects_px, density = layout(np.maximum(ext, 1e-3), atlas_size=size)
+
+    t0 = time.perf_counter()
+    ctx = ctx or create_context(window=False)
+    color, normal, prelit = _bake(ctx, model, plans, rects_px, size, sun_direction(*p["prelit_sun"]), progress)
+    timings["bake_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    mask = color[..., 3] > 0
+    alpha = dither_alpha(mask)
+    color = np.dstack([dilate(color[..., :3], mask), alpha])
+    prelit = np.dstack([dilate(prelit[..., :3], mask), alpha])
+    normal = dilate(normal, mask)
+    timings["post_s"] = time.perf_counter() - t0
+
+    x, y, w, h = rects_px.T.astype(np.float64)
+    rects = np.stack([x / size, y / size, (x + w) / size, (y + h) / size], 1)
+    mats = {("leaf" if m.is_leaf else "bark"): {"specular": m.specular, "shininess": m.shininess,
+                                                  "translucency": m.translucency} for m in model.materials}
+    meta = {
+        "id": cloud_id(model.content_hash(), p),
+        "params": p,
+        "model_hash": model.content_hash(),
+        "model_name": model.name,
+        "n_billboards": len(plans),
+        "bounds": model.bounds().tolist(),
+        "texels_per_metre": density,
+        "materials": mats,
+        "timings": {k: round(v, 4) for k, v in timings.items()},
+        **info,
+    }
+    return BillboardCloud(corners=corners, normals=normals, clusters=[pl.cluster for pl in plans],
+                          rects=rects, color=color, normal=normal, prelit=prelit, meta=meta)
+
+
+def _bake(ctx, model, plans, rects_px, size, sun, progress):
+    bake = load_program(ctx, "plant.vert", "bake.frag")
+    shadow = load_program(ctx, "shadow.vert", "shadow.frag")
+    vbo = ctx.buffer(np.hstack([model.positions, model.normals, model.uvs]).astype("f4").tobytes())
+    textures = [upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None)
+                for m in model.materials]
+    # One index buffer: every plan's triangles, grouped by material, back to back.
+    chunks, draws, first = [], [], 0
+    for i, pl in enumerate(plans):
+        tris = pl.triangles
+        mats = model.material[tris]
+        for mi in np.unique(mats):
+            sel = model.triangles[tris[mats == mi]]
+            chunks.append(sel.reshape(-1))
+            draws.append((i, int(mi), first, sel.size))
+            first += sel.size
+    ibo = ctx.buffer(np.concatenate(chunks).astype("u4").tobytes())
+    vao_bake = ctx.vertex_array(bake, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")], ibo,
+                                skip_errors=True)
+    vao_shadow = ctx.vertex_array(shadow, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0")], ibo,
+                                  skip_errors=True)
+    # The shadow map needs every triangle once, not once per crossed plane.
+    all_tris = ctx.buffer(model.triangles.astype("u4").tobytes())
+    vao_all = ctx.vertex_array(shadow, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0")], all_tris,
+                               skip_errors=True)
+    parts_all = []
+    for mi, mat in enumerate(model.materials):
+        idx = np.flatnonzero(model.material == mi)
+        if len(idx):
+            # Ranges per material; the index buffer is in model order, so draw it per contiguous run.
+            runs = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
+            parts_all += [(vao_all, textures[mi], mat, int(r[0]) * 3, len(r) * 3) for r in runs]
+    ctx.enable(moderngl.DEPTH_TEST)
+    ctx.disable(moderngl.CULL_FACE)
+    depth_tex, m_light = _shadow_map(ctx, shadow, parts_all, model, sun)
+
+    atts = [ctx.texture((size, size), 4) for _ in range(3)]
+    depth_rb = ctx.depth_renderbuffer((size, size))
+    fbo = ctx.framebuffer(atts, depth_rb)
+    fbo.use()
+    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+    light = Light(sun_dir=sun)
+    depth_tex.use(1)
+    set_uniforms(bake, {"texture0": 0, "shadow_map": 1, "m_light": m_light, "m_model": np.eye(4), **light.uniforms()})
+    by_plan: dict[int, list] = {}
+    for d in draws:
+        by_plan.setdefault(d[0], []).append(d)
+    for i, pl in enumerate(plans):
+        x, y, w, h = (int(v) for v in rects_px[i])
+        c = pl.corners
+        centre = c.mean(0)
+        u = c[1] - c[0]
+        v = c[3] - c[0]
+        hu, hv = 0.5 * np.linalg.norm(u), 0.5 * np.linalg.norm(v)
+        n = pl.normal / np.linalg.norm(pl.normal)
+        reach = pl.depth * 1.05 + 1e-3
+        view = look_at(centre + n * reach, centre, up=v / max(np.linalg.norm(v), 1e-12))
+        ctx.viewport = (x, y, w, h)
+        set_uniforms(bake, {"m_proj": orthographic(hu, hv, 0.0, 2 * reach), "m_view": view, "plane_normal": n})
+        for _, mi, first, count in by_plan.get(i, []):
+            mat = model.materials[mi]
+            textures[mi].use(0)
+            set_uniforms(bake, {"is_leaf": mat.is_leaf, "specular": mat.specular, "shininess": mat.shininess,
+                                "translucency": mat.translucency})
+            vao_bake.render(moderngl.TRIANGLES, vertices=count, first=first)
+        if progress:
+            progress("bake", i + 1, len(plans))
+    images = []
+    for att in atts:
+        data = np.frombuffer(att.read(alignment=1), np.uint8).reshape(size, size, 4)
+        images.append(data[::-1].copy())  # GL rows bottom-up -> image rows top-down
+    for obj in (fbo, depth_rb, *atts, depth_tex, vao_bake, vao_shadow, vao_all, ibo, all_tris, vbo, *textures):
+        obj.release()
+    return images

@@ -1,0 +1,110 @@
+"""How close a billboard cloud looks to its geometry, in numbers.
+
+Both are rendered with the same lighting from directions spread over the
+sphere (more on the upper hemisphere, where viewers are), at a distance where
+the plant spans about ``span`` pixels. Per view: silhouette IoU of the
+coverage masks, RGB RMSE over the union of the masks, and SSIM.
+"""
+from __future__ import annotations
+
+import numpy as np
+from skimage.metrics import structural_similarity
+
+from shared.camera import Camera
+from shared.cloud import BillboardCloud
+from shared.lighting import Light, sun_direction
+from shared.model import PlantModel
+from shared.passes.billboards import BillboardPass
+from shared.passes.geometry import GeometryPass
+from shared.passes.target import OffscreenTarget
+
+BACKGROUND = np.array([0.5, 0.5, 0.5])
+
+
+def view_directions(n: int = 32, upper_fraction: float = 0.75) -> np.ndarray:
+    """(n, 3) unit directions *from the plant toward the eye*: Fibonacci spirals,
+    ``upper_fraction`` of them above the horizon."""
+    if n < 2:
+        raise ValueError(f"n {n!r} must be >= 2")
+    n_up = int(round(n * upper_fraction))
+
+    def spiral(k, y0, y1):
+        i = np.arange(k) + 0.5
+        y = y0 + (y1 - y0) * i / k
+        r = np.sqrt(1 - y * y)
+        phi = i * np.pi * (3 - np.sqrt(5))
+        return np.stack([r * np.cos(phi), y, r * np.sin(phi)], 1)
+
+    return np.vstack([spiral(n_up, 0.02, 0.97), spiral(n - n_up, -0.6, -0.02)])
+
+
+def eval_cameras(bounds, directions: np.ndarray, fov: float = 30.0) -> list[Camera]:
+    lo, hi = np.asarray(bounds, float)
+    c = 0.5 * (lo + hi)
+    r = 0.5 * float(np.linalg.norm(hi - lo))
+    dist = r / np.tan(np.radians(fov) / 2)
+    return [Camera(position=c + d * dist, target=c, fov=fov, near=max(dist - 2 * r, 0.05), far=dist + 2 * r,
+                   up=(0, 0, -1) if abs(d[1]) > 0.99 else (0, 1, 0)) for d in directions]
+
+
+def _composite(img: np.ndarray) -> np.ndarray:
+    a = img[..., 3:4].astype(np.float64) / 255.0
+    return img[..., :3] / 255.0 * a + BACKGROUND * (1 - a)
+
+
+def compare(ref: np.ndarray, test: np.ndarray) -> dict:
+    """Metrics between two (H, W, 4) uint8 renders with coverage in alpha."""
+    ma, mb = ref[..., 3] > 127, test[..., 3] > 127
+    union = ma | mb
+    inter = ma & mb
+    ca, cb = _composite(ref), _composite(test)
+    rmse = float(np.sqrt(np.mean((ca[union] - cb[union]) ** 2))) if union.any() else 0.0
+    ssim = float(structural_similarity(ca, cb, channel_axis=2, data_range=1.0))
+    return {"iou": float(inter.sum() / max(union.sum(), 1)), "rmse": rmse, "ssim": ssim}
+
+
+class Evaluator:
+    """Renders references once per model and compares any number of clouds with them."""
+
+    def __init__(self, ctx, model: PlantModel, n_views: int = 32, span: int = 256,
+                 suns=((35.0, 50.0), (215.0, 30.0))):
+        self.ctx = ctx
+        self.size = int(span * 1.0)
+        self.cameras = eval_cameras(model.bounds(), view_directions(n_views))
+        self.lights = [Light(sun_dir=sun_direction(*s)) for s in suns]
+        self.target = OffscreenTarget(ctx, (self.size, self.size), samples=4)
+        geo = GeometryPass(ctx)
+        gpu = geo.upload(model)
+        self.reference = [[self._render(lambda cam, lt: geo.draw(gpu, cam, lt, 1.0), cam, lt)
+                           for cam in self.cameras] for lt in self.lights]
+        geo.release_all()
+
+    def _render(self, draw, cam, light) -> np.ndarray:
+        self.target.use(clear=(0, 0, 0, 0))
+        draw(cam, light)
+        return self.target.read()
+
+    def evaluate(self, cloud: BillboardCloud, modes=("normal", "color", "prelit")) -> dict:
+        """Mean metrics per lighting mode: {mode: {iou, rmse, ssim}}."""
+        bp = BillboardPass(self.ctx)
+        gpu = bp.upload(cloud)
+        out = {}
+        for mode in modes:
+            rows = []
+            for li, lt in enumerate(self.lights):
+                for ci, cam in enumerate(self.cameras):
+                    img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), cam, lt)
+                    rows.append(compare(self.reference[li][ci], img))
+            out[mode] = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+        bp.release_all()
+        return out
+
+    def render_pair(self, cloud: BillboardCloud, view: int, light: int = 0, mode: str = "normal"):
+        bp = BillboardPass(self.ctx)
+        gpu = bp.upload(cloud)
+        img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), self.cameras[view], self.lights[light])
+        bp.release_all()
+        return self.reference[light][view], img
+
+    def release(self):
+        self.target.release()
