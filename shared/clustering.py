@@ -385,7 +385,7 @@ class IsodataClustering:
 
     def __init__(self, n_clusters: int = 8, random_state=None, *, thickness: float = 0.01, flatness: float = 4.0,
                  split_axis: int = 1, max_rounds: int = 30, assign_iter: int = 2, min_size: int = 4,
-                 neighbours: int = 4, max_samples: int | None = 20000):
+                 neighbours: int = 4, tol: float = 0.005, max_samples: int | None = 20000):
         self.n_clusters = n_clusters
         self.random_state = random_state
         self.thickness = thickness
@@ -395,6 +395,7 @@ class IsodataClustering:
         self.assign_iter = assign_iter
         self.min_size = min_size
         self.neighbours = neighbours
+        self.tol = tol
         self.max_samples = max_samples
         self._validate()
 
@@ -409,6 +410,7 @@ class IsodataClustering:
         _check_int("assign_iter", self.assign_iter, 1)
         _check_int("min_size", self.min_size, 1)
         _check_int("neighbours", self.neighbours, 1)
+        _check_float("tol", self.tol, 0.0, maximum=1.0)
         if self.max_samples is not None:
             _check_int("max_samples", self.max_samples, 1)
 
@@ -493,7 +495,7 @@ class IsodataClustering:
                 if changed:
                     labels, k = changed
                     changed = True
-            if not changed and k == target and moved <= 0.001 * len(x):
+            if not changed and k == target and moved <= self.tol * len(x):
                 break
             if not changed and k != target and moved == 0 and rnd > 0:
                 break  # nothing can be split or merged any more

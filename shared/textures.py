@@ -593,7 +593,7 @@ def _leaf_lobed(x, y, px, seed, parts):
     spacing = 0.8 / n
 
     def envelope(tt):   # obovate: widest ~2/3 of the way up, as oak is
-        return _F(0.44) * _beta_profile(tt, 1.1, 0.5)
+        return _F(0.45) * _beta_profile(tt, 1.1, 0.5)
 
     body = envelope(t) * _F(0.5)                     # leaf body between the sinuses, (size, 1)
     size = x.shape[1]
@@ -768,7 +768,7 @@ def _leaf_blade(x, y, px, seed, parts):
     for i in range(n):
         lean = spread[i] + 0.08 * (r[1 + i] - 0.5)
         length = 0.72 + 0.25 * r[8 + i]
-        w0 = 0.036 + 0.016 * r[16 + i]
+        w0 = (0.04 + 0.016 * r[16 + i]) * (4 / n) ** 0.5   # fewer blades: broader ones
         bend = np.sign(lean) * (0.08 + 0.2 * r[24 + i])
         x0 = 0.03 * (r[24 + i] - 0.5)
         slope = np.tan(lean)

@@ -135,9 +135,12 @@ def test_leaf_attached_at_bottom_centre(shape):
     centre = slice(size // 2 - size // 16, size // 2 + size // 16)
     assert alpha[0, centre].max() == 255
     assert alpha[0].sum() == alpha[0, centre].sum()
-    # The leaf extends upwards from there: most of it lies above the bottom quarter.
+    # The leaf grows upwards from there, towards v = 1, without touching that edge.
     rows = (alpha > 127).sum(axis=1)
-    assert rows[size // 4:].sum() > 2 * rows[: size // 4].sum()
+    centroid = (rows * np.arange(size)).sum() / rows.sum()
+    assert centroid > 0.3 * size
+    assert rows[int(0.75 * size):].sum() > 0
+    assert alpha[-1].max() == 0 and alpha[:, 0].max() == 0 and alpha[:, -1].max() == 0
 
 
 @pytest.mark.parametrize("seed", (0, 1))

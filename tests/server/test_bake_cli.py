@@ -1,0 +1,38 @@
+import json
+
+import numpy as np
+from PIL import Image
+
+from server.bake_cli import main
+from shared.model import PlantModel
+
+
+def test_plant_command_writes_model_views_and_counts(tmp_path, capsys):
+    assert main(["plant", "fern", "--out", str(tmp_path), "--size", "96", "--seed", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "triangles" in out and "branches by level" in out
+    m = PlantModel.load(tmp_path / "fern.npz")
+    counts = json.loads((tmp_path / "fern_counts.json").read_text())
+    assert counts["triangles"] == m.n_triangles and f"{m.n_triangles:,}" in out
+    for view in ("front", "side", "top", "three_quarter"):
+        img = np.asarray(Image.open(tmp_path / f"fern_{view}.png"))
+        assert img.shape == (96, 96, 3)
+        assert img.std() > 5, f"{view} view is blank"
+
+
+def test_plant_command_imports_files_with_up_axis(tmp_path, ez_tree_dir, capsys):
+    src = ez_tree_dir / "aspen_medium.obj"
+    assert main(["plant", str(src), "--out", str(tmp_path), "--size", "64", "--up", "z", "--scale", "0.1"]) == 0
+    m = PlantModel.load(tmp_path / "aspen_medium.npz")
+    ext = np.ptp(m.positions, axis=0)
+    assert ext[1] < ext.max(), "with --up z the tall Y axis of the file lies down"
+    assert m.meta["scale"] == 0.1
+
+
+def test_plant_command_errors_cleanly(tmp_path, capsys):
+    assert main(["plant", "no-such-tree", "--out", str(tmp_path)]) == 2
+    assert "neither a species preset" in capsys.readouterr().err
+    bad = tmp_path / "bad.obj"
+    bad.write_text("this is not an obj file\n")
+    assert main(["plant", str(bad), "--out", str(tmp_path)]) == 2
+    assert "bad.obj" in capsys.readouterr().err
