@@ -44,6 +44,72 @@ def cmd_plant(args) -> int:
     return 0
 
 
+class _Progress:
+    """tqdm bars per stage, for ``build_cloud(progress=...)``."""
+
+    def __init__(self):
+        from tqdm import tqdm
+        self._tqdm, self._bars = tqdm, {}
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        bar = self._bars.get(stage)
+        if bar is None:
+            bar = self._bars[stage] = self._tqdm(total=total, desc=stage, unit="billboard" if stage == "bake" else "step",
+                                                 leave=False)
+        bar.n = done
+        bar.refresh()
+        if done >= total:
+            bar.close()
+
+
+def cmd_cloud(args) -> int:
+    import numpy as np
+    from PIL import Image
+
+    from server.bake.cloud_baker import build_cloud
+    from server.evaluate import Evaluator
+    from shared.gl import create_context
+    from shared.reference import composite
+    from shared.sources import load_plant
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = load_plant(args.plant, seed=args.seed, detail=args.detail, up=args.up, scale=args.scale)
+    ctx = create_context(window=False)
+    t0 = time.perf_counter()
+    cloud = build_cloud(model, ctx=ctx, progress=_Progress(), method=args.method, n_billboards=args.billboards,
+                        atlas_size=args.atlas, random_state=args.seed)
+    t_build = time.perf_counter() - t0
+    stem = model.name if args.plant == model.name else Path(args.plant).stem
+    asset = cloud.save(out / f"{stem}_{args.method}_{args.billboards}.cloud.npz")
+    glb = out / f"{stem}_{args.method}_{args.billboards}.glb"
+    glb.write_bytes(cloud.to_glb())
+    Image.fromarray(cloud.color).save(out / f"{stem}_atlas_color.png")
+    Image.fromarray(cloud.normal[..., :3]).save(out / f"{stem}_atlas_normal.png")
+    ev = Evaluator(ctx, model, n_views=args.views)
+    metrics = ev.evaluate(cloud)
+    # Preview: geometry | normal-mapped billboards | colour only, side and top.
+    rows = []
+    for view in (0, int(np.argmax([c.position[1] for c in ev.cameras]))):
+        ref, img = ev.render_pair(cloud, view)
+        _, flat = ev.render_pair(cloud, view, mode="color")
+        rows.append(np.hstack([composite(ref), composite(img), composite(flat)]))
+    Image.fromarray(np.vstack(rows)).save(out / f"{stem}_preview.png")
+    (out / f"{stem}_metrics.json").write_text(json.dumps({"meta": cloud.meta, "metrics": metrics}, indent=2))
+    print(f"{stem}: {cloud.n_billboards} billboards ({cloud.meta.get('n_clusters')} clusters, method {args.method}), "
+          f"atlas {cloud.atlas_size[0]}x{cloud.atlas_size[1]}, built in {t_build:.2f} s")
+    m = metrics["normal"]
+    print(f"quality over {len(ev.cameras)} views x {len(ev.lights)} lights: IoU {m['iou']:.3f}, "
+          f"RMSE {m['rmse']:.3f}, SSIM {m['ssim']:.3f}")
+    print(f"asset {asset} (id {cloud.id}), GLB {glb}, previews in {out}/")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from server.quality_report import run_report
+    return run_report(args)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="cloudforest-bake", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -52,6 +118,25 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="out/plant", help="output folder (default out/plant)")
     p.add_argument("--size", type=int, default=512, help="view size in pixels (default 512)")
     p.set_defaults(func=cmd_plant)
+
+    p = sub.add_parser("cloud", help="build and bake a billboard cloud: asset, GLB, atlas and preview PNGs")
+    _plant_args(p)
+    p.add_argument("--method", default="hierarchy", choices=("hierarchy", "kmeans", "isodata", "decoret", "crossed2"))
+    p.add_argument("--billboards", type=int, default=64, help="billboard budget (default 64)")
+    p.add_argument("--atlas", type=int, default=1024, help="atlas size in texels, a power of two (default 1024)")
+    p.add_argument("--views", type=int, default=32, help="views for the quality numbers (default 32)")
+    p.add_argument("--out", default="out/cloud")
+    p.set_defaults(func=cmd_cloud)
+
+    p = sub.add_parser("evaluate", help="quality report: billboard clouds against geometry, per method and budget")
+    p.add_argument("--models", default="all", help="comma-separated presets / model files, or 'all' (presets + ez-tree)")
+    p.add_argument("--methods", default="hierarchy,kmeans,isodata,decoret,crossed2")
+    p.add_argument("--budgets", default="8,16,32,64,128")
+    p.add_argument("--views", type=int, default=32)
+    p.add_argument("--span", type=int, default=256, help="pixels the plant spans (default 256)")
+    p.add_argument("--ez-scale", type=float, default=0.2, help="scale for ez-tree models (their units are not metres)")
+    p.add_argument("--out", default="out/quality")
+    p.set_defaults(func=cmd_evaluate)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -38,11 +38,13 @@ def view_directions(n: int = 32, upper_fraction: float = 0.75) -> np.ndarray:
     return np.vstack([spiral(n_up, 0.02, 0.97), spiral(n - n_up, -0.6, -0.02)])
 
 
-def eval_cameras(bounds, directions: np.ndarray, fov: float = 30.0) -> list[Camera]:
+def eval_cameras(bounds, directions: np.ndarray, fov: float = 30.0, fill: float = 0.8) -> list[Camera]:
+    """Cameras at the directions, the bounding sphere's radius times ``fill``
+    filling half the view: a plant's silhouette then spans about the image."""
     lo, hi = np.asarray(bounds, float)
     c = 0.5 * (lo + hi)
     r = 0.5 * float(np.linalg.norm(hi - lo))
-    dist = r / np.tan(np.radians(fov) / 2)
+    dist = r * fill / np.tan(np.radians(fov) / 2)
     return [Camera(position=c + d * dist, target=c, fov=fov, near=max(dist - 2 * r, 0.05), far=dist + 2 * r,
                    up=(0, 0, -1) if abs(d[1]) > 0.99 else (0, 1, 0)) for d in directions]
 
@@ -67,7 +69,7 @@ class Evaluator:
     """Renders references once per model and compares any number of clouds with them."""
 
     def __init__(self, ctx, model: PlantModel, n_views: int = 32, span: int = 256,
-                 suns=((35.0, 50.0), (215.0, 30.0))):
+                 suns=((35.0, 50.0), (215.0, 30.0), (125.0, 70.0))):
         self.ctx = ctx
         self.size = int(span * 1.0)
         self.cameras = eval_cameras(model.bounds(), view_directions(n_views))

@@ -21,8 +21,10 @@ box in small rotation steps. This module has all three:
     Starts from the PCA box and rotates it about its own three axes by
     +-``step`` (all six candidates evaluated in one vectorised pass, the best
     one that lowers the volume is taken); when none lowers it the step is
-    halved, down to ``min_step_deg``. Works on the convex-hull vertices of
-    the points, so big clusters cost little more than small ones.
+    halved, down to ``min_step_deg`` (32 degrees down to 0.25 by default).
+    Also run from the PCA frame turned 45 degrees about each axis; the
+    smallest result wins. Works on the convex-hull vertices of the points,
+    so big clusters cost little more than small ones.
 :func:`fit_boxes`
     One box per label, with the per-cluster work batched: PCA for all
     clusters at once and the jitter run on all clusters together as one
@@ -59,6 +61,25 @@ METHODS = ("jitter", "pca", "regression")
 # is treated as planar: its volume is round-off, so it gets the exact
 # minimum-area rectangle in its plane instead of the volume jitter.
 PLANAR_RTOL = 1e-9
+
+# Jitter defaults (see minimum_volume_box).
+STEP_DEG = 32.0
+MIN_STEP_DEG = 0.25
+MAX_ITER = 500
+N_STARTS = 4
+
+def _turn(axis: int, deg: float) -> np.ndarray:
+    j, k = ((1, 2), (2, 0), (0, 1))[axis]
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    m = np.eye(3)
+    m[j, j] = m[k, k] = c
+    m[j, k], m[k, j] = s, -s
+    return m
+
+
+# Start frames of the multi-start jitter, as local turns of the PCA frame: the
+# PCA frame itself, then turned 45 degrees about each of its axes.
+_START_TURNS = np.stack([np.eye(3), _turn(0, 45.0), _turn(1, 45.0), _turn(2, 45.0)])
 
 # Six local rotations: about box axis i, by +step and -step.
 _PAIRS = ((1, 2), (2, 0), (0, 1))  # rotating about axis i mixes coordinates (j, k)
@@ -304,7 +325,8 @@ def _jitter(q: np.ndarray, step_deg: float, min_step_deg: float, max_iter: int):
     Returns ``rot`` (K, 3, 3), the local rotation to apply to the start frame
     (new frame = rot @ frame), ``step`` (K,) the final step in degrees (the
     step at which no candidate lowered the box any more, or the step in use
-    when ``max_iter`` ran out) and ``iters`` (K,) iterations used.
+    when ``max_iter`` ran out), ``iters`` (K,) iterations used, and the final
+    hull-box ``volume`` (K,) and half surface ``area`` (K,).
 
     A candidate wins when it lowers (volume, area) lexicographically: lower
     volume, or equal volume and lower area, so exactly flat clusters (volume
@@ -320,7 +342,7 @@ def _jitter(q: np.ndarray, step_deg: float, min_step_deg: float, max_iter: int):
     while active.size:
         rad = np.radians(step[active])
         m = _local_rotations(np.cos(rad), np.sin(rad))             # (A, 6, 3, 3)
-        cand = np.einsum("ahd,acjd->acjh", q[active], m)           # (A, 6, 3, H)
+        cand = m @ np.swapaxes(q[active], 1, 2)[:, None]           # (A, 6, 3, H)
         ext = cand.max(axis=3) - cand.min(axis=3)                  # (A, 6, 3)
         cv, ca = _measures(ext)                                    # (A, 6)
         v0, a0 = vol[active, None], area[active, None]
@@ -344,7 +366,7 @@ def _jitter(q: np.ndarray, step_deg: float, min_step_deg: float, max_iter: int):
         # a cluster that stopped by shrinking reports the last step it tried
         step[fail[(step[fail] < min_step_deg)]] *= 2.0
         active = active[~done]
-    return rot, step, iters
+    return rot, step, iters, vol, area
 
 
 def _orthonormalize(frames: np.ndarray) -> np.ndarray:
@@ -353,13 +375,15 @@ def _orthonormalize(frames: np.ndarray) -> np.ndarray:
     return _right_handed(u @ vt)
 
 
-def _check_steps(step_deg: float, min_step_deg: float, max_iter: int) -> None:
+def _check_steps(step_deg: float, min_step_deg: float, max_iter: int, n_starts: int) -> None:
     if not (np.isfinite(step_deg) and step_deg > 0):
         raise ValueError(f"step_deg must be a finite number > 0, got {step_deg}")
     if not (np.isfinite(min_step_deg) and 0 < min_step_deg <= step_deg):
         raise ValueError(f"min_step_deg must be in (0, step_deg={step_deg}], got {min_step_deg}")
     if int(max_iter) != max_iter or max_iter < 1:
         raise ValueError(f"max_iter must be an integer >= 1, got {max_iter}")
+    if n_starts not in range(1, len(_START_TURNS) + 1):
+        raise ValueError(f"n_starts must be an integer in 1..{len(_START_TURNS)}, got {n_starts}")
 
 
 # ---- public single-cluster API -------------------------------------------------
@@ -392,36 +416,46 @@ def regression_plane_box(points) -> OrientedBox:
     return _box_from_frame(p, _in_plane_min_rect(p, frame))
 
 
-def minimum_volume_box(points, step_deg: float = 8.0, min_step_deg: float = 0.25,
-                       max_iter: int = 500, return_info: bool = False):
+def minimum_volume_box(points, step_deg: float = STEP_DEG, min_step_deg: float = MIN_STEP_DEG,
+                       max_iter: int = MAX_ITER, n_starts: int = N_STARTS, return_info: bool = False):
     """Near-minimum-volume box of (N, 3) ``points`` by jittering the PCA box.
 
     Starting from :func:`principal_axes_box`, each iteration tries rotating
     the box by ``+-step`` about each of its three current axes (six
     candidates, evaluated at once on the convex-hull vertices as a
-    (6, 3, H) array) and takes the candidate with the least volume if it is
-    lower (ties on volume, e.g. flat clusters, go to the lower surface
-    area). When no candidate is lower the step is halved; the search ends
-    when the step would drop below ``min_step_deg`` or after ``max_iter``
-    iterations. The defaults start coarse (8 degrees, to step over shallow
-    local minima) and finish at 0.25 degrees, i.e. the final step is below the
-    paper's one degree.
+    (6, 3, H) array) and takes the candidate with the least volume if that
+    is lower than the current one (ties on volume, e.g. exactly flat
+    clusters, go to the lower surface area). When no candidate is lower the
+    step is halved; the search ends when the step would drop below
+    ``min_step_deg`` or after ``max_iter`` iterations.
+
+    Defaults: the first step is coarse (``STEP_DEG`` = 32 degrees, to step
+    over shallow local minima) and the search stops once ``MIN_STEP_DEG`` =
+    0.25 degrees fails, i.e. the final step is finer than the paper's one
+    degree. ``n_starts`` (1..4, default 4) runs the same jitter from the PCA
+    frame and from the PCA frame turned 45 degrees about each of its three
+    axes, and keeps the smallest result; on generated-tree clusters the
+    extra starts remove most of the cases where a single descent stalls in
+    a local minimum (see ``bench/bench_boxes.py``). All starts run as one
+    batch.
 
     Clusters flat to round-off (thinnest PCA extent <= ``PLANAR_RTOL`` times
     the largest) skip the jitter and get the exact minimum-area rectangle in
-    their PCA plane.
+    the plane of their PCA box (its thinnest axis kept as the normal).
 
-    The volume is never larger than the PCA box's: every accepted step lowers
-    it, and the final box (re-measured on all points after re-orthonormalising
-    the axes) is replaced by the PCA box should round-off make it larger.
+    The volume is never larger than the PCA box's: the PCA start is one of
+    the starts and every accepted step lowers the volume; the final box
+    (re-measured on all points after re-orthonormalising the axes) is
+    replaced by the PCA box should round-off make it larger.
 
     ``return_info=True`` returns ``(box, info)`` with ``info`` a dict:
-    ``iterations``, ``final_step_deg`` (the step of the last, failed round),
+    ``iterations`` (summed over starts), ``final_step_deg`` (the step of the
+    winning start's last, failed round; NaN for planar clusters),
     ``start_volume`` (the PCA box's), ``planar`` (bool), ``hull_vertices``.
     """
-    _check_steps(step_deg, min_step_deg, max_iter)
+    _check_steps(step_deg, min_step_deg, max_iter, n_starts)
     p = _as_points(points)
-    boxes, info = _jitter_clusters([p], step_deg, min_step_deg, max_iter)
+    boxes, info = _jitter_clusters([p], step_deg, min_step_deg, max_iter, n_starts)
     if return_info:
         return boxes[0], {k: v[0] for k, v in info.items()}
     return boxes[0]
@@ -449,7 +483,29 @@ def _boxes_batched(p: np.ndarray, starts: np.ndarray, counts: np.ndarray, mu: np
     return boxes, np.prod(2.0 * half, axis=1), _measures(2.0 * half)[1]
 
 
-def _jitter_clusters(clusters: list, step_deg: float, min_step_deg: float, max_iter: int):
+def _jitter_grouped(hulls: list, frames: np.ndarray, step_deg, min_step_deg, max_iter):
+    """Run :func:`_jitter` on hull vertex arrays (each (H_k, 3)) in start ``frames`` (J, 3, 3),
+    in batches of similar hull size so the padding stays cheap. Returns rot (J, 3, 3),
+    step (J,), iters (J,) and key (J, 2) = final (volume, half area) per start."""
+    n = np.array([len(h) for h in hulls])
+    rot = np.empty((len(hulls), 3, 3))
+    step = np.empty(len(hulls))
+    iters = np.empty(len(hulls), dtype=np.int64)
+    key = np.empty((len(hulls), 2))
+    order = np.argsort(n, kind="stable")
+    for grp in np.array_split(order, max(1, int(np.ceil(len(order) / 64)))):
+        if not grp.size:
+            continue
+        q = np.empty((len(grp), int(n[grp].max()), 3))
+        for r, g in enumerate(grp):
+            h = hulls[g] @ frames[g].T
+            q[r, :len(h)] = h
+            q[r, len(h):] = h[0]
+        rot[grp], step[grp], iters[grp], key[grp, 0], key[grp, 1] = _jitter(q, step_deg, min_step_deg, max_iter)
+    return rot, step, iters, key
+
+
+def _jitter_clusters(clusters: list, step_deg: float, min_step_deg: float, max_iter: int, n_starts: int):
     """Jitter boxes for a list of (N_k, 3) float64 arrays; returns (boxes, info lists)."""
     counts = np.array([len(c) for c in clusters])
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -471,21 +527,16 @@ def _jitter_clusters(clusters: list, step_deg: float, min_step_deg: float, max_i
     if jit.size:
         hulls = [_hull_vertices(clusters[i]) - mu[i] for i in jit]
         nhull[jit] = [len(h) for h in hulls]
-        # group clusters of similar hull size so padding stays cheap
-        order = np.argsort(nhull[jit], kind="stable")
-        for grp in np.array_split(order, max(1, int(np.ceil(len(order) / 64)))):
-            if not grp.size:
-                continue
-            hmax = int(nhull[jit[grp]].max())
-            q = np.empty((len(grp), hmax, 3))
-            for r, g in enumerate(grp):
-                h = hulls[g] @ start[jit[g]].T
-                q[r, :len(h)] = h
-                q[r, len(h):] = h[0]
-            rot, st, it = _jitter(q, step_deg, min_step_deg, max_iter)
-            new[jit[grp]] = rot @ start[jit[grp]]
-            step[jit[grp]] = st
-            iters[jit[grp]] = it
+        # every (cluster, start) pair is one row of the batched jitter
+        frame0 = np.einsum("sij,kjd->skid", _START_TURNS[:n_starts], start[jit]).reshape(-1, 3, 3)
+        rot, st, it, key = _jitter_grouped(hulls * n_starts, frame0, step_deg, min_step_deg, max_iter)
+        frames_out = (rot @ frame0).reshape(n_starts, len(jit), 3, 3)
+        key = key.reshape(n_starts, len(jit), 2)
+        best = np.lexsort((key[..., 1], key[..., 0]), axis=0)[0]       # (J,) winning start
+        cols = np.arange(len(jit))
+        new[jit] = frames_out[best, cols]
+        step[jit] = st.reshape(n_starts, -1)[best, cols]
+        iters[jit] = it.reshape(n_starts, -1).sum(axis=0)
     new = _orthonormalize(new)
     boxes, vol, area = _boxes_batched(p, starts, counts, mu, new)
     worse = (vol > pca_vol) | ((vol == pca_vol) & (area > pca_area))
@@ -508,7 +559,7 @@ def fit_boxes(points, labels, method: str = "jitter", **jitter_options) -> list[
     points (V, 3) float, labels (V,) int in ``0..K-1`` with every value used.
     ``method`` is ``"jitter"`` (:func:`minimum_volume_box`, batched over all
     clusters; ``jitter_options`` are its ``step_deg``, ``min_step_deg``,
-    ``max_iter``), ``"pca"`` (:func:`principal_axes_box`) or
+    ``max_iter``, ``n_starts``), ``"pca"`` (:func:`principal_axes_box`) or
     ``"regression"`` (:func:`regression_plane_box`).
     """
     if method not in METHODS:
@@ -533,12 +584,12 @@ def fit_boxes(points, labels, method: str = "jitter", **jitter_options) -> list[
     ps = p[order]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     if method == "jitter":
-        opts = {"step_deg": 8.0, "min_step_deg": 0.25, "max_iter": 500}
+        opts = {"step_deg": STEP_DEG, "min_step_deg": MIN_STEP_DEG, "max_iter": MAX_ITER, "n_starts": N_STARTS}
         unknown = set(jitter_options) - set(opts)
         if unknown:
             raise ValueError(f"unknown jitter options {sorted(unknown)}")
         opts.update(jitter_options)
-        _check_steps(opts["step_deg"], opts["min_step_deg"], opts["max_iter"])
+        _check_steps(opts["step_deg"], opts["min_step_deg"], opts["max_iter"], opts["n_starts"])
         return _jitter_clusters(np.split(ps, starts[1:]), **opts)[0]
     if jitter_options:
         raise ValueError(f"options {sorted(jitter_options)} only apply to method='jitter'")

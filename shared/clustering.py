@@ -41,8 +41,14 @@ __all__ = ["METHODS", "KMeansClustering", "IsodataClustering", "HierarchyCluster
 
 METHODS = ("kmeans", "isodata", "hierarchy")
 
-_CHUNK = 32768  # rows per block of a (rows, K) distance matrix
+# Distance matrices are computed in row blocks of at most this many multiply-adds.
+# OpenBLAS runs products this small on one thread; bigger ones with an inner
+# dimension of 3 to 9 gain nothing from threads and slow down badly when the
+# cores are busy.  Small blocks also stay in cache.
+_BLOCK = 1 << 17
 _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))  # upper triangle of a 3x3 matrix
+_PAIR_I = [i for i, _ in _PAIRS]
+_PAIR_J = [j for _, j in _PAIRS]
 
 
 # ---- parameter checks -------------------------------------------------------------
@@ -113,27 +119,44 @@ def _weighted_sums(labels: np.ndarray, x: np.ndarray, k: int) -> np.ndarray:
     return np.stack([np.bincount(labels, weights=x[:, i], minlength=k) for i in range(x.shape[1])], 1)
 
 
-def _sq_dists(x: np.ndarray, c: np.ndarray, xx: np.ndarray | None = None) -> np.ndarray:
-    """(N, K) squared distances (up to the per-row constant |x|^2 when ``xx`` is None)."""
-    d = x @ c.T
-    d *= -2.0
-    d += np.einsum("ij,ij->i", c, c)
-    if xx is not None:
-        d += xx[:, None]
-        np.maximum(d, 0.0, out=d)
+def _block_rows(cols: int, inner: int) -> int:
+    return max(64, _BLOCK // max(1, cols * inner))
+
+
+def _affine(f: np.ndarray, coef: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    """``f @ coef + bias`` (N, K), row block by row block."""
+    out = np.empty((len(f), coef.shape[1]))
+    step = _block_rows(coef.shape[1], f.shape[1])
+    for s in range(0, len(f), step):
+        np.matmul(f[s:s + step], coef, out=out[s:s + step])
+    out += bias
+    return out
+
+
+def _affine_argmin(f: np.ndarray, coef: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    """Row-wise argmin of ``f @ coef + bias`` without holding the (N, K) matrix."""
+    if coef.shape[1] == 1:
+        return np.zeros(len(f), dtype=np.int64)
+    out = np.empty(len(f), dtype=np.int64)
+    step = _block_rows(coef.shape[1], f.shape[1])
+    for s in range(0, len(f), step):
+        d = f[s:s + step] @ coef
+        d += bias
+        out[s:s + step] = np.argmin(d, 1)
+    return out
+
+
+def _sq_dists(x: np.ndarray, c: np.ndarray, xx: np.ndarray) -> np.ndarray:
+    """(N, K) squared distances between rows of ``x`` (with ``xx = |x|^2``) and centres ``c``."""
+    d = _affine(x, -2.0 * c.T, np.einsum("ij,ij->i", c, c))
+    d += xx[:, None]
+    np.maximum(d, 0.0, out=d)
     return d
 
 
 def _nearest(x: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Index of the nearest centre for each row of ``x``."""
-    if len(c) == 1:
-        return np.zeros(len(x), dtype=np.int64)
-    if len(x) > 4 * _CHUNK:
-        return cKDTree(c).query(x, k=1)[1].astype(np.int64)
-    out = np.empty(len(x), dtype=np.int64)
-    for s in range(0, len(x), _CHUNK):
-        out[s:s + _CHUNK] = np.argmin(_sq_dists(x[s:s + _CHUNK], c), 1)
-    return out
+    return _affine_argmin(x, -2.0 * c.T, np.einsum("ij,ij->i", c, c))
 
 
 def _kmeans_pp(x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -171,19 +194,18 @@ def _lloyd(x: np.ndarray, c: np.ndarray, max_iter: int, tol: float) -> tuple[np.
     to the point farthest from its current centre.
     """
     k = len(c)
-    xx = np.einsum("ij,ij->i", x, x)
     tol_abs = tol * float(x.var(0).mean())
     labels = np.zeros(len(x), dtype=np.int64)
     for _ in range(max_iter):
-        d = _sq_dists(x, c, xx)
-        labels = np.argmin(d, 1)
+        labels = _nearest(x, c)
         counts = np.bincount(labels, minlength=k)
         new = c.copy()
         nz = counts > 0
         new[nz] = _weighted_sums(labels, x, k)[nz] / counts[nz, None]
         empty = np.flatnonzero(~nz)
         if len(empty):
-            far = np.argsort(-d[np.arange(len(x)), labels], kind="stable")[:len(empty)]
+            own = ((x - c[labels]) ** 2).sum(1)
+            far = np.argsort(-own, kind="stable")[:len(empty)]
             new[empty[:len(far)]] = x[far]
         shift = float(((new - c) ** 2).sum())
         c = new
@@ -206,13 +228,28 @@ def _triangle_labels(triangles: np.ndarray, vlabels: np.ndarray, tie_cost) -> np
     return lab
 
 
+def _triangle_corners(model: PlantModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The three (T, 3) float64 corner arrays of every triangle."""
+    p = model.positions
+    t = model.triangles
+    return tuple(p[t[:, i]].astype(np.float64) for i in range(3))
+
+
+def _triangle_centroids(model: PlantModel) -> np.ndarray:
+    a, b, c = _triangle_corners(model)
+    a += b
+    a += c
+    a /= 3.0
+    return a
+
+
 def _finish(est, model: PlantModel, tri_labels: np.ndarray) -> None:
     """Renumber labels to 0..K-1 (dropping unused ones, keeping their order) and set
     ``labels_``, ``n_clusters_`` and ``cluster_centers_`` (mean of triangle corners)."""
     _, inverse = np.unique(tri_labels, return_inverse=True)
     labels = inverse.astype(np.int32).ravel()
     k = int(labels.max()) + 1
-    centroid = model.positions[model.triangles].astype(np.float64).mean(1)
+    centroid = _triangle_centroids(model)
     counts = np.bincount(labels, minlength=k)
     est.labels_ = labels
     est.n_clusters_ = k
@@ -317,7 +354,7 @@ class KMeansClustering:
                 best, best_inertia = c, inertia
         vlabels = np.zeros(len(model.positions), dtype=np.int64)
         vlabels[vid] = _nearest(pts, best)
-        tri_centroid = model.positions[model.triangles].astype(np.float64).mean(1) - centre
+        tri_centroid = _triangle_centroids(model) - centre
 
         def tie_cost(tri, lab):
             return ((tri_centroid[tri] - best[lab]) ** 2).sum(1)
@@ -383,7 +420,7 @@ class IsodataClustering:
     max_samples : vertices used for the fit (None: all).
     """
 
-    def __init__(self, n_clusters: int = 8, random_state=None, *, thickness: float = 0.01, flatness: float = 4.0,
+    def __init__(self, n_clusters: int = 8, random_state=None, *, thickness: float = 0.01, flatness: float = 15.0,
                  split_axis: int = 1, max_rounds: int = 30, assign_iter: int = 2, min_size: int = 4,
                  neighbours: int = 4, tol: float = 0.005, max_samples: int | None = 20000):
         self.n_clusters = n_clusters
@@ -431,12 +468,11 @@ class IsodataClustering:
             coef[3 + r] = beta * normal[:, i] * normal[:, j] * (1.0 if i == j else 2.0)
         bias = np.einsum("ij,ij->i", mu, mu) + beta * mn * mn
         out = np.empty(len(x), dtype=np.int64)
-        for s in range(0, len(x), _CHUNK):
-            xs = x[s:s + _CHUNK]
-            feats = np.concatenate([xs, xs[:, [i for i, _ in _PAIRS]] * xs[:, [j for _, j in _PAIRS]]], 1)
-            d = feats @ coef
-            d += bias
-            out[s:s + _CHUNK] = np.argmin(d, 1)
+        step = 64 * _block_rows(len(mu), 9)  # features are built for 64 blocks at a time
+        for s in range(0, len(x), step):
+            xs = x[s:s + step]
+            feats = np.concatenate([xs, xs[:, _PAIR_I] * xs[:, _PAIR_J]], 1)
+            out[s:s + step] = _affine_argmin(feats, coef, bias)
         return out
 
     def _frame(self, x, labels, k):
@@ -503,7 +539,7 @@ class IsodataClustering:
         normal = axes[:, :, 0]
         vlabels = np.zeros(len(model.positions), dtype=np.int64)
         vlabels[vid] = self._assign(pts, mu, normal)
-        tri_centroid = model.positions[model.triangles].astype(np.float64).mean(1) - centre
+        tri_centroid = _triangle_centroids(model) - centre
 
         def tie_cost(tri, lab):
             diff = tri_centroid[tri] - mu[lab]
@@ -645,8 +681,10 @@ class HierarchyClustering:
         sub_n = sub_stop - own_start
 
         # Per-branch sub-tree bounding boxes and centroid sums, bottom-up by level.
-        corners = model.positions[model.triangles].astype(np.float64)
-        tri_lo, tri_hi, tri_c = corners.min(1), corners.max(1), corners.mean(1)
+        a, b, c = _triangle_corners(model)
+        tri_lo = np.minimum(np.minimum(a, b), c)
+        tri_hi = np.maximum(np.maximum(a, b), c)
+        tri_c = (a + b + c) / 3.0
         lo = np.full((nb, 3), np.inf)
         hi = np.full((nb, 3), -np.inf)
         csum = np.zeros((nb, 3))

@@ -272,9 +272,11 @@ def generate(species: Species | str, seed: int = 0, detail: float = 1.0) -> Plan
     tex_seed = int(rng.integers(0, 2**31))
     materials = (
         Material("bark", BARK, textures.bark_texture(species.bark, seed=tex_seed), specular=0.15, shininess=12.0),
+        # shared.textures puts v = 0 in row 0; model textures are images (row 0 on top,
+        # uv origin bottom-left, as trimesh loads OBJ), hence the flip.
         Material("leaves", LEAF, textures.leaf_texture(species.leaves.shape, seed=tex_seed, **(
-            {"color": species.leaves.color} if species.leaves.color else {})), specular=0.08, shininess=24.0,
-            translucency=0.55),
+            {"color": species.leaves.color} if species.leaves.color else {}))[::-1].copy(), specular=0.08,
+            shininess=24.0, translucency=0.55),
     )
     return PlantModel.from_unordered(
         branch=branch, parent=parent, base=base, axis=axis,

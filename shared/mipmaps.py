@@ -35,7 +35,10 @@ def _scale_to_coverage(alpha: np.ndarray, target: float, cutoff: float) -> np.nd
             lo = mid
         else:
             hi = mid
-    return np.clip(alpha * hi, 0.0, 1.0)
+    # Coverage moves in steps (alpha takes few values at coarse levels): keep
+    # whichever bracketing scale, or none, lands nearest the target.
+    best = min((lo, hi, 1.0), key=lambda k: abs(coverage(np.clip(alpha * k, 0, 1), cutoff) - target))
+    return np.clip(alpha * best, 0.0, 1.0)
 
 
 def mip_chain(rgba: np.ndarray, cutoff: float | None = 0.5) -> list[np.ndarray]:

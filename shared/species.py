@@ -110,7 +110,7 @@ BIRCH = Species(
         Level(children=10, length_ratio=0.55, length_var=0.25, start=0.2, down=35, down_var=12,
               curve=-20, curve_var=12, gravity=0.35, segments=4, ring=3, taper=0.9),
     ),
-    leaves=Leaves(shape="small", per_branch=36, size=0.17, size_var=0.2, start=0.1, droop=0.6),
+    leaves=Leaves(shape="small", per_branch=48, size=0.21, size_var=0.2, start=0.1, droop=0.6),
 )
 
 HAZEL = Species(

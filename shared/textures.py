@@ -231,26 +231,41 @@ def _voronoi(x: np.ndarray, y: np.ndarray, period_x: int, period_y: int,
     is a random number in [0, 1) per cell, for colouring whole cells.
     """
     stride = period_x + 2
-    # Tables padded by one cell each side (wrapped) so neighbours need no modulo.
-    jx = _lattice(period_x, period_y, seed, salt, before=1, after=1).ravel()
-    jy = _lattice(period_x, period_y, seed, salt + 1, before=1, after=1).ravel()
+    # Tables padded by one cell each side (wrapped) so neighbours need no
+    # modulo; jitter kept to [0.1, 0.9] of the cell so a 3x3 search is exact enough.
+    jx = _lattice(period_x, period_y, seed, salt, before=1, after=1).ravel() * _F(0.8) + _F(0.1)
+    jy = _lattice(period_x, period_y, seed, salt + 1, before=1, after=1).ravel() * _F(0.8) + _F(0.1)
     ix, fx = _wrap(x, period_x)
     iy, fy = _wrap(y, period_y)
     base = (iy + 1) * stride + (ix + 1)
-    f1 = np.full(fx.shape, 9.0, _F)
-    f2 = np.full(fx.shape, 9.0, _F)
-    nearest = base
+    shape = fx.shape
+    f1 = np.full(shape, 9.0, _F)   # squared distances until the end
+    f2 = np.full(shape, 9.0, _F)
+    nearest = base.copy()
+    # This is the hottest loop in the module: in-place operations on reused
+    # buffers save about a quarter of its time over fresh temporaries.
+    cell, step = np.empty_like(base), np.empty_like(base)
+    dx, dy, tmp = np.empty(shape, _F), np.empty(shape, _F), np.empty(shape, _F)
+    closer = np.empty(shape, bool)
     for oy in (-1, 0, 1):
+        ty = jy + _F(oy)
         for ox in (-1, 0, 1):
-            cell = base + (oy * stride + ox)
-            # Jitter kept to [0.1, 0.9] of the cell so a 3x3 search is exact enough.
-            dx = np.take(jx, cell) * _F(0.8) + _F(ox + 0.1) - fx
-            dy = np.take(jy, cell) * _F(0.8) + _F(oy + 0.1) - fy
-            d = dx * dx + dy * dy
-            closer = d < f1
-            nearest = nearest + (cell - nearest) * closer
-            f2 = np.minimum(f2, np.maximum(f1, d))
-            f1 = np.minimum(f1, d)
+            tx = jx + _F(ox)
+            np.add(base, oy * stride + ox, out=cell)
+            np.take(tx, cell, out=dx)
+            dx -= fx
+            dx *= dx
+            np.take(ty, cell, out=dy)
+            dy -= fy
+            dy *= dy
+            dx += dy
+            np.less(dx, f1, out=closer)
+            np.subtract(cell, nearest, out=step)
+            step *= closer
+            nearest += step
+            np.maximum(f1, dx, out=tmp)
+            np.minimum(f2, tmp, out=f2)
+            np.minimum(f1, dx, out=f1)
     value = np.take(_lattice(period_x, period_y, seed, salt + 2, before=1, after=1).ravel(), nearest)
     return np.sqrt(f1), np.sqrt(f2), value
 
@@ -313,6 +328,9 @@ def _to_uint8(rgb: np.ndarray, alpha: np.ndarray | None) -> np.ndarray:
 # --------------------------------------------------------------------------- #
 # bark
 # --------------------------------------------------------------------------- #
+# Each builder takes (size, u (1, size), v (size, 1), seed) and returns planar
+# RGB (3, size, size) float32 in about 0..255. Everything it uses is periodic
+# in u and v (whole cells per texture, wrapping rolls), so the result tiles.
 
 
 def _bark_oak(size, u, v, seed):
@@ -340,21 +358,21 @@ def _bark_oak(size, u, v, seed):
 
 def _bark_conifer(size, u, v, seed):
     """Red-brown bark broken into irregular scaly plates by dark fissures."""
-    wx = fractal_noise(size, 4, 4, seed, 20, octaves=3) - _F(0.5)
-    wy = fractal_noise(size, 4, 4, seed, 21, octaves=3) - _F(0.5)
+    wx = fractal_noise(size, 4, 4, seed, 20, octaves=2) - _F(0.5)
+    wy = fractal_noise(size, 4, 4, seed, 21, octaves=2) - _F(0.5)
     cx, cy = 7, 3   # plates taller than wide, as on pine
     f1, f2, plate = _voronoi(u * _F(cx) + wx * _F(1.2), v * _F(cy) + wy * _F(0.8), cx, cy, seed, 22)
     width = _F(0.08) + _F(0.16) * fractal_noise(size, 5, 5, seed, 23, octaves=2)
     crack = _smoothstep(0.0, 1.0, (f2 - f1) / width)
     # Plates peel in layered scales: terracing a noise field into a few
     # levels gives their stepped edges.
-    flake = fractal_noise(size, 6, 24, seed, 24, octaves=3) * _F(0.8) + _F(0.4) * plate
+    flake = fractal_noise(size, 6, 24, seed, 24, octaves=2) * _F(0.8) + _F(0.4) * plate
     steps = np.floor(flake * _F(3)) * _F(1 / 3)
     rough = fractal_noise(size, 32, 32, seed, 25, octaves=2)
     height = crack * (_F(0.5) + _F(0.35) * steps + _F(0.25) * rough)
     rgb = _mix((30, 18, 14), (128, 70, 48), crack)
     rgb = _mix(rgb, (176, 100, 66), crack * _smoothstep(0.4, 0.8, steps) * _F(0.8))  # fresh under-bark
-    weathered = _smoothstep(0.6, 0.9, fractal_noise(size, 3, 3, seed, 26, octaves=3))
+    weathered = _smoothstep(0.6, 0.9, fractal_noise(size, 3, 3, seed, 26, octaves=2))
     rgb = _mix(rgb, (120, 100, 90), crack * weathered * _F(0.6))
     shade = (_F(0.85) + _F(0.25) * plate) * (_F(0.88) + _F(0.24) * rough)
     return rgb * (shade * _emboss(height, 2.2))
@@ -434,7 +452,8 @@ def bark_texture(kind: str, seed: int = 0, size: int = 256) -> np.ndarray:
 # (1, size); y = v in [0, 1] from the base up, shape (size, 1). Anything that
 # depends on y alone (profiles, centre lines) is computed once per row and
 # broadcast, which keeps the builders cheap. Distances are in texture units
-# (1 texel = px) and negative inside.
+# (1 texel = px) and negative inside. Each ``_leaf_<shape>(x, y, px, seed,
+# parts)`` unions its pieces (blades, petioles, twigs, needles) into ``parts``.
 
 _OUTSIDE = 1.0  # distance used where a part does not exist; far beyond any edge
 
@@ -503,7 +522,7 @@ def _smax(a, b, k: float):
 
 
 def _line(d_across, width, px):
-    """0..1 intensity of a line ``width`` half-wide at distance ``d_across``."""
+    """0..1 intensity, at distance ``d_across``, of a line of half width ``width``."""
     return np.clip(1 - (np.abs(d_across) - width) * _F(1.0 / px), 0, 1)
 
 

@@ -71,10 +71,18 @@ def dither_alpha(coverage: np.ndarray) -> np.ndarray:
     return np.where(coverage, a, 0).astype(np.uint8)
 
 
-def dilate(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Fill texels outside ``mask`` with the colour of the nearest texel inside,
-    so filtering near edges never mixes in the clear colour."""
+def nearest_inside(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(iy, ix) index arrays of the nearest texel inside ``mask`` for every texel."""
     if not mask.any():
-        return rgb
+        h, w = mask.shape
+        return np.mgrid[0:h, 0:w]
     _, (iy, ix) = ndimage.distance_transform_edt(~mask, return_indices=True)
-    return rgb[iy, ix]
+    return iy, ix
+
+
+def dilate(img: np.ndarray, mask: np.ndarray, nearest=None) -> np.ndarray:
+    """Fill texels outside ``mask`` with the value of the nearest texel inside,
+    so filtering near edges never mixes in the clear colour. ``nearest`` reuses
+    :func:`nearest_inside` when several images share one mask."""
+    iy, ix = nearest if nearest is not None else nearest_inside(mask)
+    return img[iy, ix]

@@ -19,7 +19,7 @@ from shared.model import PlantModel
 from shared.passes.common import set_uniforms, upload_texture
 from shared.shaders import load_program
 
-from .atlas import dilate, dither_alpha, layout
+from .atlas import dilate, dither_alpha, layout, nearest_inside
 
 DEFAULTS = {
     "method": "hierarchy",
@@ -97,9 +97,10 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     t0 = time.perf_counter()
     mask = color[..., 3] > 0
     alpha = dither_alpha(mask)
-    color = np.dstack([dilate(color[..., :3], mask), alpha])
-    prelit = np.dstack([dilate(prelit[..., :3], mask), alpha])
-    normal = dilate(normal, mask)
+    near = nearest_inside(mask)
+    color = np.dstack([dilate(color[..., :3], mask, near), alpha])
+    prelit = np.dstack([dilate(prelit[..., :3], mask, near), alpha])
+    normal = dilate(normal, mask, near)
     timings["post_s"] = time.perf_counter() - t0
 
     x, y, w, h = rects_px.T.astype(np.float64)
