@@ -28,8 +28,16 @@ void main() {
     }
     vec4 nt = texture(texture1, v_uv);
     bool leaf = nt.a > 0.5;
-    vec3 n = lighting_mode == 0 ? normalize(mat3(m_model_normal) * (nt.xyz * 2.0 - 1.0)) : normalize(v_normal);
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
+    vec3 quad_n = normalize(v_normal);
+    vec3 n = quad_n;
+    if (lighting_mode == 0) {
+        n = normalize(m_model_normal * (nt.xyz * 2.0 - 1.0));
+        // The texture holds the surface seen from the quad's front. From behind,
+        // the cluster's far side shows: mirror the normal through the quad's
+        // plane (a plain flip would also mirror left and right).
+        if (dot(quad_n, view_dir) < 0.0) n = reflect(n, quad_n);
+    }
     vec3 m = leaf ? leaf_material : bark_material;
     vec3 c = shade(srgb_to_linear(albedo.rgb), n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
     f_color = vec4(linear_to_srgb(c), 1.0);

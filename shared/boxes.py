@@ -296,18 +296,25 @@ def _in_plane_min_rect(points: np.ndarray, frame: np.ndarray) -> np.ndarray:
     return out
 
 
-def _local_rotations(c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """(A,) cos/sin -> (A, 6, 3, 3) rotations about local axes 0, 1, 2 by +angle and -angle."""
-    m = np.zeros((len(c), 6, 3, 3))
-    m[:, :, [0, 1, 2], [0, 1, 2]] = 1.0
+def _rotation_templates():
+    """(6, 3, 3) constant, cos and sin parts of the six local rotations (see _local_rotations)."""
+    const, cos, sin = np.zeros((3, 6, 3, 3))
     for i, (j, k) in enumerate(_PAIRS):
         for n, sgn in enumerate((1.0, -1.0)):
             r = 2 * i + n
-            m[:, r, j, j] = c
-            m[:, r, k, k] = c
-            m[:, r, j, k] = sgn * s
-            m[:, r, k, j] = -sgn * s
-    return m
+            const[r, i, i] = 1.0
+            cos[r, j, j] = cos[r, k, k] = 1.0
+            sin[r, j, k], sin[r, k, j] = sgn, -sgn
+    return const, cos, sin
+
+
+_ROT_CONST, _ROT_COS, _ROT_SIN = _rotation_templates()
+
+
+def _local_rotations(c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(A,) cos/sin -> (A, 6, 3, 3) rotations about local axes 0, 1, 2 by +angle and -angle
+    (candidate ``2 i`` turns about axis ``i`` by +angle, ``2 i + 1`` by -angle)."""
+    return _ROT_CONST + c[:, None, None, None] * _ROT_COS + s[:, None, None, None] * _ROT_SIN
 
 
 def _measures(ext: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -383,7 +383,9 @@ class IsodataClustering:
           and plane normal ``e3`` (3rd principal axis), then give every vertex to
           the cluster minimising the flatness-weighted distance
           ``|x - mu|^2 + flatness * ((x - mu) . e3)^2``, so points far from a
-          cluster's plane are pushed out and clusters grow along their plane.
+          cluster's plane are pushed out and clusters grow along their plane
+          (a cluster reaches ``sqrt(1 + flatness)`` times as far in its plane
+          as across it: 4 for the default 15).
           Clusters with fewer than ``min_size`` vertices are dissolved.
        b. *Split* -- while fewer than ``n_clusters``: split the thickest clusters
           (largest ``s3``, at most ``n_clusters - K`` per round, only clusters with
@@ -400,8 +402,9 @@ class IsodataClustering:
           union with ``s3 < thickness * D``, merge that pair and split the thick
           cluster (the count stays put); at most ``max(1, n_clusters // 8)``
           exchanges per round, thickest first.
-       e. Stop when a round at ``n_clusters`` makes no exchange and the assignment
-          moved fewer than 0.1 % of the vertices.
+       e. Stop when a round at ``n_clusters`` makes no exchange and its last
+          assignment moved at most ``tol`` (a fraction) of the vertices, or when
+          below ``n_clusters`` nothing can be split any more.
     3. Assign every vertex with the final means, normals and distance; each
        triangle takes the label of most of its corners.
 
@@ -417,7 +420,14 @@ class IsodataClustering:
     max_rounds, assign_iter : iteration limits (>= 1).
     min_size : smallest cluster in (sampled) vertices (>= 1).
     neighbours : merge candidates per cluster (>= 1).
+    tol : fraction of moved vertices below which a round counts as converged (0..1).
     max_samples : vertices used for the fit (None: all).
+
+    The flatness-weighted assignment is what makes the clusters flat: on the
+    110k-triangle oak the mean ``s3 / s1`` over 64 clusters is about 0.25,
+    against about 0.53 for k-means (0.53 also with ``flatness=0``, where only
+    the thickness-driven split/merge/exchange acts).  ``threshold_`` holds
+    ``thickness * D`` in model units after ``fit``.
     """
 
     def __init__(self, n_clusters: int = 8, random_state=None, *, thickness: float = 0.01, flatness: float = 15.0,
@@ -527,14 +537,10 @@ class IsodataClustering:
                 labels, k = self._merge(labels, pairs)
                 changed = bool(pairs)
             else:
-                changed = self._exchange_round(x, labels, k, n, s, m, mu, ext, axes, axis_col, limit, min_size)
-                if changed:
-                    labels, k = changed
-                    changed = True
-            if not changed and k == target and moved <= self.tol * len(x):
-                break
-            if not changed and k != target and moved == 0 and rnd > 0:
-                break  # nothing can be split or merged any more
+                labels, k, changed = self._exchange_round(x, labels, k, n, s, m, mu, ext, axes, axis_col, limit,
+                                                          min_size)
+            if not changed and moved <= self.tol * len(x):
+                break  # converged at n_clusters, or nothing left that can be split
         n, s, m, mu, ext, axes = self._frame(x, labels, k)
         normal = axes[:, :, 0]
         vlabels = np.zeros(len(model.positions), dtype=np.int64)
@@ -611,20 +617,19 @@ class IsodataClustering:
         return inv, int(inv.max()) + 1
 
     def _exchange_round(self, x, labels, k, n, s, m, mu, ext, axes, axis_col, limit, min_size):
+        """Merge thin neighbouring pairs and split as many of the thickest clusters
+        (count unchanged); returns (labels, k, changed)."""
         thick = ext[:, 0]
         cand = [int(c) for c in np.argsort(-thick, kind="stable")
                 if thick[c] > limit and n[c] >= 2 * min_size][:max(1, self.n_clusters // 8)]
-        if not cand:
-            return False
-        pairs = self._merge_pairs(n, s, m, mu, len(cand), set(cand), limit)
-        cand = cand[:len(pairs)]
-        if not cand:
-            return False
-        new, k2, changed = self._split(x, labels, k, cand, mu, axes[:, :, axis_col], min_size)
+        pairs = self._merge_pairs(n, s, m, mu, len(cand), set(cand), limit) if cand else []
+        if not pairs:
+            return labels, k, False
+        new, k2, changed = self._split(x, labels, k, cand[:len(pairs)], mu, axes[:, :, axis_col], min_size)
         if not changed:
-            return False
+            return labels, k, False
         new, k2 = self._merge(new, pairs[:k2 - k])
-        return new, k2
+        return new, k2, True
 
 
 # ---- hierarchy -------------------------------------------------------------------------

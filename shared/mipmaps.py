@@ -41,11 +41,13 @@ def _scale_to_coverage(alpha: np.ndarray, target: float, cutoff: float) -> np.nd
     return np.clip(alpha * best, 0.0, 1.0)
 
 
-def mip_chain(rgba: np.ndarray, cutoff: float | None = 0.5) -> list[np.ndarray]:
+def mip_chain(rgba: np.ndarray, cutoff: float | None = 0.5, alpha_max: int = 255) -> list[np.ndarray]:
     """All mip levels of an (H, W, 4) uint8 image, down to 1x1, as uint8 arrays.
 
     With ``cutoff`` set, each level's alpha is rescaled to keep the alpha-test
     coverage of level 0; ``None`` gives a plain (alpha-weighted) box filter.
+    ``alpha_max`` caps the rescaled alpha: billboard atlases keep it below 255 so
+    an alpha test at 1.0 hides them at every level (the crossfade's start).
     """
     img = np.asarray(rgba)
     if img.ndim != 3 or img.shape[2] != 4 or img.dtype != np.uint8:
@@ -63,6 +65,6 @@ def mip_chain(rgba: np.ndarray, cutoff: float | None = 0.5) -> list[np.ndarray]:
             cur = np.repeat(np.repeat(cur, 2 if cur.shape[0] == 1 else 1, 0), 2 if cur.shape[1] == 1 else 1, 1)
         cur = _downsample(cur)
         if target is not None:
-            cur[..., 3] = _scale_to_coverage(cur[..., 3], target, cutoff)
+            cur[..., 3] = np.minimum(_scale_to_coverage(cur[..., 3], target, cutoff), alpha_max / 255.0)
         levels.append(np.round(cur * 255.0).astype(np.uint8))
     return levels

@@ -46,9 +46,9 @@ class BillboardPass:
         ibo = self.ctx.buffer(tris.tobytes())
         vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")],
                                     ibo, skip_errors=True)
-        texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5),
+        texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254),
                 upload_texture(self.ctx, cloud.normal, repeat=False),
-                upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5)]
+                upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254)]
         gpu = GpuCloud(vao, [vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}))
         self._uploaded.append(gpu)
         return gpu

@@ -32,7 +32,8 @@ def default_anisotropy(ctx: moderngl.Context) -> float:
 
 
 def upload_texture(ctx: moderngl.Context, rgba: np.ndarray, repeat: bool = True, mipmaps: bool = True,
-                   anisotropy: float | None = None, alpha_cutoff: float | None = None) -> moderngl.Texture:
+                   anisotropy: float | None = None, alpha_cutoff: float | None = None,
+                   alpha_max: int = 255) -> moderngl.Texture:
     """An RGBA8 texture from an (H, W, 4) uint8 image whose row 0 is the image top.
 
     Rows are flipped so that uv (0, 0) is the image's bottom-left corner, the
@@ -48,7 +49,7 @@ def upload_texture(ctx: moderngl.Context, rgba: np.ndarray, repeat: bool = True,
         tex.build_mipmaps()
         pow2 = not (img.shape[0] & (img.shape[0] - 1) or img.shape[1] & (img.shape[1] - 1))
         if alpha_cutoff is not None and pow2:
-            for level, data in enumerate(mip_chain(img[::-1], alpha_cutoff)[1:], start=1):
+            for level, data in enumerate(mip_chain(img[::-1], alpha_cutoff, alpha_max)[1:], start=1):
                 tex.write(np.ascontiguousarray(data).tobytes(), level=level)
         tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         tex.anisotropy = min(default_anisotropy(ctx) if anisotropy is None else anisotropy, ctx.max_anisotropy)

@@ -1,0 +1,206 @@
+"""Billboard clouds end to end: plan, bake, atlas contents, rendering, export."""
+import io
+
+import numpy as np
+import pytest
+import trimesh
+
+from server.bake.cloud_baker import build_cloud, build_params
+from shared.billboards import billboards_for_box, plan_billboards
+from shared.boxes import OrientedBox
+from shared.camera import Camera
+from shared.cloud import BillboardCloud, cloud_id
+from shared.generator import generate
+from shared.lighting import Light
+from shared.model import BARK, LEAF, Material, PlantModel
+from shared.passes.billboards import BillboardPass
+from shared.passes.target import OffscreenTarget
+from shared.reference import render_model
+
+
+def leaf_card(tex_alpha) -> PlantModel:
+    tex = np.zeros((64, 64, 4), np.uint8)
+    tex[..., :3] = (60, 160, 40)
+    tex[..., 3] = tex_alpha
+    pos = np.array([[-1, -1.5, 0], [1, -1.5, 0], [1, 1.5, 0], [-1, 1.5, 0]], float)
+    return PlantModel(positions=pos, normals=np.tile([0, 0, 1.0], (4, 1)), uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
+                      triangles=[[0, 1, 2], [0, 2, 3]], material=[0, 0], branch=[0, 0], parent=[-1], level=[0],
+                      base=[[0, 0, 0]], axis=[[0, 1, 0]], materials=(Material("leaf", LEAF, tex, translucency=0.5),))
+
+
+def f_shape():
+    a = np.zeros((64, 64), np.uint8)
+    a[4:60, 8:18] = 255
+    a[4:14, 8:50] = 255
+    a[28:36, 8:38] = 255
+    return a
+
+
+def sphere_model() -> PlantModel:
+    """An ellipsoid with distinct axes, so its box (and crossed planes) align with x, y, z."""
+    s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    s.apply_scale([1.0, 0.85, 0.7])
+    tex = np.full((8, 8, 4), 255, np.uint8)
+    tex[..., :3] = (150, 110, 70)
+    n = len(s.faces)
+    return PlantModel(positions=s.vertices, normals=s.vertex_normals, uvs=np.zeros((len(s.vertices), 2)),
+                      triangles=s.faces, material=np.zeros(n), branch=np.zeros(n), parent=[-1], level=[0],
+                      base=[[0, -1, 0]], axis=[[0, 1, 0]], materials=(Material("bark", BARK, tex),))
+
+
+def draw_cloud(ctx, cloud, cam, light=None, mode="normal", cutoff=0.5, size=128):
+    bp = BillboardPass(ctx)
+    gpu = bp.upload(cloud)
+    with OffscreenTarget(ctx, (size, size)) as t:
+        t.use()
+        bp.draw(gpu, cam, light or Light(), 1.0, mode=mode, alpha_cutoff=cutoff)
+        img = t.read()
+    bp.release_all()
+    return img
+
+
+def test_flat_box_one_billboard_chunky_box_three():
+    axes = np.eye(3)
+    flat = OrientedBox(center=np.zeros(3), axes=axes, half_extents=np.array([2.0, 1.0, 0.05]))
+    cube = OrientedBox(center=np.zeros(3), axes=axes, half_extents=np.array([1.0, 0.9, 0.8]))
+    tris = np.arange(10)
+    cent = np.random.default_rng(0).normal(size=(10, 3))
+    one = billboards_for_box(flat, 0, tris, cent)
+    three = billboards_for_box(cube, 1, tris, cent)
+    assert len(one) == 1 and len(three) == 3
+    assert np.allclose(np.abs(one[0].normal), [0, 0, 1])
+    normals = np.array([p.normal for p in three])
+    assert np.allclose(np.abs(normals @ normals.T), np.eye(3), atol=1e-9), "crossed planes are perpendicular"
+    for p in three:
+        assert np.allclose(p.corners.mean(0), 0)
+
+
+def test_baked_atlas_is_transparent_outside_and_coloured_inside(gl_ctx):
+    cloud = build_cloud(leaf_card(f_shape()), ctx=gl_ctx, method="kmeans", n_billboards=1, atlas_size=256)
+    assert cloud.n_billboards == 1
+    a = cloud.color[..., 3]
+    # Everything outside the one rectangle is transparent.
+    u0, v0, u1, v1 = cloud.rects[0]
+    h, w = a.shape
+    inside_rect = np.zeros_like(a, bool)
+    inside_rect[int((1 - v1) * h):int((1 - v0) * h), int(u0 * w):int(u1 * w)] = True
+    assert a[~inside_rect].max() == 0
+    covered = a > 0
+    frac = covered[inside_rect].mean()
+    assert 0.25 < frac < 0.55, "the F covers about 40% of the card"
+    rgb = cloud.color[..., :3][covered].astype(float).mean(0)
+    assert np.allclose(rgb, (60, 160, 40), atol=12), rgb
+    # Dilation: transparent texels carry the leaf's colour, not black.
+    assert cloud.color[..., :3][~covered].astype(float).mean(0)[1] > 120
+    assert a[covered].min() >= 128 and a.max() < 255
+
+
+def test_billboard_matches_geometry_from_front_and_back(gl_ctx):
+    model = leaf_card(f_shape())
+    cloud = build_cloud(model, ctx=gl_ctx, method="kmeans", n_billboards=1, atlas_size=256)
+    for eye in ((0, 0, 6), (0, 0, -6), (3, 1, 5)):
+        cam = Camera(position=eye, target=(0, 0, 0), fov=40)
+        ref = render_model(model, {"v": cam}, (128, 128), ctx=gl_ctx)["v"]
+        img = draw_cloud(gl_ctx, cloud, cam)
+        a, b = ref[..., 3] > 127, img[..., 3] > 127
+        assert (a & b).sum() / (a | b).sum() > 0.9, f"silhouette mismatch from {eye} (mirrored texture?)"
+
+
+def test_normal_texture_encodes_left_and_right(gl_ctx):
+    cloud = build_cloud(sphere_model(), ctx=gl_ctx, method="kmeans", n_billboards=3, atlas_size=256,
+                        flat_threshold=0.0)
+    assert cloud.n_billboards == 3
+    # The billboard facing +Z or -Z: its u axis decides which side is "left".
+    i = int(np.argmax(np.abs(cloud.normals[:, 2])))
+    u0, v0, u1, v1 = cloud.rects[i]
+    h, w = cloud.normal.shape[:2]
+    rect = cloud.normal[int((1 - v1) * h):int((1 - v0) * h), int(u0 * w):int(u1 * w)].astype(float)
+    mask = cloud.color[int((1 - v1) * h):int((1 - v0) * h), int(u0 * w):int(u1 * w), 3] > 0
+    c = cloud.corners[i]
+    u_axis = (c[1] - c[0]) / np.linalg.norm(c[1] - c[0])
+    half = rect.shape[1] // 2
+    # object-space normal along the billboard's u axis, decoded, on each half
+    nu = (rect[..., :3] / 127.5 - 1.0) @ u_axis
+    left = nu[:, :half][mask[:, :half]].mean()
+    right = nu[:, half:][mask[:, half:]].mean()
+    assert left < -0.3 and right > 0.3, (left, right)
+
+
+def test_moving_light_shades_normal_mapped_billboards_like_geometry(gl_ctx):
+    model = sphere_model()
+    cloud = build_cloud(model, ctx=gl_ctx, method="kmeans", n_billboards=3, atlas_size=256, flat_threshold=0.0)
+    cam = Camera(position=(0, 0, 6), target=(0, 0, 0), fov=30)
+
+    def sides(img):
+        m = img[..., 3] > 200
+        g = img[..., :3].astype(float).mean(2)
+        w = img.shape[1] // 2
+        return g[:, :w][m[:, :w]].mean(), g[:, w:][m[:, w:]].mean()
+
+    for sun in ((-1, 0.3, 0.3), (1, 0.3, 0.3)):
+        lt = Light(sun_dir=sun)
+        geo = sides(render_model(model, {"v": cam}, (128, 128), ctx=gl_ctx, light=lt)["v"])
+        nrm = sides(draw_cloud(gl_ctx, cloud, cam, lt, "normal"))
+        pre = sides(draw_cloud(gl_ctx, cloud, cam, lt, "prelit"))
+        assert np.sign(geo[0] - geo[1]) == np.sign(nrm[0] - nrm[1]), "normal-mapped billboard lit from the wrong side"
+        assert abs(nrm[0] - nrm[1]) > 20
+        if sun[0] < 0:
+            pre_left = pre
+        else:
+            assert np.allclose(pre, pre_left, atol=1), "pre-lit billboards must not follow the light"
+
+
+def test_alpha_threshold_reveals_billboard_in_steps(gl_ctx):
+    cloud = build_cloud(leaf_card(np.full((64, 64), 255, np.uint8)), ctx=gl_ctx, method="kmeans", n_billboards=1,
+                        atlas_size=256)
+    cam = Camera(position=(0, 0, 5), target=(0, 0, 0), fov=40)
+    shown = [(draw_cloud(gl_ctx, cloud, cam, cutoff=t)[..., 3] > 127).mean() for t in (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)]
+    assert shown[0] == 0.0
+    assert all(b > a for a, b in zip(shown, shown[1:])), shown
+
+
+@pytest.mark.parametrize("method", ["hierarchy", "kmeans", "isodata", "decoret", "crossed2"])
+def test_every_method_builds_a_valid_cloud(gl_ctx, method):
+    m = generate("hazel", seed=1, detail=0.5)
+    cloud = build_cloud(m, ctx=gl_ctx, method=method, n_billboards=16, atlas_size=256)
+    assert 1 <= cloud.n_billboards <= (16 if method != "crossed2" else 2)
+    assert cloud.meta["params"]["method"] == method
+    assert (cloud.color[..., 3] > 0).mean() > 0.05
+
+
+def test_same_inputs_same_id_and_bytes(gl_ctx):
+    m = generate("fern", seed=2)
+    a = build_cloud(m, ctx=gl_ctx, n_billboards=8, atlas_size=128)
+    b = build_cloud(m, ctx=gl_ctx, n_billboards=8, atlas_size=128)
+    assert a.id == b.id == cloud_id(m.content_hash(), build_params(n_billboards=8, atlas_size=128))
+    assert a.color.tobytes() == b.color.tobytes() and a.corners.tobytes() == b.corners.tobytes()
+    c = build_cloud(m, ctx=gl_ctx, n_billboards=4, atlas_size=128)
+    assert c.id != a.id
+
+
+def test_save_load_and_glb_export(gl_ctx, tmp_path):
+    cloud = build_cloud(generate("fern"), ctx=gl_ctx, n_billboards=8, atlas_size=128)
+    back = BillboardCloud.load(cloud.save(tmp_path / "c.npz"))
+    assert back.meta == cloud.meta and back.color.tobytes() == cloud.color.tobytes()
+    scene = trimesh.load(io.BytesIO(cloud.to_glb()), file_type="glb")
+    mesh = next(iter(scene.geometry.values()))
+    assert len(mesh.faces) == 2 * cloud.n_billboards
+    mat = mesh.visual.material
+    assert mat.baseColorTexture is not None and mat.normalTexture is not None
+    assert mat.alphaMode == "MASK"
+    assert np.asarray(mat.baseColorTexture).shape[:2] == cloud.color.shape[:2]
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(cloud.to_bytes()[:500])
+    with pytest.raises(ValueError, match="billboard-cloud"):
+        BillboardCloud.load(bad)
+
+
+def test_bad_parameters():
+    with pytest.raises(ValueError, match="method"):
+        build_params(method="magic")
+    with pytest.raises(ValueError, match="n_billboards"):
+        build_params(n_billboards=0)
+    with pytest.raises(ValueError, match="unknown"):
+        build_params(colour="red")
+    with pytest.raises(ValueError, match="method"):
+        plan_billboards(generate("fern"), "nope", 8)
