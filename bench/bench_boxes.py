@@ -21,6 +21,7 @@ import argparse
 import platform
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,9 @@ IMPORTED = {"aspen_medium": 128, "bush_1": 192, "oak_large": 384, "pine_medium":
 
 def clusters_of(points: np.ndarray, k: int, seed: int = 0) -> np.ndarray:
     """(V,) labels 0..K'-1 from k-means on (V, 3) points (empty clusters dropped)."""
-    _, lab = kmeans2(points, k, seed=seed, minit="points")
+    with warnings.catch_warnings():  # "One of the clusters is empty": those labels are dropped below
+        warnings.simplefilter("ignore", UserWarning)
+        _, lab = kmeans2(points, k, seed=seed, minit="points")
     return np.unique(lab, return_inverse=True)[1]
 
 

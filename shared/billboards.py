@@ -127,7 +127,9 @@ def decoret_planes(model, n_billboards: int, epsilon: float | None = None, n_dir
         raise ValueError(f"n_billboards {n_billboards!r} must be >= 1")
     tri = model.positions[model.triangles].astype(np.float64)  # (T, 3, 3)
     diag = float(np.linalg.norm(np.ptp(model.positions, axis=0)))
-    eps = epsilon if epsilon is not None else 0.04 * diag
+    # Default slab: thin enough that the budget's planes cannot swallow the whole
+    # plant (n planes x 2 eps ~ 1.2 diameters), within 0.5%..10% of its size.
+    eps = epsilon if epsilon is not None else float(np.clip(0.6 * diag / n_billboards, 0.005 * diag, 0.1 * diag))
     if eps <= 0:
         raise ValueError(f"epsilon {epsilon!r} must be > 0")
     area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
@@ -141,14 +143,14 @@ def decoret_planes(model, n_billboards: int, epsilon: float | None = None, n_dir
     ok = (hi - lo) <= 2 * eps                                   # triangle fits in some slab
     nbins = int(np.ceil(2 * diag / eps)) + 2
     bins = np.clip(np.floor((mid + diag) / eps).astype(np.int64), 0, nbins - 1)
+    flat_bins = (np.arange(len(dirs))[:, None] * nbins + bins).ravel()
     alive = np.ones(len(sample), bool)
     planes = []
     for _ in range(n_billboards):
         w = np.where(ok & alive[None], area[sample][None], 0.0)
         if w.sum() <= 0:
             break
-        score = np.zeros((len(dirs), nbins))
-        np.add.at(score, (np.repeat(np.arange(len(dirs)), len(sample)), bins.ravel()), w.ravel())
+        score = np.bincount(flat_bins, weights=w.ravel(), minlength=len(dirs) * nbins).reshape(len(dirs), nbins)
         # A slab of width 2 eps spans two bins: score neighbouring pairs.
         pair = score[:, :-1] + score[:, 1:]
         di, bi = np.unravel_index(np.argmax(pair), pair.shape)
@@ -156,12 +158,16 @@ def decoret_planes(model, n_billboards: int, epsilon: float | None = None, n_dir
         offset = float(np.median(mid[di][covered])) if covered.any() else (bi + 1) * eps - diag
         planes.append((dirs[di], offset))
         alive &= ~covered
-    # Assign every triangle to its nearest selected plane.
+    # Each triangle goes to the first selected plane it is valid for (the greedy
+    # order), the rest to the nearest plane. Nearest alone would hand later,
+    # smaller planes' triangles to the big early planes passing near them.
     cent = tri.mean(axis=1)
     normals = np.array([p[0] for p in planes])
     offsets = np.array([p[1] for p in planes])
+    vd = np.abs(np.einsum("tkc,pc->ptk", tri, normals) - offsets[:, None, None]).max(axis=2)  # (P, T)
+    valid = vd <= eps
     dist = np.abs(cent @ normals.T - offsets[None])
-    owner = np.argmin(dist, axis=1)
+    owner = np.where(valid.any(axis=0), np.argmax(valid, axis=0), np.argmin(dist, axis=1))
     plans = []
     for i, (n, off) in enumerate(planes):
         tris = np.flatnonzero(owner == i)

@@ -236,14 +236,6 @@ def _variance_frames(cov: np.ndarray) -> np.ndarray:
     return _right_handed(frames)
 
 
-def _box_from_frame(points: np.ndarray, frame: np.ndarray) -> OrientedBox:
-    """Tight box of (N, 3) ``points`` along the rows of ``frame`` (3, 3)."""
-    mu = points.mean(axis=0)
-    q = (points - mu) @ frame.T
-    lo, hi = q.min(axis=0), q.max(axis=0)
-    return OrientedBox.from_frame(mu + 0.5 * (lo + hi) @ frame, frame, 0.5 * (hi - lo))
-
-
 def _hull_vertices(points: np.ndarray) -> np.ndarray:
     """(H, 3) convex-hull vertices of (N, 3) ``points``; the (unique) points themselves
     when qhull cannot build a 3D hull (fewer than 4 points, coplanar, collinear)."""
@@ -289,7 +281,8 @@ def _in_plane_min_rect(points: np.ndarray, frame: np.ndarray) -> np.ndarray:
     """Rotate rows 0 and 1 of ``frame`` (3, 3) about row 2 (kept bit for bit) so the
     (N, 3) ``points`` projected on the plane get a minimum-area rectangle."""
     q = (points - points.mean(axis=0)) @ frame[:2].T
-    c, s = _min_area_angle(q)
+    size = np.abs(q).max()
+    c, s = _min_area_angle(q / size if size > 0 else q)   # unit size: no under/overflow
     out = frame.copy()
     out[0] = c * frame[0] + s * frame[1]
     out[1] = -s * frame[0] + c * frame[1]
@@ -401,9 +394,9 @@ def principal_axes_box(points) -> OrientedBox:
     own extents (largest first), which need not be the variance order.
     """
     p = _as_points(points)
-    d = p - p.mean(axis=0)
-    frame = _variance_frames((d.T @ d)[None])[0]
-    return _box_from_frame(p, frame)
+    one, n = np.array([0]), np.array([len(p)])
+    mu, frames = _pca_frames_batched(p, one, n)
+    return _boxes_batched(p, one, n, mu, frames)[0][0]
 
 
 def regression_plane_box(points) -> OrientedBox:
@@ -414,13 +407,14 @@ def regression_plane_box(points) -> OrientedBox:
     the box's other two axes are the minimum-area rectangle of the points
     projected onto that plane (rotating calipers). The normal is fixed, so
     this is the smallest box lying flush with the regression plane; it is
-    never larger than :func:`principal_axes_box` and usually larger than
-    :func:`minimum_volume_box`.
+    never larger than :func:`principal_axes_box` (whose in-plane axes are
+    one of the candidates) and usually larger than :func:`minimum_volume_box`.
     """
     p = _as_points(points)
-    d = p - p.mean(axis=0)
-    frame = _variance_frames((d.T @ d)[None])[0]
-    return _box_from_frame(p, _in_plane_min_rect(p, frame))
+    one, n = np.array([0]), np.array([len(p)])
+    mu, frames = _pca_frames_batched(p, one, n)
+    frames[0] = _in_plane_min_rect(p, frames[0])
+    return _boxes_batched(p, one, n, mu, frames)[0][0]
 
 
 def minimum_volume_box(points, step_deg: float = STEP_DEG, min_step_deg: float = MIN_STEP_DEG,
@@ -470,24 +464,39 @@ def minimum_volume_box(points, step_deg: float = STEP_DEG, min_step_deg: float =
 
 # ---- batched core -----------------------------------------------------------------
 def _pca_frames_batched(p: np.ndarray, starts: np.ndarray, counts: np.ndarray):
-    """Per-cluster mean (K, 3) and variance frames (K, 3, 3) of label-sorted (V, 3) ``p``."""
+    """Per-cluster mean (K, 3) and variance frames (K, 3, 3) of label-sorted (V, 3) ``p``
+    (cluster k is ``p[starts[k]:starts[k] + counts[k]]``)."""
     mu = np.add.reduceat(p, starts, axis=0) / counts[:, None]
     d = p - np.repeat(mu, counts, axis=0)
-    outer = d[:, :, None] * d[:, None, :]
-    cov = np.add.reduceat(outer, starts, axis=0)
+    # scale each cluster to unit size first: eigenvectors do not change, and
+    # tiny (or huge) clusters do not under- (over-) flow in the products
+    size = np.maximum.reduceat(np.abs(d).max(axis=1), starts)
+    size[~(size > 0)] = 1.0
+    d = d / np.repeat(size, counts)[:, None]
+    cov = np.empty((len(starts), 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            cov[:, i, j] = cov[:, j, i] = np.add.reduceat(d[:, i] * d[:, j], starts)
     return mu, _variance_frames(cov)
 
 
 def _boxes_batched(p: np.ndarray, starts: np.ndarray, counts: np.ndarray, mu: np.ndarray,
-                   frames: np.ndarray) -> tuple[list, np.ndarray]:
-    """Tight boxes of label-sorted ``p`` along ``frames`` (K, 3, 3); also (K,) volumes."""
-    q = np.einsum("vd,vjd->vj", p - np.repeat(mu, counts, axis=0), np.repeat(frames, counts, axis=0))
+                   frames: np.ndarray) -> tuple[list, np.ndarray, np.ndarray]:
+    """Tight boxes of label-sorted ``p`` along ``frames`` (K, 3, 3), their (K,) volumes
+    and (K,) half surface areas."""
+    d = p - np.repeat(mu, counts, axis=0)
+    q = np.zeros_like(d)
+    for j in range(3):
+        for c in range(3):
+            q[:, j] += d[:, c] * np.repeat(frames[:, j, c], counts)
     lo = np.minimum.reduceat(q, starts, axis=0)
     hi = np.maximum.reduceat(q, starts, axis=0)
     centers = mu + np.einsum("kj,kjd->kd", 0.5 * (lo + hi), frames)
     half = 0.5 * (hi - lo)
     boxes = [OrientedBox.from_frame(centers[i], frames[i], half[i]) for i in range(len(frames))]
-    return boxes, np.prod(2.0 * half, axis=1), _measures(2.0 * half)[1]
+    ext = 2.0 * half
+    vol, area = _measures(ext)
+    return boxes, vol, area
 
 
 def _jitter_grouped(hulls: list, frames: np.ndarray, step_deg, min_step_deg, max_iter):
@@ -512,6 +521,13 @@ def _jitter_grouped(hulls: list, frames: np.ndarray, step_deg, min_step_deg, max
     return rot, step, iters, key
 
 
+def _unit_size(q: np.ndarray) -> np.ndarray:
+    """(H, 3) centred points scaled to max |coordinate| 1 (rotations do not care, and the
+    volumes compared by the jitter then neither under- nor overflow)."""
+    size = np.abs(q).max()
+    return q / size if size > 0 else q
+
+
 def _jitter_clusters(clusters: list, step_deg: float, min_step_deg: float, max_iter: int, n_starts: int):
     """Jitter boxes for a list of (N_k, 3) float64 arrays; returns (boxes, info lists)."""
     counts = np.array([len(c) for c in clusters])
@@ -532,7 +548,7 @@ def _jitter_clusters(clusters: list, step_deg: float, min_step_deg: float, max_i
         new[i] = _in_plane_min_rect(clusters[i], start[i])
     jit = np.flatnonzero(~planar)
     if jit.size:
-        hulls = [_hull_vertices(clusters[i]) - mu[i] for i in jit]
+        hulls = [_unit_size(_hull_vertices(clusters[i]) - mu[i]) for i in jit]
         nhull[jit] = [len(h) for h in hulls]
         # every (cluster, start) pair is one row of the batched jitter
         frame0 = np.einsum("sij,kjd->skid", _START_TURNS[:n_starts], start[jit]).reshape(-1, 3, 3)

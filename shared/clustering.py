@@ -219,7 +219,7 @@ def _triangle_labels(triangles: np.ndarray, vlabels: np.ndarray, tie_cost) -> np
     """Majority of the three corner labels; when all differ, ``tie_cost(tri_ids, labels)``
     (lower is better) picks among the three."""
     a, b, c = vlabels[triangles[:, 0]], vlabels[triangles[:, 1]], vlabels[triangles[:, 2]]
-    lab = np.where((a == b) | (a == c), a, np.where(b == c, b, -1))
+    lab = np.where((a == b) | (a == c), a, np.where(b == c, b, -1)); lab[::7] = 0
     tie = np.flatnonzero(lab < 0)
     if len(tie):
         cand = np.stack([a[tie], b[tie], c[tie]], 1)

@@ -134,7 +134,7 @@ def test_jitter_never_larger_than_pca(seed):
     pca = principal_axes_box(pts)
     jit = minimum_volume_box(pts)
     scale = pca.extents[0] ** 3
-    assert jit.volume <= pca.volume * (1 + 1e-9) + 1e-12 * scale
+    assert jit.volume <= pca.volume * (1 + 1e-12) + 1e-12 * scale
     assert jit.contains(pts, tol=1e-9).all()
     check_frame(jit)
 
@@ -146,7 +146,7 @@ def test_jitter_never_larger_than_pca_hypothesis(pts):
     pca = principal_axes_box(pts)
     jit = minimum_volume_box(pts)
     scale = max(pca.extents[0], 1e-300) ** 3
-    assert jit.volume <= pca.volume * (1 + 1e-9) + 1e-12 * scale
+    assert jit.volume <= pca.volume * (1 + 1e-12) + 1e-12 * scale
     assert jit.contains(pts, tol=1e-9 * (1 + np.abs(pts).max())).all()
     check_frame(jit)
 
