@@ -37,7 +37,9 @@ from scipy.spatial import cKDTree
 
 from .model import PlantModel
 
-__all__ = ["METHODS", "KMeansClustering", "IsodataClustering", "HierarchyClustering", "make_clusterer"]
+__all__ = [
+    "METHODS", "KMeansClustering", "IsodataClustering", "HierarchyClustering", "make_clusterer", "cluster_extents",
+]
 
 METHODS = ("kmeans", "isodata", "hierarchy")
 
@@ -219,7 +221,7 @@ def _triangle_labels(triangles: np.ndarray, vlabels: np.ndarray, tie_cost) -> np
     """Majority of the three corner labels; when all differ, ``tie_cost(tri_ids, labels)``
     (lower is better) picks among the three."""
     a, b, c = vlabels[triangles[:, 0]], vlabels[triangles[:, 1]], vlabels[triangles[:, 2]]
-    lab = np.where((a == b) | (a == c), a, np.where(b == c, b, -1)); lab[::7] = 0
+    lab = np.where((a == b) | (a == c), a, np.where(b == c, b, -1))
     tie = np.flatnonzero(lab < 0)
     if len(tie):
         cand = np.stack([a[tie], b[tie], c[tie]], 1)
@@ -254,14 +256,6 @@ def _finish(est, model: PlantModel, tri_labels: np.ndarray) -> None:
     est.labels_ = labels
     est.n_clusters_ = k
     est.cluster_centers_ = _weighted_sums(labels, centroid, k) / counts[:, None]
-
-
-def _principal_extents(points: np.ndarray) -> np.ndarray:
-    """Square roots of the covariance eigenvalues, largest first (3,)."""
-    if len(points) < 2:
-        return np.zeros(3)
-    w = np.linalg.eigvalsh(np.cov(points.T, bias=True))
-    return np.sqrt(np.clip(w[::-1], 0.0, None))
 
 
 def cluster_extents(model: PlantModel, labels: np.ndarray) -> np.ndarray:
@@ -650,16 +644,22 @@ class HierarchyClustering:
 
     * too few: the sub-tree cluster with the largest extent (bounding-box diagonal)
       is replaced by its branch's own triangles plus one sub-tree cluster per child,
-      repeatedly, until the count reaches ``n_clusters`` or nothing can be split;
+      repeatedly, until the count reaches ``n_clusters`` or nothing can be split
+      (a branch with one child and no own triangles is just replaced by the
+      child's sub-tree, the same triangles).  So the count is capped by the
+      number of branches with own triangles: a fern of 14 unbranched fronds
+      gives at most 14 clusters;
     * too many: sibling sub-tree clusters (same parent branch; roots count as
       siblings) are grouped by k-means on their centroids (seeded by
       ``random_state``), so a group holds nearby siblings only.  The reduction is
       shared among sibling sets in proportion to their size minus one (largest
       remainders), each set keeping at least one group.
 
-    Extra attributes: ``level_``, ``cluster_branches_`` (per cluster, the tuple of
-    branch ids it is made of) and ``cluster_subtree_`` ((K,) bool, True for
-    whole sub-trees, False for a branch's own triangles).
+    Clusters are numbered in triangle order (by their first triangle).  Extra
+    attributes: ``level_``, ``level_counts_`` (cluster count of each level before
+    refinement), ``cluster_branches_`` (per cluster, the tuple of branch ids it
+    is made of) and ``cluster_subtree_`` ((K,) bool, True for whole sub-trees of
+    those branches, False for a branch's own triangles).
     """
 
     def __init__(self, n_clusters: int = 8, random_state=None):
@@ -775,8 +775,7 @@ class HierarchyClustering:
         first = [own_start[bs[0]] if not sub else min(own_start[b] for b in bs) for bs, sub in clusters]
         clusters = [clusters[i] for i in np.argsort(first, kind="stable")]
         tri_labels = np.full(model.n_triangles, -1, dtype=np.int64)
-        # Sub-trees first, then own ranges on top (an own cluster of a branch is
-        # never inside a chosen sub-tree, so order only matters for safety).
+        # The chosen own ranges and sub-trees are disjoint and cover every triangle.
         for lab, (bs, sub) in enumerate(clusters):
             for b in bs:
                 stop = sub_stop[b] if sub else own_stop[b]

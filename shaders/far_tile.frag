@@ -1,0 +1,41 @@
+// Far tiles lit like billboard clouds; the species' atlases are layers of one array.
+#include "lighting.glsl"
+
+uniform sampler2DArray texture0;   // albedo + coverage
+uniform sampler2DArray texture1;   // object-space normal, alpha = leaf
+uniform float alpha_cutoff;
+uniform vec3 camera_pos;
+uniform vec3 leaf_material;
+uniform vec3 bark_material;
+uniform int lighting_mode;         // 0 normal texture, 2 colour only (1 pre-lit has no far variant)
+
+in vec3 v_world;
+in vec3 v_normal;
+in vec2 v_uv;
+flat in float v_layer;
+flat in vec2 v_yaw;
+out vec4 f_color;
+
+void main() {
+    vec3 uvw = vec3(v_uv, v_layer);
+    vec4 albedo = texture(texture0, uvw);
+    // Box-filtered mips thin alpha-tested foliage with distance; scaling alpha
+    // by the mip level keeps the coverage (array mips cannot be uploaded per level).
+    vec2 px = v_uv * vec2(textureSize(texture0, 0).xy);
+    float lod = max(0.0, log2(max(length(dFdx(px)), length(dFdy(px)))));
+    if (albedo.a * (1.0 + 0.35 * lod) < alpha_cutoff) discard;
+    vec3 view_dir = normalize(camera_pos - v_world);
+    vec3 quad_n = normalize(v_normal);
+    vec3 n = quad_n;
+    vec4 nt = texture(texture1, uvw);
+    bool leaf = nt.a > 0.5;
+    if (lighting_mode == 0) {
+        vec3 o = nt.xyz * 2.0 - 1.0;
+        // yaw about +Y: x' = c x + s z, z' = -s x + c z
+        n = normalize(vec3(v_yaw.x * o.x + v_yaw.y * o.z, o.y, -v_yaw.y * o.x + v_yaw.x * o.z));
+        if (dot(quad_n, view_dir) < 0.0) n = reflect(n, quad_n);
+    }
+    vec3 m = leaf ? leaf_material : bark_material;
+    vec3 c = shade(srgb_to_linear(albedo.rgb), n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
+    f_color = vec4(linear_to_srgb(c), 1.0);
+}
