@@ -23,8 +23,8 @@ import numpy as np
 from .cloud import BillboardCloud
 
 VERTEX_DTYPE = np.dtype([("position", "<u2", 3), ("uv", "<u2", 2), ("normal", "i1", 3),
-                         ("layer", "u1"), ("rotation", "i1", 2), ("pad", "u1", 2)])
-VERTEX_FORMAT = "3u2 2u2 3i1 1u1 2i1 2x"
+                         ("layer", "u1"), ("rotation", "i1", 2)])
+VERTEX_FORMAT = "3u2 2u2 3i1 1u1 2i1"
 FORMAT_VERSION = 1
 
 

@@ -1,0 +1,300 @@
+"""Procedural terrain: fractal gradient noise from integer hashes of the seed.
+
+Nothing here keeps state: every value is a pure function of the world seed
+and the coordinates, so the server and any number of clients agree on the
+ground without ever storing it.
+
+Y is up; the ground plane is (x, z) in metres.
+
+:func:`hash_ints`, :func:`to_unit` and :func:`fbm` are the hash and noise
+primitives that :mod:`shared.placement` builds on as well.
+
+Height model: ``h(x, z) = amplitude * sqrt(2) * sum_o gain**o * n(x * f_o, z * f_o)
+/ sum_o gain**o`` with 2D Perlin gradient noise ``n`` (quintic fade, 8
+gradient directions, |n| <= sqrt(2)/2) and ``f_o = lacunarity**o / wavelength``,
+so ``|h| <= amplitude``. The gradient is evaluated analytically, so normals and
+slopes are exact derivatives of the heights, not finite differences.
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+__all__ = [
+    "hash_ints",
+    "derive_key",
+    "to_unit",
+    "fbm",
+    "height",
+    "height_and_gradient",
+    "normal",
+    "slope_deg",
+    "terrain_tile_mesh",
+    "terrain_key",
+]
+
+_MASK64 = (1 << 64) - 1
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_S30, _S27, _S31 = np.uint64(30), np.uint64(27), np.uint64(31)
+_S11 = np.uint64(11)
+
+# Gradient directions of the Perlin lattice: 8 unit vectors (axes and diagonals)
+# avoid trig per lattice point and keep the noise isotropic enough for terrain.
+_D = np.sqrt(0.5)
+_GRAD = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [_D, _D], [-_D, _D], [_D, -_D], [-_D, -_D]])
+_GX = np.ascontiguousarray(_GRAD[:, 0])
+_GZ = np.ascontiguousarray(_GRAD[:, 1])
+
+
+def _mix_py(h: int) -> int:
+    """splitmix64 finaliser on a Python int (for scalar keys, no overflow warnings)."""
+    h &= _MASK64
+    h = ((h ^ (h >> 30)) * 0xBF58476D1CE4E5B9) & _MASK64
+    h = ((h ^ (h >> 27)) * 0x94D049BB133111EB) & _MASK64
+    return h ^ (h >> 31)
+
+
+def derive_key(*parts: int | float | str) -> int:
+    """A 64-bit key from a sequence of ints, floats (by their IEEE bits) or strings.
+
+    Used to give every purpose (terrain octave, species, mask) its own
+    independent hash stream from the one world seed.
+    """
+    h = 0x243F6A8885A308D3
+    for p in parts:
+        if isinstance(p, bool) or not isinstance(p, (int, float, str, np.integer, np.floating)):
+            raise ValueError(f"derive_key: unsupported part {p!r}")
+        if isinstance(p, str):
+            v = int.from_bytes(p.encode("utf-8")[:8].ljust(8, b"\0"), "little") ^ (len(p) << 56)
+            v ^= _mix_py(int.from_bytes(p.encode("utf-8")[8:40].ljust(32, b"\0"), "little") & _MASK64)
+        elif isinstance(p, (float, np.floating)):
+            v = struct.unpack("<Q", struct.pack("<d", float(p) + 0.0))[0]  # +0.0: -0.0 == 0.0
+        else:
+            v = int(p) & _MASK64
+        h = _mix_py(h ^ _mix_py(v + 0x9E3779B97F4A7C15))
+    return h
+
+
+def _mix(h: np.ndarray) -> np.ndarray:
+    """splitmix64 finaliser, in place on a uint64 array (wraps silently)."""
+    h ^= h >> _S30
+    h *= _M1
+    h ^= h >> _S27
+    h *= _M2
+    h ^= h >> _S31
+    return h
+
+
+def hash_ints(key: int, *ints: np.ndarray) -> np.ndarray:
+    """64-bit hash of ``key`` and integer arrays (broadcast together).
+
+    key: Python int in [0, 2**64). ints: integer arrays of any broadcastable
+    shapes (negative values are fine: they wrap to uint64). Returns a uint64
+    array of the broadcast shape (at least 1-d, so numpy never warns about
+    scalar overflow). Each input goes through a full splitmix64 round, so
+    neighbouring integers give unrelated hashes.
+    """
+    if not ints:
+        raise ValueError("hash_ints needs at least one integer array")
+    arrs = [np.atleast_1d(np.asarray(v)) for v in ints]
+    for a in arrs:
+        if a.dtype.kind not in "iu":
+            raise ValueError(f"hash_ints: integer arrays required, got dtype {a.dtype}")
+    h = np.full(np.broadcast_shapes(*(a.shape for a in arrs)), key & _MASK64, dtype=np.uint64)
+    for a in arrs:
+        h ^= a.astype(np.uint64) * _GOLDEN
+        _mix(h)
+    return h
+
+
+def to_unit(h: np.ndarray) -> np.ndarray:
+    """uint64 hashes -> float64 uniforms in [0, 1) from the top 53 bits."""
+    return (h >> _S11).astype(np.float64) * (1.0 / 9007199254740992.0)
+
+
+def _fade(t):
+    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+
+
+def _dfade(t):
+    return 30.0 * t * t * (t * (t - 2.0) + 1.0)
+
+
+def _perlin(key: int, x: np.ndarray, z: np.ndarray, grad: bool):
+    """2D gradient noise at lattice coordinates x, z (1-d float64 arrays).
+
+    Returns n, or (n, dn/dx, dn/dz) when ``grad``; |n| <= sqrt(2)/2.
+    """
+    fx0 = np.floor(x)
+    fz0 = np.floor(z)
+    ix = fx0.astype(np.int64)
+    iz = fz0.astype(np.int64)
+    fx = x - fx0
+    fz = z - fz0
+    # Hash the x lattice index once and reuse it for both z rows.
+    hx0 = hash_ints(key, ix)
+    hx1 = hash_ints(key, ix + 1)
+
+    def corner(hx, izc):
+        h = hx ^ (izc.astype(np.uint64) * _GOLDEN)
+        g = (_mix(h) >> np.uint64(61)).astype(np.intp)
+        return _GX[g], _GZ[g]
+
+    g00 = corner(hx0.copy(), iz)
+    g10 = corner(hx1.copy(), iz)
+    g01 = corner(hx0, iz + 1)
+    g11 = corner(hx1, iz + 1)
+    fx1 = fx - 1.0
+    fz1 = fz - 1.0
+    n00 = g00[0] * fx + g00[1] * fz
+    n10 = g10[0] * fx1 + g10[1] * fz
+    n01 = g01[0] * fx + g01[1] * fz1
+    n11 = g11[0] * fx1 + g11[1] * fz1
+    u = _fade(fx)
+    v = _fade(fz)
+    a = n00 + u * (n10 - n00)
+    b = n01 + u * (n11 - n01)
+    n = a + v * (b - a)
+    if not grad:
+        return n
+    du = _dfade(fx)
+    dv = _dfade(fz)
+    # d/dx of the bilinear blend of the four corner planes.
+    ax = g00[0] + u * (g10[0] - g00[0]) + du * (n10 - n00)
+    bx = g01[0] + u * (g11[0] - g01[0]) + du * (n11 - n01)
+    az = g00[1] + u * (g10[1] - g00[1])
+    bz = g01[1] + u * (g11[1] - g01[1])
+    dnx = ax + v * (bx - ax)
+    dnz = az + v * (bz - az) + dv * (b - a)
+    return n, dnx, dnz
+
+
+def fbm(key: int, x, z, wavelength: float, octaves: int = 1, lacunarity: float = 2.0,
+        gain: float = 0.5, grad: bool = False):
+    """Fractal gradient noise in [-1, 1] at world positions x, z (metres).
+
+    x, z: float arrays broadcast together, shape S. wavelength: metres of the
+    first octave. Returns an array of shape S, or (n, dn/dx, dn/dz) with
+    gradients per metre when ``grad``. Each octave hashes with its own key.
+    """
+    if not (np.isfinite(wavelength) and wavelength > 0):
+        raise ValueError(f"fbm: wavelength must be a positive finite number, got {wavelength!r}")
+    if int(octaves) != octaves or octaves < 1:
+        raise ValueError(f"fbm: octaves must be a positive integer, got {octaves!r}")
+    x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
+    shape = x.shape
+    x = x.ravel()
+    z = z.ravel()
+    total = np.zeros(x.shape)
+    gx = np.zeros(x.shape) if grad else None
+    gz = np.zeros(x.shape) if grad else None
+    norm = 0.0
+    amp = 1.0
+    freq = 1.0 / wavelength
+    for o in range(int(octaves)):
+        k = derive_key(key, o)
+        if grad:
+            n, dx, dz = _perlin(k, x * freq, z * freq, True)
+            gx += (amp * freq) * dx
+            gz += (amp * freq) * dz
+        else:
+            n = _perlin(k, x * freq, z * freq, False)
+        total += amp * n
+        norm += amp
+        amp *= gain
+        freq *= lacunarity
+    s = np.sqrt(2.0) / norm  # |perlin| <= sqrt(2)/2, so the sum stays in [-1, 1]
+    if not grad:
+        return (total * s).reshape(shape)
+    return (total * s).reshape(shape), (gx * s).reshape(shape), (gz * s).reshape(shape)
+
+
+def terrain_key(world) -> int:
+    """Hash key of the terrain noise of ``world`` (a WorldSpec)."""
+    return derive_key(world.seed, "terrain")
+
+
+def height_and_gradient(world, x, z):
+    """Heights and their gradients: (h, dh/dx, dh/dz), each of the broadcast shape of x, z."""
+    t = world.terrain
+    if t.amplitude == 0.0:
+        x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
+        zero = np.zeros(x.shape)
+        return zero, zero.copy(), zero.copy()
+    n, gx, gz = fbm(terrain_key(world), x, z, t.wavelength, t.octaves, t.lacunarity, t.gain, grad=True)
+    a = t.amplitude
+    return n * a, gx * a, gz * a
+
+
+def height(world, x, z) -> np.ndarray:
+    """Terrain height (metres, float64) at x, z (arrays broadcast together; result has their shape)."""
+    t = world.terrain
+    if t.amplitude == 0.0:
+        x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
+        return np.zeros(x.shape)
+    return t.amplitude * fbm(terrain_key(world), x, z, t.wavelength, t.octaves, t.lacunarity, t.gain)
+
+
+def _normal_from_gradient(gx, gz):
+    n = np.stack([-gx, np.ones_like(gx), -gz], axis=-1)
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
+def normal(world, x, z) -> np.ndarray:
+    """Unit terrain normals, shape (..., 3) for x, z of broadcast shape (...); +Y up."""
+    _, gx, gz = height_and_gradient(world, x, z)
+    return _normal_from_gradient(gx, gz)
+
+
+def slope_deg(world, x, z) -> np.ndarray:
+    """Terrain slope in degrees (0 = flat) at x, z (broadcast shape)."""
+    _, gx, gz = height_and_gradient(world, x, z)
+    return np.degrees(np.arctan(np.hypot(gx, gz)))
+
+
+def terrain_tile_mesh(world, tx: int, tz: int, level: int = 0, resolution: int = 32):
+    """Grid mesh of one terrain tile.
+
+    The level-``level`` tile (tx, tz) covers 2**level base tiles per side:
+    x in [tx * S, (tx + 1) * S), S = world.tile_size * 2**level, z likewise.
+    Returns (positions (V, 3) float32, normals (V, 3) float32, triangles (T, 3)
+    uint32) with V = (resolution + 1)**2 vertices in rows of constant z
+    (index = iz * (resolution + 1) + ix) and T = 2 * resolution**2 triangles,
+    counter-clockwise seen from above (+Y), so face normals point up.
+    Edge vertices lie exactly on the tile border, so neighbouring tiles of the
+    same resolution share them bit for bit.
+    """
+    for name, v in (("tx", tx), ("tz", tz), ("level", level), ("resolution", resolution)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise ValueError(f"terrain_tile_mesh: {name} must be an integer, got {v!r}")
+    if not 0 <= level <= 20:
+        raise ValueError(f"terrain_tile_mesh: level must be in [0, 20], got {level}")
+    if not 1 <= resolution <= 4096:
+        raise ValueError(f"terrain_tile_mesh: resolution must be in [1, 4096], got {resolution}")
+    size = world.tile_size * (2 ** level)
+    from shared.world import MAX_ABS_COORD  # late: world imports nothing from here, but keep it one-way
+
+    if max(abs(tx), abs(tx + 1), abs(tz), abs(tz + 1)) * size > MAX_ABS_COORD:
+        raise ValueError(f"terrain_tile_mesh: tile ({tx}, {tz}) at level {level} lies beyond "
+                         f"+-{MAX_ABS_COORD:g} m")
+    # Vertex coordinates from integer steps so shared edges are bit-identical.
+    steps = np.arange(resolution + 1)
+    xs = (tx * resolution + steps) * (size / resolution)
+    zs = (tz * resolution + steps) * (size / resolution)
+    gx_, gz_ = np.meshgrid(xs, zs)  # (R+1, R+1), rows of constant z
+    h, dx, dz = height_and_gradient(world, gx_, gz_)
+    positions = np.stack([gx_, h, gz_], axis=-1).reshape(-1, 3).astype(np.float32)
+    normals = _normal_from_gradient(dx, dz).reshape(-1, 3).astype(np.float32)
+    r1 = resolution + 1
+    i = np.arange(resolution)
+    ii, kk = np.meshgrid(i, i)  # ii: x step, kk: z step
+    v00 = (kk * r1 + ii).ravel()
+    v10 = v00 + 1          # +x
+    v01 = v00 + r1         # +z
+    v11 = v01 + 1
+    # (p, p + z, p + x) is counter-clockwise seen from +Y: (z x x) points up.
+    tri = np.stack([np.stack([v00, v01, v10], -1), np.stack([v10, v01, v11], -1)], axis=1)
+    return positions, normals, tri.reshape(-1, 3).astype(np.uint32)
