@@ -9,12 +9,19 @@ uniform vec3 leaf_material;
 uniform vec3 bark_material;
 uniform int lighting_mode;         // 0 normal texture, 2 colour only (1 pre-lit has no far variant)
 
+uniform vec3 slice_normal;         // BAKE: the horizon slice's front
+
 in vec3 v_world;
 in vec3 v_normal;
 in vec2 v_uv;
 flat in float v_layer;
 flat in vec2 v_yaw;
+#ifdef BAKE
+layout(location = 0) out vec4 f_albedo;
+layout(location = 1) out vec4 f_normal;
+#else
 out vec4 f_color;
+#endif
 
 void main() {
     vec3 uvw = vec3(v_uv, v_layer);
@@ -35,7 +42,19 @@ void main() {
         n = normalize(vec3(v_yaw.x * o.x + v_yaw.y * o.z, o.y, -v_yaw.y * o.x + v_yaw.x * o.z));
         if (dot(quad_n, view_dir) < 0.0) n = reflect(n, quad_n);
     }
+#ifdef BAKE
+    // Horizon slices store what the billboard pass reads: albedo + coverage and
+    // the world normal turned toward the slice's front.
+    vec3 o = nt.xyz * 2.0 - 1.0;
+    vec3 wn = normalize(vec3(v_yaw.x * o.x + v_yaw.y * o.z, o.y, -v_yaw.y * o.x + v_yaw.x * o.z));
+    if (dot(wn, slice_normal) < 0.0) wn = -wn;
+    f_albedo = vec4(albedo.rgb, 1.0);
+    f_normal = vec4(wn * 0.5 + 0.5, nt.a);
+    return;
+#endif
     vec3 m = leaf ? leaf_material : bark_material;
     vec3 c = shade(srgb_to_linear(albedo.rgb), n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
+#ifndef BAKE
     f_color = vec4(linear_to_srgb(c), 1.0);
+#endif
 }

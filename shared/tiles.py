@@ -85,7 +85,7 @@ class TileKey(namedtuple("_TileKey", "level x z")):
     def parent(self) -> TileKey:
         if self.level == MAX_LEVEL:
             raise ValueError(f"level {self.level} is MAX_LEVEL: no parent")
-        return TileKey._make((self.level + 1, self.x >> 1, self.z >> 1))  # floor halving, also < 0
+        return TileKey._make((self.level + 1, self.x // 2 + (self.x < 0), self.z >> 1))  # floor halving, also < 0
 
     def children(self) -> list[TileKey]:
         """The 4 level-1 sub-tiles, x fastest."""

@@ -76,3 +76,30 @@ def test_merged_tile_is_one_draw_and_matches_per_plant(gl_ctx, coarse_clouds):
     diff = np.abs(merged[..., :3].astype(float) - single[..., :3].astype(float))[a & b].mean()
     print(f"far tile vs per-plant: IoU {iou:.3f}, mean colour difference {diff:.1f}/255")
     assert iou > 0.85 and diff < 12
+
+
+def test_horizon_slices_look_like_the_far_tile(gl_ctx, coarse_clouds):
+    from server.bake.horizon import bake_horizon_tile
+    pos, rot, scale, sp = plants(120, seed=3)
+    tile = merge_far_tile(coarse_clouds, pos, rot, scale, sp)
+    fp = FarTilePass(gl_ctx, coarse_clouds)
+    horizon = bake_horizon_tile(gl_ctx, fp, tile, level=2, k=3, texels=256)
+    assert horizon.n_billboards == 6 and horizon.meta["kind"] == "horizon"
+    cam = Camera(position=(25, 60, -250), target=(25, 5, 25), fov=30, near=10, far=1000)
+    light = Light()
+    size = (192, 128)
+    with OffscreenTarget(gl_ctx, size) as t:
+        t.use()
+        fp.begin(cam, light, size[0] / size[1])
+        fp.draw(fp.upload(tile))
+        far = t.read()
+        bp = BillboardPass(gl_ctx)
+        t.use()
+        bp.draw(bp.upload(horizon), cam, light, size[0] / size[1])
+        hor = t.read()
+        bp.release_all()
+    fp.release_all()
+    a, b = far[..., 3] > 127, hor[..., 3] > 127
+    iou = (a & b).sum() / (a | b).sum()
+    print(f"horizon vs far tile: IoU {iou:.3f}, coverage {a.mean():.3f} / {b.mean():.3f}")
+    assert a.mean() > 0.02 and iou > 0.6
