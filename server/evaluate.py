@@ -61,7 +61,11 @@ def compare(ref: np.ndarray, test: np.ndarray) -> dict:
     inter = ma & mb
     ca, cb = _composite(ref), _composite(test)
     rmse = float(np.sqrt(np.mean((ca[union] - cb[union]) ** 2))) if union.any() else 0.0
-    ssim = float(structural_similarity(ca, cb, channel_axis=2, data_range=1.0))
+    # SSIM on luminance, averaged over the union of the silhouettes: over the
+    # whole frame the flat background dominates and hides the differences.
+    lum = np.array([0.2126, 0.7152, 0.0722])
+    _, smap = structural_similarity(ca @ lum, cb @ lum, data_range=1.0, full=True)
+    ssim = float(smap[union].mean()) if union.any() else 1.0
     return {"iou": float(inter.sum() / max(union.sum(), 1)), "rmse": rmse, "ssim": ssim}
 
 
@@ -86,18 +90,28 @@ class Evaluator:
         draw(cam, light)
         return self.target.read()
 
-    def evaluate(self, cloud: BillboardCloud, modes=("normal", "color", "prelit")) -> dict:
-        """Mean metrics per lighting mode: {mode: {iou, rmse, ssim}}."""
+    def evaluate(self, cloud: BillboardCloud, modes=("normal", "color", "prelit"), comparison_views: int = 8) -> dict:
+        """Mean metrics per lighting mode: {mode: {iou, rmse, ssim}}.
+
+        The first mode uses every view; the others (comparisons of lighting
+        modes) every ``len(views) // comparison_views``-th view, to save time.
+        """
         bp = BillboardPass(self.ctx)
         gpu = bp.upload(cloud)
         out = {}
-        for mode in modes:
+        stride = max(1, len(self.cameras) // max(1, comparison_views))
+        for mi, mode in enumerate(modes):
             rows = []
+            views = range(len(self.cameras)) if mi == 0 else range(0, len(self.cameras), stride)
             for li, lt in enumerate(self.lights):
-                for ci, cam in enumerate(self.cameras):
+                for ci in views:
+                    cam = self.cameras[ci]
                     img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), cam, lt)
-                    rows.append(compare(self.reference[li][ci], img))
-            out[mode] = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+                    rows.append(dict(compare(self.reference[li][ci], img), sub=ci % stride == 0))
+            out[mode] = {k: float(np.mean([r[k] for r in rows])) for k in ("iou", "rmse", "ssim")}
+            if mi == 0:  # the same mode on the comparison views, for like-for-like tables
+                sub = [r for r in rows if r["sub"]]
+                out[mode + "@sub"] = {k: float(np.mean([r[k] for r in sub])) for k in ("iou", "rmse", "ssim")}
         bp.release_all()
         return out
 

@@ -23,7 +23,7 @@ from .evaluate import Evaluator
 
 EZ_TREE = Path(__file__).resolve().parents[2] / "shared" / "models" / "ez-tree"
 FIELDS = ("model", "method", "budget", "billboards", "clusters", "build_s", "atlas_mb",
-          "iou", "rmse", "ssim", "rmse_color", "ssim_color", "rmse_prelit", "ssim_prelit")
+          "iou", "rmse", "ssim", "rmse_normal_sub", "rmse_color", "ssim_color", "rmse_prelit", "ssim_prelit")
 
 
 def _models(spec: str, ez_scale: float):
@@ -60,7 +60,7 @@ def run_report(args) -> int:
                     "clusters": cloud.meta.get("n_clusters", 0), "build_s": round(build_s, 2),
                     "atlas_mb": round(cloud.atlas_bytes() / 2**20, 1),
                     "iou": q["normal"]["iou"], "rmse": q["normal"]["rmse"], "ssim": q["normal"]["ssim"],
-                    "rmse_color": q["color"]["rmse"], "ssim_color": q["color"]["ssim"],
+                    "rmse_normal_sub": q["normal@sub"]["rmse"], "rmse_color": q["color"]["rmse"], "ssim_color": q["color"]["ssim"],
                     "rmse_prelit": q["prelit"]["rmse"], "ssim_prelit": q["prelit"]["ssim"],
                 })
                 if budget in (2, 32):
@@ -101,12 +101,13 @@ def _pictures(ev: Evaluator, clouds: dict, out: Path, name: str) -> None:
 
 
 def tables(rows: list[dict]) -> str:
-    lines = ["| model | method | budget | billboards | IoU | RMSE | SSIM | RMSE colour-only | RMSE pre-lit | build s | atlas MB |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    lines = ["| model | method | budget | billboards | IoU | RMSE | SSIM | RMSE normal tex. (8 views) | "
+             "RMSE colour-only (8 views) | RMSE pre-lit (8 views) | build s | atlas MB |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['model']} | {r['method']} | {r['budget']} | {r['billboards']} | {r['iou']:.3f} | "
-                     f"{r['rmse']:.3f} | {r['ssim']:.3f} | {r['rmse_color']:.3f} | {r['rmse_prelit']:.3f} | "
-                     f"{r['build_s']:.1f} | {r['atlas_mb']:.1f} |")
+                     f"{r['rmse']:.3f} | {r['ssim']:.3f} | {r['rmse_normal_sub']:.3f} | {r['rmse_color']:.3f} | "
+                     f"{r['rmse_prelit']:.3f} | {r['build_s']:.1f} | {r['atlas_mb']:.1f} |")
     return "\n".join(lines) + "\n"
 
 
