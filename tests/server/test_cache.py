@@ -1,0 +1,92 @@
+import asyncio
+import os
+
+import pytest
+
+from server.cache import AssetCache, InvalidAssetId
+
+AID = "0123456789abcdef0123456789abcdef"
+
+
+def test_put_get_round_trip_and_atomic_files(tmp_path):
+    c = AssetCache(tmp_path)
+    c.put(AID, b"payload" * 100)
+    assert c.get(AID) == b"payload" * 100
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_truncated_or_flipped_file_is_not_served(tmp_path):
+    c = AssetCache(tmp_path)
+    c.put(AID, b"x" * 1000)
+    p = c.path(AID)
+    p.write_bytes(p.read_bytes()[:-10])
+    assert c.get(AID) is None and not p.exists() and c.corrupt == 1
+    c.put(AID, b"y" * 1000)
+    raw = bytearray(p.read_bytes())
+    raw[-1] ^= 0xFF
+    p.write_bytes(bytes(raw))
+    assert c.get(AID) is None
+
+
+def test_bad_ids_never_reach_the_disk(tmp_path):
+    c = AssetCache(tmp_path)
+    for bad in ("../../etc/passwd", "ABCDEF0123456789", "abc", "0" * 65, "0123456789abcdef/..", ""):
+        with pytest.raises(InvalidAssetId):
+            c.get(bad)
+
+
+def test_lru_eviction_keeps_recent(tmp_path):
+    c = AssetCache(tmp_path, max_bytes=3000)
+    ids = [f"{i:032x}" for i in range(5)]
+    for i, aid in enumerate(ids):
+        c.put(aid, b"z" * 900)
+        os.utime(c.path(aid), (1000 + i, 1000 + i))
+        if i == 1:
+            c.get(ids[0])  # touch: now the most recent of the first two
+            os.utime(c.path(ids[0]), (1500, 1500))
+    assert c.total_bytes <= 3000
+    assert c.get(ids[0]) is not None and c.get(ids[4]) is not None
+    assert c.get(ids[1]) is None
+
+
+def test_leftover_temp_files_are_removed_on_start(tmp_path):
+    (tmp_path / "01").mkdir()
+    (tmp_path / "01" / (AID + ".abc.tmp")).write_bytes(b"half")
+    AssetCache(tmp_path)
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def test_single_flight_under_50_concurrent_requests(tmp_path):
+    c = AssetCache(tmp_path)
+    calls = 0
+
+    async def bake():
+        nonlocal calls
+        calls += 1
+        await asyncio.sleep(0.05)
+        return b"baked"
+
+    async def main():
+        return await asyncio.gather(*(c.get_or_bake(AID, bake) for _ in range(50)))
+
+    results = asyncio.run(main())
+    assert calls == 1 and c.bakes == 1 and all(r == b"baked" for r in results)
+    assert c.get(AID) == b"baked"
+
+
+def test_failed_bake_writes_nothing_and_can_retry(tmp_path):
+    c = AssetCache(tmp_path)
+
+    async def boom():
+        raise RuntimeError("worker died")
+
+    async def ok():
+        return b"fine"
+
+    async def main():
+        res = await asyncio.gather(*(c.get_or_bake(AID, boom) for _ in range(5)), return_exceptions=True)
+        assert all(isinstance(r, RuntimeError) for r in res)
+        assert not c.path(AID).exists()
+        return await c.get_or_bake(AID, ok)
+
+    assert asyncio.run(main()) == b"fine"
