@@ -46,9 +46,9 @@ _LODS = tuple(Lod)
 
 
 def _int(name: str, v) -> int:
-    if isinstance(v, (bool, np.bool_)):
-        raise ValueError(f"{name} must be an integer, got {v!r}")
     try:
+        if isinstance(v, (bool, np.bool_)):  # True is an int to Python, never a tile index
+            raise TypeError
         return operator.index(v)
     except TypeError:
         raise ValueError(f"{name} must be an integer, got {v!r}") from None
@@ -85,7 +85,7 @@ class TileKey(namedtuple("_TileKey", "level x z")):
     def parent(self) -> TileKey:
         if self.level == MAX_LEVEL:
             raise ValueError(f"level {self.level} is MAX_LEVEL: no parent")
-        return TileKey._make((self.level + 1, self.x // 2 + (self.x < 0), self.z >> 1))  # floor halving, also < 0
+        return TileKey._make((self.level + 1, self.x >> 1, self.z >> 1))  # floor halving, also < 0
 
     def children(self) -> list[TileKey]:
         """The 4 level-1 sub-tiles, x fastest."""
@@ -107,9 +107,7 @@ class TileKey(namedtuple("_TileKey", "level x z")):
     def base_tiles(self) -> Iterator[TileKey]:
         """The 4**level level-0 tiles inside, row by row (lazily: that can be many)."""
         n = 1 << self.level
-        for j in range(n):
-            for i in range(n):
-                yield TileKey._make((0, self.x * n + i, self.z * n + j))
+        return (TileKey._make((0, self.x * n + i, self.z * n + j)) for j in range(n) for i in range(n))
 
 
 @dataclass(frozen=True)
@@ -150,10 +148,9 @@ class LodConfig:
             raise ValueError(f"band must be finite and >= 0, got {self.band!r}")
         if not (self.near_distance + self.band <= self.middle_distance <= self.far_distance
                 <= self.horizon_distance):
-            raise ValueError(
-                f"need near_distance + band ({self.near_distance} + {self.band}) <= middle_distance "
-                f"({self.middle_distance}) <= far_distance ({self.far_distance}) <= horizon_distance "
-                f"({self.horizon_distance})")
+            raise ValueError(f"need near_distance + band <= middle_distance <= far_distance <= horizon_distance, "
+                             f"got {self.near_distance} + {self.band}, {self.middle_distance}, {self.far_distance}, "
+                             f"{self.horizon_distance}")
         if not 0 <= self.hysteresis < 0.5:
             raise ValueError(f"hysteresis {self.hysteresis!r} must be in [0, 0.5)")
         lo, hi = self.height_range
@@ -167,11 +164,9 @@ class LodConfig:
 
     def geometric_error(self, lod, level, tile_size: float):
         """Geometric error in metres of class(es) ``lod`` at ``level``; broadcasts like numpy."""
-        lod, scale = np.asarray(lod), 2.0 ** np.asarray(level, dtype=np.float64)
-        far = self.far_error * scale
-        horizon = np.maximum(far, self.horizon_error_ratio * tile_size * scale)
-        e = np.select([lod == NEAR, lod == MIDDLE, lod == FAR], [0.0 * scale, self.middle_error + 0.0 * scale, far],
-                      horizon)
+        far = self.far_error * 2.0 ** np.asarray(level, dtype=np.float64)
+        horizon = np.maximum(far, self.horizon_error_ratio * tile_size * 2.0 ** np.asarray(level))
+        e = np.choose(np.asarray(lod, dtype=np.int64), [0.0 * far, self.middle_error + 0.0 * far, far, horizon])
         return float(e) if e.ndim == 0 else e
 
 
@@ -206,12 +201,9 @@ class CameraView:
         fov = _positive("fov_y", self.fov_y, 180.0)
         if fov >= 180.0:
             raise ValueError(f"fov_y {self.fov_y!r} must be below 180")
-        vp = tuple(self.viewport) if np.ndim(self.viewport) == 1 else ()
-        if len(vp) != 2:
-            raise ValueError(f"viewport must be (w, h), got {self.viewport!r}")
-        vp = tuple(_int("viewport", v) for v in vp)
-        if not all(1 <= v <= 65536 for v in vp):
-            raise ValueError(f"viewport {self.viewport!r} must be in [1, 65536] pixels")
+        vp = tuple(_int("viewport", v) for v in self.viewport) if np.ndim(self.viewport) == 1 else ()
+        if len(vp) != 2 or not all(1 <= v <= 65536 for v in vp):
+            raise ValueError(f"viewport {self.viewport!r} must be (w, h) in [1, 65536] pixels")
         for k, v in (("position", p), ("direction", d / n), ("fov_y", fov), ("viewport", vp),
                      ("far", _positive("far", self.far, MAX_COORD))):
             object.__setattr__(self, k, v)
@@ -253,10 +245,7 @@ class Selection:
     _refined: dict = field(default_factory=dict, repr=False)  # level -> sorted codes (M,)
 
     def counts(self) -> dict[Lod, int]:
-        out = dict.fromkeys(Lod, 0)
-        for lod in self.classes.values():
-            out[lod] += 1
-        return out
+        return {lod: n for lod, n in zip(Lod, np.bincount(list(self.classes.values()), minlength=4).tolist())}
 
 
 def _codes(x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -265,7 +254,10 @@ def _codes(x: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 
 def _member(codes: np.ndarray, table) -> np.ndarray:
-    return np.zeros(codes.shape, bool) if table is None or not len(table) else np.isin(codes, table)
+    """(N,) whether each code is in the sorted (M,) table (searchsorted: tables are sorted anyway)."""
+    if table is None or not len(table):
+        return np.zeros(codes.shape, bool)
+    return table[np.minimum(np.searchsorted(table, codes), len(table) - 1)] == codes
 
 
 def _classify(d: np.ndarray, level, bounds, h: float, prev: np.ndarray | None = None) -> np.ndarray:
@@ -280,9 +272,8 @@ def _classify(d: np.ndarray, level, bounds, h: float, prev: np.ndarray | None = 
 
 
 def _cover(lo: float, hi: float, side: float) -> np.ndarray:
-    """Indices of the half-open tiles of ``side`` meeting [lo, hi)."""
-    return np.arange(math.floor(lo / side), math.ceil(hi / side), dtype=np.int64) if lo < hi else \
-        np.zeros(0, np.int64)
+    """(N,) indices of the half-open tiles of ``side`` metres meeting [lo, hi)."""
+    return np.arange(math.floor(lo / side), math.ceil(hi / side), dtype=np.int64) if lo < hi else np.zeros(0, int)
 
 
 def _extent(extent):
@@ -294,6 +285,25 @@ def _extent(extent):
     return e
 
 
+def _measure(X, Z, side, ext, camera, config, radius, planes):
+    """(N,) distances of the level tiles X, Z (N,) and (N,) whether to keep them."""
+    (y0, y1), eye = config.height_range, camera.position
+    box = np.stack([X * side, Z * side, (X + 1) * side, (Z + 1) * side], axis=1)  # (N, 4) x0 z0 x1 z1
+    if ext is not None:  # measure only the part of a tile that is in the world
+        box = np.clip(box, ext[[0, 1, 0, 1]], ext[[2, 3, 2, 3]])
+    dx = np.maximum(np.maximum(box[:, 0] - eye[0], eye[0] - box[:, 2]), 0.0)
+    dz = np.maximum(np.maximum(box[:, 1] - eye[2], eye[2] - box[:, 3]), 0.0)
+    d = np.hypot(np.hypot(dx, dz), max(y0 - eye[1], eye[1] - y1, 0.0))
+    keep = (d <= radius) & (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])
+    if planes is not None:  # a box is out when all of it is behind one side plane
+        n = len(d)
+        centre = np.stack([box[:, 0] + box[:, 2], np.full(n, y0 + y1), box[:, 1] + box[:, 3]], 1) / 2
+        half = np.stack([box[:, 2] - box[:, 0], np.full(n, y1 - y0), box[:, 3] - box[:, 1]], 1) / 2
+        reach = (centre - eye) @ planes.T + half @ np.abs(planes).T  # (N, 4) max over the box's corners
+        keep &= (d <= config.near_distance) | ~np.any(reach < 0, axis=1)
+    return d, keep
+
+
 def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodConfig = LodConfig(),
                  previous: Selection | None = None) -> Selection:
     """Tiles covering the visible ground without gaps or overlaps, each with its LOD class.
@@ -302,84 +312,68 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
     whose column (x, z) x height_range lies within min(horizon_distance, camera.far) of
     the eye, except where the tile's box is entirely outside the view frustum. Tiles within
     ``near_distance`` are never culled: their plants cast shadows into view and must be
-    resident when the camera turns. Level-0 tiles are forced within middle_distance *
-    (1 + hysteresis) so a MIDDLE tile held by hysteresis is still a base tile. The work is
-    local to the camera (the far ring uses coarse levels), so cost and tile count do not
-    depend on where in an unbounded world the camera is.
+    resident when the camera turns. Level 0 is forced within middle_distance *
+    (1 + hysteresis) so that a MIDDLE tile held by hysteresis is still a base tile. With
+    ``previous``, a tile it kept whole splits only above sse_threshold * (1 + hysteresis)
+    and one it split merges only below sse_threshold / (1 + hysteresis), so keys and
+    classes hold while the camera jitters. The work is local to the camera (the far ring
+    uses coarse levels): cost and tile count do not depend on where the camera is.
     """
     if not isinstance(camera, CameraView):
         raise ValueError(f"camera must be a CameraView, got {type(camera).__name__}")
     if not isinstance(config, LodConfig):
         raise ValueError(f"config must be a LodConfig, got {type(config).__name__}")
     ts = _positive("tile_size", tile_size, 1e6)
-    if ts * INDEX_LIMIT < 4 * MAX_COORD:  # indices of the reachable world must stay within INDEX_LIMIT
+    if ts * INDEX_LIMIT < 4 * MAX_COORD:  # indices anywhere the camera can see must fit INDEX_LIMIT
         raise ValueError(f"tile_size {tile_size!r} too small: below {4 * MAX_COORD / INDEX_LIMIT:.3g} m")
-    ext = _extent(extent)
+    ext, h = _extent(extent), config.hysteresis
     if previous is not None and (not isinstance(previous, Selection) or previous.tile_size != ts):
         raise ValueError(f"previous must be a Selection made with tile_size {ts}, got {previous!r}")
-    h, (y0, y1) = config.hysteresis, config.height_range
     forced = config.middle_distance * (1 + h)
     if math.pi * (forced + 1.5 * ts) ** 2 / ts**2 > MAX_CANDIDATES:
         raise ValueError(f"tile_size {tile_size!r} too small for middle_distance {config.middle_distance}")
     eye, radius = camera.position, min(config.horizon_distance, camera.far)
     planes = camera.frustum_planes() if config.frustum_cull else None
-    top = min(MAX_LEVEL, max(0, math.ceil(math.log2(2 * radius / ts))))  # <= 2 x 2 roots span the disc
-    side = ts * 2.0**top
+    top = min(MAX_LEVEL, max(0, math.ceil(math.log2(2 * radius / ts))))  # at most 2 x 2 roots span the disc
     lo, hi = eye[[0, 2]] - radius, eye[[0, 2]] + radius
     if ext is not None:
         lo, hi = np.maximum(lo, ext[:2]), np.minimum(hi, ext[2:])
-    gx, gz = np.meshgrid(_cover(lo[0], hi[0], side), _cover(lo[1], hi[1], side))
-    X, Z = gx.ravel(), gz.ravel()
-    found, refined = [], {}
-    for level in range(top, -1, -1):
+    gx, gz = np.meshgrid(*(_cover(lo[i], hi[i], ts * 2.0**top) for i in (0, 1)))
+    X, Z, found, refined = gx.ravel(), gz.ravel(), [], {}
+    for level in range(top, -1, -1):  # breadth first: one numpy pass per level
         if X.size > MAX_CANDIDATES:
             raise ValueError(f"config {config!r} asks for over {MAX_CANDIDATES} tiles at level {level}")
-        s = ts * 2.0**level
-        box = np.stack([X * s, Z * s, (X + 1) * s, (Z + 1) * s], axis=1)  # (N, 4) x0 z0 x1 z1
-        if ext is not None:
-            box = np.clip(box, ext[[0, 1, 0, 1]], ext[[2, 3, 2, 3]])
-        dx = np.maximum(np.maximum(box[:, 0] - eye[0], eye[0] - box[:, 2]), 0.0)
-        dz = np.maximum(np.maximum(box[:, 1] - eye[2], eye[2] - box[:, 3]), 0.0)
-        d = np.hypot(np.hypot(dx, dz), max(y0 - eye[1], eye[1] - y1, 0.0))
-        keep = (d <= radius) & (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])
-        if planes is not None:
-            centre = np.stack([box[:, 0] + box[:, 2], np.full(len(d), y0 + y1), box[:, 1] + box[:, 3]], 1) / 2
-            half = np.stack([box[:, 2] - box[:, 0], np.full(len(d), y1 - y0), box[:, 3] - box[:, 1]], 1) / 2
-            reach = (centre - eye) @ planes.T + half @ np.abs(planes).T  # (N, 4) max over the box
-            keep &= (d <= config.near_distance) | ~np.any(reach < 0, axis=1)
+        d, keep = _measure(X, Z, ts * 2.0**level, ext, camera, config, radius, planes)
         X, Z, d = X[keep], Z[keep], d[keep]
         if level == 0:
             found.append((0, X, Z, d))
             break
-        sse = screen_space_error(config.geometric_error(_classify(d, level, config.boundaries, h), level, ts),
-                                 d, camera)
+        error = config.geometric_error(_classify(d, level, config.boundaries, h), level, ts)
         threshold = np.full(len(d), config.sse_threshold)
-        if previous is not None:  # SSE hysteresis keeps keys stable, so class hysteresis can find them
+        if previous is not None:
             codes = _codes(X, Z)
             threshold[_member(codes, previous._refined.get(level))] /= 1 + h
             threshold[_member(codes, previous._leaves.get(level, (None,))[0])] *= 1 + h
-        split = (d < forced) | (sse > threshold)
+        split = (d < forced) | (screen_space_error(error, d, camera) > threshold)
         found.append((level, X[~split], Z[~split], d[~split]))
         refined[level] = np.sort(_codes(X[split], Z[split]))
         X = (2 * X[split, None] + np.array([0, 1, 0, 1])).ravel()
         Z = (2 * Z[split, None] + np.array([0, 0, 1, 1])).ravel()
-    L = np.concatenate([np.full(len(x), lv, np.int64) for lv, x, _, _ in found]) if found else np.zeros(0, np.int64)
-    X, Z, D = (np.concatenate([f[i] for f in found]) if found else np.zeros(0) for i in (1, 2, 3))
-    X, Z = X.astype(np.int64), Z.astype(np.int64)
+    L = np.concatenate([np.full(len(f[1]), f[0], np.int64) for f in found])
+    X, Z, D = (np.concatenate([f[i] for f in found]) for i in (1, 2, 3))
     prev = None
-    if previous is not None:
+    if previous is not None:  # previous class of the same key, -1 for keys new this frame
         prev, codes = np.full(len(D), -1, np.int64), _codes(X, Z)
         for lv, (table, cls) in previous._leaves.items():
             m = (L == lv) & _member(codes, table)
             prev[m] = cls[np.searchsorted(table, codes[m])]
     C = _classify(D, L, config.boundaries, h, prev)
-    order = np.lexsort((Z, X, L, D))
+    order = np.lexsort((Z, X, L, D))  # nearest first; ties by key so the order is deterministic
     L, X, Z, D, C = L[order], X[order], Z[order], D[order], C[order]
     keys = [TileKey._make(k) for k in zip(L.tolist(), X.tolist(), Z.tolist())]
     lods = [_LODS[c] for c in C.tolist()]
-    leaves = {}
-    for lv in np.unique(L).tolist():
-        codes = _codes(X[L == lv], Z[L == lv])
-        o = np.argsort(codes)
-        leaves[lv] = (codes[o], C[L == lv][o])
+    codes, leaves = _codes(X, Z), {}
+    for lv in np.unique(L).tolist():  # sorted codes per level: next frame's lookups are searchsorted
+        o = np.flatnonzero(L == lv)[np.argsort(codes[L == lv])]
+        leaves[lv] = (codes[o], C[o])
     return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, leaves, refined)

@@ -191,6 +191,22 @@ def test_hysteresis_holds_classes_under_jitter(boundary):
         sel = nxt
 
 
+def test_hysteresis_holds_the_quadtree_at_the_sse_threshold():
+    cfg = LodConfig(frustum_cull=False)
+    # distance at which a level-1 FAR tile's screen-space error equals the threshold
+    d_star = cfg.geometric_error(FAR, 1, TS) * cam().focal_px / cfg.sse_threshold
+    x = math.ceil(d_star / 100) * 100 - d_star
+    path = [x + 0.5 * (-1) ** i for i in range(6)]
+    fresh = [set(select_tiles(cam(px, 1.7, 25.0), TS, None, cfg).classes) for px in path]
+    assert any(a != b for a, b in zip(fresh, fresh[1:])), "jitter should split/merge a tile"
+    for start in (x - 0.5, x + 0.5):  # start merged, then split: both must hold
+        sel = select_tiles(cam(start, 1.7, 25.0), TS, None, cfg)
+        for px in path:
+            nxt = select_tiles(cam(px, 1.7, 25.0), TS, None, cfg, previous=sel)
+            assert set(nxt.classes) == set(sel.classes)
+            sel = nxt
+
+
 def test_hysteresis_lets_go_past_the_margin():
     cfg = LodConfig(frustum_cull=False)
     first = select_tiles(cam(55.0, 1.7, 25.0), TS, None, cfg)  # tile (0, 2, 0) is exactly 45 m ahead

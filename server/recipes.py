@@ -1,0 +1,43 @@
+"""What each baked asset is made from, and its content id.
+
+An asset id is the hash of its recipe (plus the bake code's version), so the
+server knows an asset's id before baking it, the cache is keyed by it, and a
+changed recipe or baker can never serve a stale file.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+
+BAKE_VERSION = 1  # bump when a baker's output changes for the same recipe
+
+# Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
+CLOUD_PARAMS = {"method": "hierarchy", "n_billboards": 64, "atlas_size": 1024}
+COARSE_PARAMS = {"method": "hierarchy", "n_billboards": 6, "atlas_size": 256}
+MODEL_DETAIL = 0.5
+HORIZON = {"k": 3, "texels": 256}
+
+KINDS = ("model", "cloud", "far", "horizon")
+MEDIA_TYPES = {"model": "application/x-cloudforest-plant", "cloud": "application/x-cloudforest-cloud",
+               "far": "application/x-cloudforest-fartile", "horizon": "application/x-cloudforest-cloud"}
+
+
+def asset_id(recipe: dict) -> str:
+    blob = json.dumps({"recipe": recipe, "bake_version": BAKE_VERSION}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def model_recipe(species: str, seed: int = 0, detail: float = MODEL_DETAIL) -> dict:
+    return {"kind": "model", "species": species, "seed": int(seed), "detail": float(detail)}
+
+
+def cloud_recipe(species: str, params: dict, seed: int = 0, detail: float = MODEL_DETAIL) -> dict:
+    return {"kind": "cloud", "model": model_recipe(species, seed, detail), "params": dict(params)}
+
+
+def far_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str]) -> dict:
+    return {"kind": "far", "world": world, "tile": list(key), "coarse": list(coarse_ids)}
+
+
+def horizon_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str]) -> dict:
+    return {"kind": "horizon", "world": world, "tile": list(key), "coarse": list(coarse_ids), **HORIZON}
