@@ -13,13 +13,18 @@ Height model: ``h(x, z) = amplitude * sqrt(2) * sum_o gain**o * n(x * f_o, z * f
 / sum_o gain**o`` with 2D Perlin gradient noise ``n`` (quintic fade, 8
 gradient directions, |n| <= sqrt(2)/2) and ``f_o = lacunarity**o / wavelength``,
 so ``|h| <= amplitude``. The gradient is evaluated analytically, so normals and
-slopes are exact derivatives of the heights, not finite differences.
+slopes are exact derivatives of the noise, not finite differences. Lattice
+indices and cell fractions are float64 (exact at 1e9 m); the interpolation
+runs in float32, which leaves micrometre-level noise on the heights.
 """
 from __future__ import annotations
 
 import struct
+from functools import lru_cache
 
 import numpy as np
+
+from shared.world import MAX_ABS_COORD
 
 __all__ = [
     "hash_ints",
@@ -45,8 +50,10 @@ _S11 = np.uint64(11)
 # avoid trig per lattice point and keep the noise isotropic enough for terrain.
 _D = np.sqrt(0.5)
 _GRAD = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [_D, _D], [-_D, _D], [_D, -_D], [-_D, -_D]])
-_GX = np.ascontiguousarray(_GRAD[:, 0])
-_GZ = np.ascontiguousarray(_GRAD[:, 1])
+# float32 interpolation: twice the SIMD width, and its ~1e-7 relative error is
+# micrometres of height; lattice indices and cell fractions stay float64.
+_GX = np.ascontiguousarray(_GRAD[:, 0], dtype=np.float32)
+_GZ = np.ascontiguousarray(_GRAD[:, 1], dtype=np.float32)
 
 
 def _mix_py(h: int) -> int:
@@ -95,7 +102,9 @@ def hash_ints(key: int, *ints: np.ndarray) -> np.ndarray:
     shapes (negative values are fine: they wrap to uint64). Returns a uint64
     array of the broadcast shape (at least 1-d, so numpy never warns about
     scalar overflow). Each input goes through a full splitmix64 round, so
-    neighbouring integers give unrelated hashes.
+    neighbouring integers give unrelated hashes. Each round runs at the shape
+    broadcast so far, so hashing a grid from its row and column indices costs
+    one full-size round, not two.
     """
     if not ints:
         raise ValueError("hash_ints needs at least one integer array")
@@ -103,10 +112,9 @@ def hash_ints(key: int, *ints: np.ndarray) -> np.ndarray:
     for a in arrs:
         if a.dtype.kind not in "iu":
             raise ValueError(f"hash_ints: integer arrays required, got dtype {a.dtype}")
-    h = np.full(np.broadcast_shapes(*(a.shape for a in arrs)), key & _MASK64, dtype=np.uint64)
-    for a in arrs:
-        h ^= a.astype(np.uint64) * _GOLDEN
-        _mix(h)
+    h = _mix(arrs[0].astype(np.uint64) * _GOLDEN ^ np.uint64(key & _MASK64))
+    for a in arrs[1:]:
+        h = _mix(h ^ a.astype(np.uint64) * _GOLDEN)
     return h
 
 
@@ -116,43 +124,58 @@ def to_unit(h: np.ndarray) -> np.ndarray:
 
 
 def _fade(t):
-    return t * t * t * (t * (t * 6.0 - 15.0) + 10.0)
+    return t * t * t * (t * (t * np.float32(6) - np.float32(15)) + np.float32(10))
 
 
 def _dfade(t):
-    return 30.0 * t * t * (t * (t - 2.0) + 1.0)
+    return np.float32(30) * t * t * (t * (t - np.float32(2)) + np.float32(1))
+
+
+def _corner_gradients(key: int, ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
+    """(8, N) gradients (x, z) of the corners 00, 10, 01, 11 of lattice cells (ix, iz).
+
+    The hash of a lattice point is hash_ints(key, i, k) on either path below,
+    so values never depend on which other points are evaluated with them.
+    """
+    n = ix.shape[0]
+    ax, az = int(ix.min()), int(iz.min())
+    w, hgt = int(ix.max()) - ax + 2, int(iz.max()) - az + 2
+    if w * hgt <= max(4096, n):
+        # Points of a tile share few lattice points: hash those once and gather.
+        lx = np.arange(ax, ax + w, dtype=np.int64)
+        lz = np.arange(az, az + hgt, dtype=np.int64)
+        g = (hash_ints(key, lx[None, :], lz[:, None]) >> np.uint64(61)).astype(np.intp)
+        gx, gz = _GX[g], _GZ[g]
+        table = np.stack([gx[:-1, :-1], gz[:-1, :-1], gx[:-1, 1:], gz[:-1, 1:],
+                          gx[1:, :-1], gz[1:, :-1], gx[1:, 1:], gz[1:, 1:]]).reshape(8, -1)
+        return np.take(table, (iz - az) * (w - 1) + (ix - ax), axis=1)
+    out = np.empty((8, n), np.float32)
+    hx0 = hash_ints(key, ix)
+    hx1 = hash_ints(key, ix + 1)
+    for k, (hx, dz) in enumerate(((hx0, 0), (hx1, 0), (hx0, 1), (hx1, 1))):
+        g = (_mix(hx ^ (iz + dz).astype(np.uint64) * _GOLDEN) >> np.uint64(61)).astype(np.intp)
+        out[2 * k] = _GX[g]
+        out[2 * k + 1] = _GZ[g]
+    return out
 
 
 def _perlin(key: int, x: np.ndarray, z: np.ndarray, grad: bool):
-    """2D gradient noise at lattice coordinates x, z (1-d float64 arrays).
+    """2D gradient noise at lattice coordinates x, z (1-d float64 arrays, N >= 1).
 
     Returns n, or (n, dn/dx, dn/dz) when ``grad``; |n| <= sqrt(2)/2.
     """
     fx0 = np.floor(x)
     fz0 = np.floor(z)
-    ix = fx0.astype(np.int64)
-    iz = fz0.astype(np.int64)
-    fx = x - fx0
-    fz = z - fz0
-    # Hash the x lattice index once and reuse it for both z rows.
-    hx0 = hash_ints(key, ix)
-    hx1 = hash_ints(key, ix + 1)
-
-    def corner(hx, izc):
-        h = hx ^ (izc.astype(np.uint64) * _GOLDEN)
-        g = (_mix(h) >> np.uint64(61)).astype(np.intp)
-        return _GX[g], _GZ[g]
-
-    g00 = corner(hx0.copy(), iz)
-    g10 = corner(hx1.copy(), iz)
-    g01 = corner(hx0, iz + 1)
-    g11 = corner(hx1, iz + 1)
-    fx1 = fx - 1.0
-    fz1 = fz - 1.0
-    n00 = g00[0] * fx + g00[1] * fz
-    n10 = g10[0] * fx1 + g10[1] * fz
-    n01 = g01[0] * fx + g01[1] * fz1
-    n11 = g11[0] * fx1 + g11[1] * fz1
+    fx = (x - fx0).astype(np.float32)
+    fz = (z - fz0).astype(np.float32)
+    g00x, g00z, g10x, g10z, g01x, g01z, g11x, g11z = _corner_gradients(
+        key, fx0.astype(np.int64), fz0.astype(np.int64))
+    fx1 = fx - np.float32(1)
+    fz1 = fz - np.float32(1)
+    n00 = g00x * fx + g00z * fz
+    n10 = g10x * fx1 + g10z * fz
+    n01 = g01x * fx + g01z * fz1
+    n11 = g11x * fx1 + g11z * fz1
     u = _fade(fx)
     v = _fade(fz)
     a = n00 + u * (n10 - n00)
@@ -163,13 +186,18 @@ def _perlin(key: int, x: np.ndarray, z: np.ndarray, grad: bool):
     du = _dfade(fx)
     dv = _dfade(fz)
     # d/dx of the bilinear blend of the four corner planes.
-    ax = g00[0] + u * (g10[0] - g00[0]) + du * (n10 - n00)
-    bx = g01[0] + u * (g11[0] - g01[0]) + du * (n11 - n01)
-    az = g00[1] + u * (g10[1] - g00[1])
-    bz = g01[1] + u * (g11[1] - g01[1])
+    ax = g00x + u * (g10x - g00x) + du * (n10 - n00)
+    bx = g01x + u * (g11x - g01x) + du * (n11 - n01)
+    az = g00z + u * (g10z - g00z)
+    bz = g01z + u * (g11z - g01z)
     dnx = ax + v * (bx - ax)
     dnz = az + v * (bz - az) + dv * (b - a)
     return n, dnx, dnz
+
+
+@lru_cache(maxsize=256)
+def _octave_keys(key: int, octaves: int) -> tuple[int, ...]:
+    return tuple(derive_key(key, o) for o in range(octaves))
 
 
 def fbm(key: int, x, z, wavelength: float, octaves: int = 1, lacunarity: float = 2.0,
@@ -188,14 +216,16 @@ def fbm(key: int, x, z, wavelength: float, octaves: int = 1, lacunarity: float =
     shape = x.shape
     x = x.ravel()
     z = z.ravel()
+    if x.size == 0:
+        e = np.zeros(shape)
+        return e if not grad else (e, e.copy(), e.copy())
     total = np.zeros(x.shape)
     gx = np.zeros(x.shape) if grad else None
     gz = np.zeros(x.shape) if grad else None
     norm = 0.0
     amp = 1.0
     freq = 1.0 / wavelength
-    for o in range(int(octaves)):
-        k = derive_key(key, o)
+    for o, k in enumerate(_octave_keys(key, int(octaves))):
         if grad:
             n, dx, dz = _perlin(k, x * freq, z * freq, True)
             gx += (amp * freq) * dx
@@ -275,8 +305,6 @@ def terrain_tile_mesh(world, tx: int, tz: int, level: int = 0, resolution: int =
     if not 1 <= resolution <= 4096:
         raise ValueError(f"terrain_tile_mesh: resolution must be in [1, 4096], got {resolution}")
     size = world.tile_size * (2 ** level)
-    from shared.world import MAX_ABS_COORD  # late: world imports nothing from here, but keep it one-way
-
     if max(abs(tx), abs(tx + 1), abs(tz), abs(tz + 1)) * size > MAX_ABS_COORD:
         raise ValueError(f"terrain_tile_mesh: tile ({tx}, {tz}) at level {level} lies beyond "
                          f"+-{MAX_ABS_COORD:g} m")

@@ -1,0 +1,67 @@
+"""``cloudforest-server``: serve a world, or pre-bake its assets."""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+
+def _common(p):
+    p.add_argument("--world", default=None, help="built-in world name or id, or a .json/.toml file (default mixed-300)")
+    p.add_argument("--cache", default=None, help="cache folder (default ~/.cache/cloudforest)")
+    p.add_argument("--cache-size", type=float, default=2.0, help="cache bound in GiB (default 2)")
+    p.add_argument("--workers", type=int, default=1, help="bake worker processes (default 1)")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="cloudforest-server", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("serve", help="run the HTTP + websocket server")
+    _common(s)
+    s.add_argument("--host", default="127.0.0.1")
+    s.add_argument("--port", type=int, default=8750)
+    s.add_argument("--log-level", default="info")
+    b = sub.add_parser("prebake", help="bake a region's assets into the cache")
+    _common(b)
+    b.add_argument("--region", default=None, help="x0,z0,x1,z1 in metres (default: the world's extent)")
+    b.add_argument("--levels", default="0,1", help="pyramid levels of far/horizon tiles (default 0,1)")
+    b.add_argument("--dask", default=None, help="a Dask scheduler address to bake on instead of local workers")
+    b.add_argument("--summary", default="prebake-summary.json")
+    args = ap.parse_args(argv)
+
+    from .cache import AssetCache
+    from .forest import resolve_world
+    try:
+        world = resolve_world(args.world)
+        cache = AssetCache(args.cache, max_bytes=int(args.cache_size * 2**30))
+    except (ValueError, OSError) as err:
+        print(f"cloudforest-server: error: {err}", file=sys.stderr)
+        return 2
+    if args.command == "serve":
+        import uvicorn
+
+        from .app import create_app
+        from .bakery import Bakery
+        logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+        app = create_app(world, cache, Bakery(args.workers))
+        print(f"serving world {world.name} ({world.id}) on http://{args.host}:{args.port} "
+              f"(API docs at /docs, cache {cache.root})", flush=True)
+        uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level, ws_max_size=1 << 20)
+        return 0
+    from .prebake import prebake
+    try:
+        region = tuple(float(v) for v in args.region.split(",")) if args.region else None
+        if region is not None and len(region) != 4:
+            raise ValueError("--region needs four numbers x0,z0,x1,z1")
+        levels = tuple(int(v) for v in args.levels.split(","))
+        summary = prebake(world, cache, region, levels, args.workers, args.dask, args.summary)
+    except ValueError as err:
+        print(f"cloudforest-server: error: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0 if summary["failed"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

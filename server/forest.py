@@ -1,0 +1,132 @@
+"""The server's view of the implicit forest: worlds, their assets, and tile payloads.
+
+Knows every asset's recipe by id (species assets when a world is served,
+tile assets when a tile is asked for), fetches from the cache or bakes
+through the bakery, and computes instance tiles on the fly (cheap, never stored).
+"""
+from __future__ import annotations
+
+import asyncio
+from dataclasses import dataclass
+
+from shared.placement import encode_instances, plants_in_tile
+from shared.tiles import MAX_LEVEL, TileKey
+from shared.world import BUILTIN_WORLDS, WorldSpec, load_world
+
+from . import recipes
+from .bakery import Bakery
+from .cache import AssetCache, check_id
+
+
+class NotFound(LookupError):
+    """Unknown world, asset, or a tile outside the world (a 404)."""
+
+
+class BadRequest(ValueError):
+    """A request that can never succeed as asked (a 400)."""
+
+
+@dataclass(frozen=True)
+class SpeciesAssets:
+    name: str
+    model: str
+    cloud: str
+    coarse: str
+
+
+class Forest:
+    def __init__(self, world: WorldSpec, cache: AssetCache, bakery: Bakery):
+        self.default = world
+        self.cache = cache
+        self.bakery = bakery
+        self.worlds: dict[str, WorldSpec] = {w.id: w for w in BUILTIN_WORLDS.values()}
+        self.worlds[world.id] = world
+        self.recipes: dict[str, dict] = {}
+        self._species: dict[str, list[SpeciesAssets]] = {}
+
+    # ---- worlds ------------------------------------------------------------------
+    def world(self, ref: str | None) -> WorldSpec:
+        if ref is None:
+            return self.default
+        if ref in self.worlds:
+            return self.worlds[ref]
+        if ref in BUILTIN_WORLDS:
+            return BUILTIN_WORLDS[ref]
+        raise NotFound(f"unknown world {ref!r}; known: " + ", ".join(
+            f"{w.name} ({i})" for i, w in self.worlds.items()))
+
+    def species(self, world: WorldSpec) -> list[SpeciesAssets]:
+        out = self._species.get(world.id)
+        if out is None:
+            out = []
+            for rule in world.species:
+                ids = []
+                for recipe in (recipes.model_recipe(rule.species),
+                               recipes.cloud_recipe(rule.species, recipes.CLOUD_PARAMS),
+                               recipes.cloud_recipe(rule.species, recipes.COARSE_PARAMS)):
+                    aid = recipes.asset_id(recipe)
+                    self.recipes[aid] = recipe
+                    ids.append(aid)
+                out.append(SpeciesAssets(rule.species, *ids))
+            self._species[world.id] = out
+        return out
+
+    # ---- tiles -------------------------------------------------------------------
+    def check_tile(self, world: WorldSpec, level: int, x: int, z: int) -> TileKey:
+        if not 0 <= level <= MAX_LEVEL:
+            raise BadRequest(f"level {level} must be within 0..{MAX_LEVEL}")
+        try:
+            key = TileKey(level, x, z)
+            x0, z0, x1, z1 = key.bounds(world.tile_size)
+        except ValueError as err:
+            raise BadRequest(str(err)) from None
+        if world.extent is not None:
+            ex0, ez0, ex1, ez1 = world.extent
+            if x1 <= ex0 or x0 >= ex1 or z1 <= ez0 or z0 >= ez1:
+                raise NotFound(f"tile {level}/{x}/{z} lies outside the world {world.name!r} "
+                               f"(extent {world.extent})")
+        return key
+
+    async def instances(self, world: WorldSpec, key: TileKey) -> bytes:
+        if key.level != 0:
+            raise BadRequest(f"instance tiles exist at level 0 only, got level {key.level}")
+
+        def make():
+            return encode_instances(world, key.x, key.z, plants_in_tile(world, key.x, key.z))
+
+        return await asyncio.to_thread(make)
+
+    def tile_asset_id(self, world: WorldSpec, key: TileKey, kind: str) -> str:
+        coarse = [s.coarse for s in self.species(world)]
+        make = recipes.far_recipe if kind == "far" else recipes.horizon_recipe
+        recipe = make(world.to_dict(), tuple(key), coarse)
+        aid = recipes.asset_id(recipe)
+        self.recipes[aid] = recipe
+        return aid
+
+    # ---- assets ------------------------------------------------------------------
+    def kind(self, asset_id: str) -> str | None:
+        r = self.recipes.get(asset_id)
+        return r["kind"] if r else None
+
+    async def asset(self, asset_id: str) -> bytes:
+        check_id(asset_id)
+        recipe = self.recipes.get(asset_id)
+        if recipe is None:
+            data = await asyncio.to_thread(self.cache.get, asset_id)
+            if data is None:
+                raise NotFound(f"unknown asset {asset_id}")
+            return data
+
+        async def bake() -> bytes:
+            inputs = {}
+            for dep in recipe.get("coarse", []):
+                inputs[dep] = await self.asset(dep)
+            return await self.bakery.bake(recipe, inputs)
+
+        return await self.cache.get_or_bake(asset_id, bake)
+
+
+def resolve_world(ref: str | None) -> WorldSpec:
+    """The world a command line names (built-in name, id or file); the default when None."""
+    return load_world(ref) if ref else load_world()

@@ -1,0 +1,82 @@
+"""Bake jobs: pure functions from a recipe (and input payloads) to bytes.
+
+They run in worker processes (GL contexts live there, never in the server's
+event loop) and take only plain data, so the same functions can run on a Dask
+or Ray cluster. Each worker makes its GL context on first use.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import recipes
+
+_ctx = None
+
+
+def gl():
+    global _ctx
+    if _ctx is None:
+        from shared.gl import create_context
+        _ctx = create_context(window=False)
+    return _ctx
+
+
+def far_species_mask(world, level: int) -> np.ndarray:
+    """Which species slots a far tile of ``level`` keeps: small plants vanish first.
+
+    Ground plants never reach far tiles (sub-pixel beyond the middle ring);
+    shrubs stay at level 0 only; trees everywhere.
+    """
+    from shared.species import get_species
+    heights = np.array([get_species(r.species).height for r in world.species])
+    return heights >= (2.0 if level == 0 else 8.0)
+
+
+def tile_plants(world, key: tuple[int, int, int], keep: np.ndarray | None = None):
+    """All plants of the base tiles under pyramid tile ``key`` (level, x, z), concatenated."""
+    from shared.placement import plants_in_tile
+    level, x, z = key
+    n = 1 << level
+    parts = []
+    for bx in range(x * n, (x + 1) * n):
+        for bz in range(z * n, (z + 1) * n):
+            p = plants_in_tile(world, bx, bz)
+            sel = np.ones(len(p.species), bool) if keep is None else keep[p.species]
+            parts.append((p.positions[sel], p.rotation[sel], p.scale[sel], p.species[sel]))
+    if not parts:
+        return np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.zeros(0, np.int64)
+    return tuple(np.concatenate(c) for c in zip(*parts))
+
+
+def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
+    """Bake one asset. ``inputs`` maps the asset ids the recipe names to their payloads."""
+    kind = recipe["kind"]
+    inputs = inputs or {}
+    if kind == "model":
+        from shared.generator import generate
+        return generate(recipe["species"], seed=recipe["seed"], detail=recipe["detail"]).to_bytes()
+    if kind == "cloud":
+        from shared.generator import generate
+        from server.bake.cloud_baker import build_cloud
+        m = recipe["model"]
+        model = generate(m["species"], seed=m["seed"], detail=m["detail"])
+        return build_cloud(model, ctx=gl(), **recipe["params"]).to_bytes()
+    if kind in ("far", "horizon"):
+        from shared.cloud import BillboardCloud
+        from shared.far_tile import merge_far_tile
+        from shared.world import WorldSpec
+        world = WorldSpec.from_dict(recipe["world"])
+        level = recipe["tile"][0]
+        clouds = [BillboardCloud.from_bytes(inputs[i]) for i in recipe["coarse"]]
+        pos, rot, scale, sp = tile_plants(world, tuple(recipe["tile"]), far_species_mask(world, level))
+        tile = merge_far_tile(clouds, pos, rot, scale, sp, meta={"tile": recipe["tile"], "world": world.id})
+        if kind == "far":
+            return tile.to_bytes()
+        from server.bake.horizon import bake_horizon_tile
+        from shared.passes.far_tiles import FarTilePass
+        fp = FarTilePass(gl(), clouds)
+        try:
+            return bake_horizon_tile(gl(), fp, tile, level, k=recipe["k"], texels=recipe["texels"]).to_bytes()
+        finally:
+            fp.release_all()
+    raise ValueError(f"unknown recipe kind {kind!r}; expected one of {recipes.KINDS}")

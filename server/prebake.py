@@ -1,0 +1,118 @@
+"""Batch pre-bake: fill the cache for a region of a world.
+
+``plan()`` lists the assets (species models and clouds, then far and horizon
+tiles of the asked levels), ``run()`` bakes what the cache lacks with a
+progress bar, skipping what is there (so a stopped run resumes), and writes a
+summary. The work item is :func:`server.jobs.run` on plain data, so the same
+plan runs on a Dask cluster with ``--dask SCHEDULER`` (dask.distributed
+installed separately).
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from shared.tiles import TileKey
+from shared.world import WorldSpec
+
+from . import recipes
+from .bakery import Bakery
+from .cache import AssetCache
+from .forest import Forest
+
+
+def plan(forest: Forest, world: WorldSpec, region, levels) -> list[tuple[str, dict]]:
+    """(asset id, recipe) pairs in dependency order: species assets first."""
+    items = []
+    for s in forest.species(world):
+        for aid in (s.model, s.cloud, s.coarse):
+            items.append((aid, forest.recipes[aid]))
+    x0, z0, x1, z1 = region
+    for level in levels:
+        side = world.tile_size * (1 << level)
+        for tx in range(int(x0 // side), int(-(-x1 // side))):
+            for tz in range(int(z0 // side), int(-(-z1 // side))):
+                key = TileKey(level, tx, tz)
+                for kind in ("far", "horizon"):
+                    aid = forest.tile_asset_id(world, key, kind)
+                    items.append((aid, forest.recipes[aid]))
+    return items
+
+
+async def run_local(forest: Forest, items, progress) -> dict:
+    done = skipped = failed = 0
+    sem = asyncio.Semaphore(max(1, forest.bakery.workers))
+
+    async def one(aid, recipe):
+        nonlocal done, skipped, failed
+        if aid in forest.cache:
+            skipped += 1
+        else:
+            async with sem:
+                try:
+                    await forest.asset(aid)
+                    done += 1
+                except Exception as err:  # keep going; the summary lists the failure count
+                    failed += 1
+                    tqdm.write(f"failed {recipe['kind']} {aid}: {err}")
+        progress.update(1)
+
+    species = [i for i in items if i[1]["kind"] in ("model", "cloud")]
+    tiles = [i for i in items if i[1]["kind"] not in ("model", "cloud")]
+    await asyncio.gather(*(one(a, r) for a, r in species))  # tiles need the coarse clouds
+    await asyncio.gather(*(one(a, r) for a, r in tiles))
+    return {"baked": done, "skipped": skipped, "failed": failed}
+
+
+def run_dask(forest: Forest, items, scheduler: str, progress) -> dict:
+    from dask.distributed import Client  # optional dependency
+
+    from . import jobs
+    client = Client(scheduler)
+    done = skipped = 0
+    pending = [(a, r) for a, r in items if a not in forest.cache]
+    skipped = len(items) - len(pending)
+    progress.update(skipped)
+    for stage in (("model", "cloud"), ("far", "horizon")):
+        batch = [(a, r) for a, r in pending if r["kind"] in stage]
+        futures = {}
+        for aid, r in batch:
+            inputs = {d: forest.cache.get(d) for d in r.get("coarse", [])}
+            futures[client.submit(jobs.run, r, inputs, pure=False)] = aid
+        for fut, aid in futures.items():
+            forest.cache.put(aid, fut.result())
+            done += 1
+            progress.update(1)
+    client.close()
+    return {"baked": done, "skipped": skipped, "failed": 0}
+
+
+def prebake(world: WorldSpec, cache: AssetCache, region=None, levels=(0, 1), workers: int = 1,
+            dask: str | None = None, summary_path: str | Path | None = None) -> dict:
+    if region is None:
+        if world.extent is None:
+            raise ValueError("an unbounded world needs --region x0,z0,x1,z1")
+        region = world.extent
+    x0, z0, x1, z1 = region
+    if not (x0 < x1 and z0 < z1):
+        raise ValueError(f"region {region!r} is empty or inverted")
+    bakery = Bakery(workers)
+    forest = Forest(world, cache, bakery)
+    items = plan(forest, world, region, levels)
+    t0 = time.perf_counter()
+    with tqdm(total=len(items), desc=f"prebake {world.name}", unit="asset", smoothing=0.1) as bar:
+        if dask:
+            counts = run_dask(forest, items, dask, bar)
+        else:
+            counts = asyncio.run(run_local(forest, items, bar))
+    bakery.close()
+    summary = {"world": world.name, "world_id": world.id, "region": list(region), "levels": list(levels),
+               "assets": len(items), **counts, "seconds": round(time.perf_counter() - t0, 2),
+               "cache_dir": str(cache.root), "cache_bytes": cache.total_bytes}
+    if summary_path:
+        Path(summary_path).write_text(json.dumps(summary, indent=2))
+    return summary
