@@ -39,7 +39,7 @@ def main() -> None:
                 t = time.perf_counter()
                 last = build_cloud(m, ctx=ctx, method=method, n_billboards=args.billboards)
                 totals.append(time.perf_counter() - t)
-            tm = last.meta["timings"]
+            tm = last.timings
             print(f"| {name} | {m.n_triangles:,} | {method} | {last.n_billboards} | {tm['plan_s']:.2f} | "
                   f"{tm['bake_s']:.2f} | {tm['post_s']:.2f} | {statistics.median(totals):.2f} | "
                   f"{last.atlas_bytes() / 2**20:.1f} |")

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import npzio
+
 FORMAT_VERSION = 1
 LIGHTING_MODES = ("normal", "prelit", "color")
 
@@ -89,16 +91,14 @@ class BillboardCloud:
 
     # ---- persistence ------------------------------------------------------------
     def to_bytes(self) -> bytes:
-        buf = io.BytesIO()
         header = {"format": "cloudforest.cloud", "version": FORMAT_VERSION, "meta": self.meta}
-        np.savez_compressed(buf, header=np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8),
-                            **{k: getattr(self, k) for k in self._ARRAYS})
-        return buf.getvalue()
+        return npzio.dumps({"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8),
+                            **{k: getattr(self, k) for k in self._ARRAYS}})
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "BillboardCloud":
         try:
-            z = np.load(io.BytesIO(data), allow_pickle=False)
+            z = npzio.loads(data)
             header = json.loads(bytes(z["header"]).decode())
             arrays = {k: z[k] for k in cls._ARRAYS}
         except Exception as err:

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import npzio
 from .cloud import BillboardCloud
 
 VERTEX_DTYPE = np.dtype([("position", "<u2", 3), ("uv", "<u2", 2), ("normal", "i1", 3),
@@ -60,17 +61,16 @@ class FarTile:
         return self.vertices.nbytes + self.indices.nbytes
 
     def to_bytes(self) -> bytes:
-        buf = io.BytesIO()
         header = {"format": "cloudforest.fartile", "version": FORMAT_VERSION, "n_plants": self.n_plants,
                   "layers": self.layers, "meta": self.meta}
-        np.savez(buf, header=np.frombuffer(json.dumps(header).encode(), np.uint8),
-                 vertices=self.vertices.view(np.uint8), indices=self.indices, bounds=self.bounds)
-        return buf.getvalue()
+        return npzio.dumps({"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8),
+                            "vertices": self.vertices.view(np.uint8), "indices": self.indices,
+                            "bounds": self.bounds}, compress=False)
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "FarTile":
         try:
-            z = np.load(io.BytesIO(data), allow_pickle=False)
+            z = npzio.loads(data)
             header = json.loads(bytes(z["header"]).decode())
             raw = z["vertices"]
             if raw.size % VERTEX_DTYPE.itemsize:

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import npzio
+
 BARK = 0
 LEAF = 1
 KIND_NAMES = {BARK: "bark", LEAF: "leaf"}
@@ -226,9 +228,7 @@ class PlantModel:
         return h.hexdigest()
 
     def to_bytes(self) -> bytes:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **self._payload())
-        return buf.getvalue()
+        return npzio.dumps(self._payload())
 
     def save(self, path: str | Path) -> Path:
         """Write one ``.npz`` file atomically (temp file + rename)."""
@@ -241,7 +241,7 @@ class PlantModel:
     @classmethod
     def from_bytes(cls, data: bytes) -> "PlantModel":
         try:
-            z = np.load(io.BytesIO(data), allow_pickle=False)
+            z = npzio.loads(data)
             header = json.loads(bytes(z["header"]).decode())
         except Exception as err:
             raise ValueError(f"not a cloudforest plant file: {err}") from err

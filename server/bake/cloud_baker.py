@@ -116,11 +116,13 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
         "bounds": model.bounds().tolist(),
         "texels_per_metre": density,
         "materials": mats,
-        "timings": {k: round(v, 4) for k, v in timings.items()},
         **info,
     }
-    return BillboardCloud(corners=corners, normals=normals, clusters=[pl.cluster for pl in plans],
-                          rects=rects, color=color, normal=normal, prelit=prelit, meta=meta)
+    cloud = BillboardCloud(corners=corners, normals=normals, clusters=[pl.cluster for pl in plans],
+                           rects=rects, color=color, normal=normal, prelit=prelit, meta=meta)
+    # Timings are not part of the asset: its bytes must not change from bake to bake.
+    cloud.timings = {k: round(v, 4) for k, v in timings.items()}
+    return cloud
 
 
 def _bake(ctx, model, plans, rects_px, size, sun, progress):

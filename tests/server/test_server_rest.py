@@ -1,0 +1,127 @@
+"""REST against a real uvicorn server on loopback."""
+import asyncio
+import os
+import signal
+import subprocess
+import time
+
+import httpx
+import numpy as np
+import pytest
+
+from shared.cloud import BillboardCloud
+from shared.placement import decode_instances
+from shared.world import load_world
+
+
+def species(server):
+    return httpx.get(server.url + "/api/worlds/mixed-300/species").json()
+
+
+def test_worlds_and_specs(server):
+    worlds = httpx.get(server.url + "/api/worlds").json()
+    names = {w["name"] for w in worlds}
+    assert {"mixed-300", "forest-1000", "small-forest-300", "endless"} <= names
+    w = load_world("mixed-300")
+    spec = httpx.get(server.url + f"/api/worlds/{w.id}").json()
+    assert spec["id"] == w.id and spec["seed"] == w.seed
+    assert [s["name"] for s in species(server)] == list(w.species_names)
+
+
+def test_instance_tile_matches_local_generation(server):
+    w = load_world("mixed-300")
+    r = httpx.get(server.url + "/api/worlds/mixed-300/tiles/0/1/-2")
+    assert r.status_code == 200
+    plants = decode_instances(w, 1, -2, r.content)
+    from shared.placement import plants_in_tile
+    local = plants_in_tile(w, 1, -2)
+    assert len(plants) == len(local) > 0
+    assert np.allclose(plants.positions, local.positions, atol=0.05)
+
+
+def test_asset_etag_304_and_views(server):
+    aid = species(server)[0]["coarse"]
+    r = httpx.get(server.url + f"/api/assets/{aid}", timeout=120)
+    assert r.status_code == 200 and r.headers["etag"] == f'"{aid}"' and "immutable" in r.headers["cache-control"]
+    cloud = BillboardCloud.from_bytes(r.content)
+    assert cloud.n_billboards > 0
+    r2 = httpx.get(server.url + f"/api/assets/{aid}", headers={"If-None-Match": f'"{aid}"'})
+    assert r2.status_code == 304 and not r2.content
+    png = httpx.get(server.url + f"/api/assets/{aid}/atlas.png?layer=normal")
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    glb = httpx.get(server.url + f"/api/assets/{aid}/cloud.glb")
+    assert glb.status_code == 200 and glb.content[:4] == b"glTF"
+
+
+@pytest.mark.parametrize("path,status", [
+    ("/api/assets/zzzz", 400),
+    ("/api/assets/" + "0" * 32, 404),
+    ("/api/assets/..%2f..%2fetc%2fpasswd", 404),
+    ("/api/worlds/atlantis", 404),
+    ("/api/worlds/mixed-300/tiles/0/999/0", 404),
+    ("/api/worlds/mixed-300/tiles/99/0/0", 400),
+    ("/api/worlds/mixed-300/tiles/1/0/0", 400),
+    ("/api/worlds/mixed-300/tiles/a/0/0", 400),
+    ("/api/worlds/mixed-300/tiles/0/99999999999999999999/0", 400),
+    ("/api/worlds/mixed-300/tiles/0/0/0/sideways", 400),
+    ("/api/assets/" + "0" * 32 + "/atlas.png?layer=x", 400),
+])
+def test_bad_requests_get_json_4xx(server, path, status):
+    r = httpx.get(server.url + path)
+    assert r.status_code == status, r.text
+    if r.headers.get("content-type", "").startswith("application/json"):
+        assert "detail" in r.json()
+
+
+def test_single_flight_under_50_concurrent_requests(server):
+    aid = species(server)[3]["coarse"]
+    before = server.health()["bakes"]
+
+    async def main():
+        async with httpx.AsyncClient(timeout=180) as c:
+            return await asyncio.gather(*(c.get(server.url + f"/api/assets/{aid}") for _ in range(50)))
+
+    res = asyncio.run(main())
+    assert all(r.status_code == 200 for r in res)
+    assert len({r.content for r in res}) == 1
+    assert server.health()["bakes"] - before == 1
+
+
+def test_truncated_cache_file_is_rebaked(server):
+    aid = species(server)[4]["coarse"]
+    good = httpx.get(server.url + f"/api/assets/{aid}", timeout=120).content
+    path = os.path.join(server.cache_dir, aid[:2], aid)
+    with open(path, "r+b") as f:
+        f.truncate(os.path.getsize(path) // 2)
+    again = httpx.get(server.url + f"/api/assets/{aid}", timeout=120)
+    assert again.status_code == 200 and again.content == good
+    assert os.path.getsize(path) > len(good)
+
+
+def test_killed_worker_leaves_nothing_served(server):
+    aid = species(server)[1]["cloud"]  # a full cloud: a few seconds of baking
+
+    async def request():
+        async with httpx.AsyncClient(timeout=120) as c:
+            return await c.get(server.url + f"/api/assets/{aid}")
+
+    async def main():
+        task = asyncio.create_task(request())
+        deadline = time.time() + 30
+        killed = []
+        while time.time() < deadline and not killed:
+            await asyncio.sleep(0.3)
+            out = subprocess.run(["pgrep", "-P", str(server.proc.pid)], capture_output=True, text=True).stdout
+            for pid in out.split():
+                if "multiprocessing" in open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="ignore"):
+                    await asyncio.sleep(1.0)  # let the bake start inside the worker
+                    os.kill(int(pid), signal.SIGKILL)
+                    killed.append(pid)
+        return await task, killed
+
+    r, killed = asyncio.run(main())
+    assert killed, "no worker process found to kill"
+    assert r.status_code == 503 and r.json()["error"] == "bake_failed"
+    assert not os.path.exists(os.path.join(server.cache_dir, aid[:2], aid))
+    ok = httpx.get(server.url + f"/api/assets/{aid}", timeout=180)
+    assert ok.status_code == 200 and BillboardCloud.from_bytes(ok.content).n_billboards > 0
