@@ -301,80 +301,71 @@ def _region_arrays(world: WorldSpec, tile):
     if tile[0] >= tile[2] or tile[1] >= tile[3] or _clip(tile, world.extent) is None:
         return {}
     plans = [p for p in _plans(world) if world.species[p.index].density > 0.0]
-    cand = {}
-    for plan in plans:
-        g = plan.halo
-        box = _clip((tile[0] - g, tile[1] - g, tile[2] + g, tile[3] + g), world.extent)
-        if box is not None:
-            cand[plan.index] = _candidates(plan, box)
-    if not cand:
-        return {}
-    # Step 4 filters that depend on the position alone, batched over all rules
-    # so each noise runs once per tile instead of once per rule.
-    order = list(cand)
-    sizes = [cand[i][0].shape[0] for i in order]
-    starts = np.concatenate([[0], np.cumsum(sizes)])
-    ax = np.concatenate([cand[i][0] for i in order])
-    az = np.concatenate([cand[i][1] for i in order])
-    keep = np.ones(ax.shape[0], bool)
-    rules = [world.species[i] for i in order]
-    for scale_m in sorted({r.mask[0] for r in rules if r.mask is not None}):
-        users = [k for k, r in enumerate(rules) if r.mask is not None and r.mask[0] == scale_m]
-        idx = np.concatenate([np.arange(starts[k], starts[k + 1]) for k in users])
-        m = mask_value(world, scale_m, ax[idx], az[idx])
-        off = 0
-        for k in users:  # idx is the users' ranges one after the other
-            _, threshold, invert = rules[k].mask
-            mk = m[off:off + sizes[k]]
-            off += sizes[k]
-            keep[starts[k]:starts[k + 1]] &= (mk < threshold) if invert else (mk >= threshold)
-    sel = np.flatnonzero(keep)
-    steep = np.zeros(ax.shape[0], bool)
-    for k, r in enumerate(rules):
-        if r.max_slope < 90.0:
-            steep[starts[k]:starts[k + 1]] = True
-    ay = np.empty(ax.shape[0])
-    grad2 = np.zeros(ax.shape[0])
-    need_g = sel[steep[sel]]
-    flat = sel[~steep[sel]]
-    if flat.size:
-        ay[flat] = height(world, ax[flat], az[flat])
-    if need_g.size:
-        yy, gx, gz = height_and_gradient(world, ax[need_g], az[need_g])
-        ay[need_g] = yy
-        grad2[need_g] = gx * gx + gz * gz
-    for k, r in enumerate(rules):
-        sl = slice(starts[k], starts[k + 1])
-        y = ay[sl]
-        lo, hi = r.elevation
-        ok = keep[sl]
-        ok[ok] = (y[ok] >= lo) & (y[ok] <= hi)
-        if r.max_slope < 90.0:
-            ok &= grad2[sl] <= math.tan(math.radians(r.max_slope)) ** 2
-        keep[sl] = ok
-    # Precedence, highest rank first, against the final plants of higher ranks.
+    targets = {j for p in plans for j, _ in p.checks}
     final, out = {}, {}
+    # Highest rank first: a rule's precedence check needs the final plants of
+    # the ranks above it. Cheap filters run first, the terrain (the dearest)
+    # only on what is left.
     for plan in plans:
         i = plan.index
-        if i not in cand:
+        rule = world.species[i]
+        g = plan.halo
+        box = _clip((tile[0] - g, tile[1] - g, tile[2] + g, tile[3] + g), world.extent)
+        if box is None:
             continue
-        k = order.index(i)
-        sl = slice(starts[k], starts[k + 1])
-        ok = keep[sl]
-        x, z, y, hh = ax[sl][ok], az[sl][ok], ay[sl][ok], cand[i][2][ok]
-        cells = cand[i][3][4][ok]
+        x, z, hh, grid = _candidates(plan, box)
+        cells = grid[4]
+        if rule.mask is not None and x.size:
+            scale_m, threshold, invert = rule.mask
+            m = mask_value(world, scale_m, x, z)
+            ok = (m < threshold) if invert else (m >= threshold)
+            x, z, hh, cells = x[ok], z[ok], hh[ok], cells[ok]
         if plan.checks and x.size:
-            free = np.ones(x.shape[0], bool)
+            taken = np.zeros(x.shape[0], bool)
+            own = None
             for j, rad in plan.checks:
-                if j in final:
-                    free &= ~_near(final[j], x, z, rad)
-            x, z, y, hh, cells = x[free], z[free], y[free], hh[free], cells[free]
-        if any(i == j for p in plans for j, _ in p.checks):
-            final[i] = _grid_of(cand[i][3], plan.cell, cells, x, z)
-        if plan.halo > 0.0:
+                if j not in final:
+                    continue
+                grid_j, bx, bz = final[j]
+                # Search from whichever side has fewer cells to visit; both
+                # evaluate the same distances, so the result is the same.
+                k = math.ceil(rad / plan.cell)
+                if 3 * bx.shape[0] * (2 * k + 1) ** 2 < x.shape[0] * 9:  # ~3x dearer per cell
+                    if own is None:
+                        own = _index_grid(grid, cells)
+                    taken |= _taken_by(own, plan.cell, x, z, bx, bz, rad, k)
+                else:
+                    taken |= _near(grid_j, x, z, rad)
+            free = ~taken
+            x, z, hh, cells = x[free], z[free], hh[free], cells[free]
+        lo, hi = rule.elevation
+        amp = world.terrain.amplitude
+        if rule.max_slope < 90.0 or lo > -amp or hi < amp:
+            if rule.max_slope < 90.0:
+                y, gx, gz = height_and_gradient(world, x, z)
+                ok = (y >= lo) & (y <= hi) & (gx * gx + gz * gz <= math.tan(math.radians(rule.max_slope)) ** 2)
+            else:
+                y = height(world, x, z)
+                ok = (y >= lo) & (y <= hi)
+            if not ok.all():
+                x, z, y, hh, cells = x[ok], z[ok], y[ok], hh[ok], cells[ok]
+        else:
+            y = None  # the terrain cannot remove any: heights later, for the tile only
+        if i in targets:
+            final[i] = (_grid_of(grid, plan.cell, cells, x, z), x, z)
+        if g > 0.0:
             inside = (x >= tile[0]) & (x < tile[2]) & (z >= tile[1]) & (z < tile[3])
-            x, z, y, hh = x[inside], z[inside], y[inside], hh[inside]
+            x, z, hh = x[inside], z[inside], hh[inside]
+            y = None if y is None else y[inside]
         out[i] = (x, z, y, hh)
+    later = [i for i in out if out[i][2] is None]
+    if later:
+        ys = height(world, np.concatenate([out[i][0] for i in later]), np.concatenate([out[i][1] for i in later]))
+        start = 0
+        for i in later:
+            x, z, _, hh = out[i]
+            out[i] = (x, z, ys[start:start + x.shape[0]], hh)
+            start += x.shape[0]
     return out
 
 
@@ -389,6 +380,37 @@ def _grid_of(grid, cell, cells, x, z):
     gx[flat] = x
     gz[flat] = z
     return gx, gz, ix_first, iz_first, w, cell
+
+
+def _index_grid(grid, cells):
+    """Padded flat grid of a rule's plant indices (-1 where none)."""
+    ix_first, iz_first, w, hgt, _ = grid
+    idx = np.full(w * hgt, -1, np.int64)
+    row, col = np.divmod(cells, w - 2)
+    idx[(row + 1) * w + col + 1] = np.arange(cells.shape[0])
+    return idx, ix_first, iz_first, w, hgt
+
+
+def _taken_by(own, cell, x, z, bx, bz, rad, k):
+    """Whether one of the points (bx, bz) is closer than rad to each (x, z),
+    found by visiting the (2k + 1)**2 cells of the (x, z) rule's own grid
+    around every b; k * cell >= rad, so no candidate closer than rad is missed."""
+    idx_grid, ix_first, iz_first, w, hgt = own
+    bi = np.floor(bx / cell).astype(np.int64) - ix_first
+    bk = np.floor(bz / cell).astype(np.int64) - iz_first
+    d = np.arange(-k, k + 1)
+    di, dk = (a.ravel() for a in np.meshgrid(d, d))
+    ci = bi[:, None] + di
+    ck = bk[:, None] + dk
+    valid = (ci >= 0) & (ci < w) & (ck >= 0) & (ck < hgt)
+    idx = np.where(valid, np.take(idx_grid, np.where(valid, ck * w + ci, 0)), -1)
+    hit = idx >= 0
+    a = idx[hit]
+    b = np.nonzero(hit)[0]
+    d2 = (x[a] - bx[b]) ** 2 + (z[a] - bz[b]) ** 2
+    taken = np.zeros(x.shape[0], bool)
+    taken[a[d2 < rad * rad]] = True
+    return taken
 
 
 def _near(grid, x, z, rad):
