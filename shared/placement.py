@@ -91,6 +91,7 @@ _INV24 = np.float32(1.0 / 16777216.0)
 _BELOW_TWO_PI = np.nextafter(np.float32(2 * np.pi), np.float32(0))  # float32(2 pi) > 2 pi
 _MASK_OCTAVES = 3
 _MASK_STEPS = 16                        # mask lattice nodes per scale_m
+_CHUNK = 64                             # mask lattice cells per cached chunk side
 _MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is ~uniform
 
 HEADER = struct.Struct("<4sIiI")        # magic, count, base height (cm), tile key
@@ -174,40 +175,63 @@ def _plans(world: WorldSpec) -> tuple[_Plan, ...]:
     return tuple(plans)
 
 
+@lru_cache(maxsize=256)  # float32 chunks of 16 KiB: at most 4 MiB
+def _mask_chunk(key: int, scale_m: float, cx: int, cz: int) -> np.ndarray:
+    """Mask node values of one chunk: (C + 1)**2 nodes from node (cx*C, cz*C), flat.
+
+    A pure function of its arguments, cached because neighbouring tiles (and
+    rules sharing a mask) read the same chunks; whatever is cached, values are
+    the same as evaluated directly.
+    """
+    i = np.arange(cx * _CHUNK, (cx + 1) * _CHUNK + 1, dtype=np.int64)
+    k = np.arange(cz * _CHUNK, (cz + 1) * _CHUNK + 1, dtype=np.int64)
+    v = _mask_nodes(key, scale_m, i[None, :], k[:, None]).ravel()
+    v.flags.writeable = False
+    return v
+
+
+def _mask_nodes(key: int, scale_m: float, i, k) -> np.ndarray:
+    """Mask values (float32: plenty for a threshold) at integer lattice nodes."""
+    step = scale_m / _MASK_STEPS
+    return ndtr(fbm(key, i * step, k * step, scale_m, _MASK_OCTAVES) / _MASK_SIGMA).astype(np.float32)
+
+
 def mask_value(world: WorldSpec, scale_m: float, x, z) -> np.ndarray:
     """Mask noise in [0, 1] (about uniform) at x, z (broadcast shape); seed and scale_m only.
 
     Defined as the bilinear interpolation of Phi(fbm / sigma) sampled on a
     world-anchored lattice of spacing scale_m / 16: its smallest octave has a
-    wavelength of scale_m / 4, so the interpolation is invisible, and a tile
-    needs a few hundred noise samples instead of one per plant.
+    wavelength of scale_m / 4, so the interpolation is invisible, and the
+    lattice values are computed once per chunk of 64 x 64 cells, not per plant.
     """
     x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
     shape = x.shape
     x, z = x.ravel(), z.ravel()
     if x.size == 0:
         return np.zeros(shape)
-    key = derive_key(world.seed, "mask", float(scale_m))
+    scale_m = float(scale_m)
+    key = derive_key(world.seed, "mask", scale_m)
     step = scale_m / _MASK_STEPS
     gx, gz = x / step, z / step
     fx0, fz0 = np.floor(gx), np.floor(gz)
     fx, fz = gx - fx0, gz - fz0
     ix, iz = fx0.astype(np.int64), fz0.astype(np.int64)
-
-    def node(i, k):  # node values from integer lattice indices, whichever path asks
-        n = fbm(key, i * step, k * step, scale_m, _MASK_OCTAVES)
-        return ndtr(n / _MASK_SIGMA)
-
-    ax, az = int(ix.min()), int(iz.min())
-    w, hgt = int(ix.max()) - ax + 2, int(iz.max()) - az + 2
-    if w * hgt <= max(4096, 4 * x.size):
-        li = np.arange(ax, ax + w, dtype=np.int64)
-        lk = np.arange(az, az + hgt, dtype=np.int64)
-        grid = node(li[None, :], lk[:, None]).ravel()
-        f = (iz - az) * w + (ix - ax)
+    cx0, cz0 = int(ix.min()) // _CHUNK, int(iz.min()) // _CHUNK
+    ncx, ncz = int(ix.max()) // _CHUNK - cx0 + 1, int(iz.max()) // _CHUNK - cz0 + 1
+    if ncx * ncz <= 64:
+        # Stitch the cached chunks covering the points (they share edge nodes).
+        w, hgt = ncx * _CHUNK + 1, ncz * _CHUNK + 1
+        grid = np.empty((hgt, w))  # float64: the interpolation below stays float64
+        for a in range(ncz):
+            for b in range(ncx):
+                chunk = _mask_chunk(key, scale_m, cx0 + b, cz0 + a).reshape(_CHUNK + 1, _CHUNK + 1)
+                grid[a * _CHUNK:(a + 1) * _CHUNK + 1, b * _CHUNK:(b + 1) * _CHUNK + 1] = chunk
+        grid = grid.ravel()
+        f = (iz - cz0 * _CHUNK) * w + (ix - cx0 * _CHUNK)
         v00, v10, v01, v11 = (np.take(grid, f + o) for o in (0, 1, w, w + 1))
-    else:
-        v00, v10, v01, v11 = node(ix, iz), node(ix + 1, iz), node(ix, iz + 1), node(ix + 1, iz + 1)
+    else:  # scattered points: evaluate their corner nodes directly (same values)
+        v00, v10, v01, v11 = (_mask_nodes(key, scale_m, ix + a, iz + b).astype(np.float64)
+                              for a, b in ((0, 0), (1, 0), (0, 1), (1, 1)))
     a = v00 + fx * (v10 - v00)
     b = v01 + fx * (v11 - v01)
     return (a + fz * (b - a)).reshape(shape)
