@@ -14,16 +14,29 @@ uniform vec3 leaf_material;   // specular, shininess, translucency
 uniform vec3 bark_material;
 uniform mat3 m_model_normal;  // rotation part of m_model (uniform scale)
 
+uniform vec4 debug_color;      // rgb, and how much of it replaces the shading (LOD view)
+uniform vec3 debug_band_color; // LOD view: billboards still fading in
+
 in vec3 v_world;
 in vec3 v_normal;
 in vec2 v_uv;
+flat in vec2 v_yaw;
+#ifdef INSTANCED
+flat in float v_threshold;
+#endif
 out vec4 f_color;
 
 void main() {
     vec4 albedo = texture(texture0, v_uv);
-    if (albedo.a < alpha_cutoff) discard;
+#ifdef INSTANCED
+    float cutoff = max(alpha_cutoff, v_threshold);
+#else
+    float cutoff = alpha_cutoff;
+#endif
+    if (albedo.a < cutoff) discard;
     if (lighting_mode == 1) {
-        f_color = vec4(texture(texture2, v_uv).rgb, 1.0);
+        f_color = vec4(apply_fog(texture(texture2, v_uv).rgb, v_world), 1.0);
+        f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
         return;
     }
     vec4 nt = texture(texture1, v_uv);
@@ -32,7 +45,12 @@ void main() {
     vec3 quad_n = normalize(v_normal);
     vec3 n = quad_n;
     if (lighting_mode == 0) {
+#ifdef INSTANCED
+        vec3 o = nt.xyz * 2.0 - 1.0;
+        n = normalize(vec3(v_yaw.x * o.x + v_yaw.y * o.z, o.y, -v_yaw.y * o.x + v_yaw.x * o.z));
+#else
         n = normalize(m_model_normal * (nt.xyz * 2.0 - 1.0));
+#endif
         // The texture holds the surface seen from the quad's front. From behind,
         // the cluster's far side shows: mirror the normal through the quad's
         // plane (a plain flip would also mirror left and right).
@@ -40,5 +58,10 @@ void main() {
     }
     vec3 m = leaf ? leaf_material : bark_material;
     vec3 c = shade(srgb_to_linear(albedo.rgb), n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
-    f_color = vec4(linear_to_srgb(c), 1.0);
+    f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
+    vec3 dc = debug_color.rgb;
+#ifdef INSTANCED
+    if (v_threshold > 0.501) dc = debug_band_color;
+#endif
+    f_color.rgb = mix(f_color.rgb, dc, debug_color.a);
 }

@@ -1,7 +1,13 @@
-// Billboard-cloud quads: per-vertex position, atlas uv and the quad's normal.
+// Billboard-cloud quads: per-vertex position, atlas uv and the quad's normal;
+// INSTANCED adds per-plant position, scale, yaw and alpha-test threshold.
 in vec3 in_position;
 in vec3 in_normal;
 in vec2 in_texcoord_0;
+#ifdef INSTANCED
+in vec4 in_instance;          // x, y, z, scale
+in vec3 in_yaw_threshold;     // cos yaw, sin yaw, alpha threshold
+flat out float v_threshold;
+#endif
 
 uniform mat4 m_proj;
 uniform mat4 m_view;
@@ -10,11 +16,22 @@ uniform mat4 m_model;
 out vec3 v_world;
 out vec3 v_normal;
 out vec2 v_uv;
+flat out vec2 v_yaw;
 
 void main() {
+#ifdef INSTANCED
+    mat3 yaw = mat3(in_yaw_threshold.x, 0.0, -in_yaw_threshold.y, 0.0, 1.0, 0.0,
+                    in_yaw_threshold.y, 0.0, in_yaw_threshold.x);
+    vec4 world = vec4(yaw * in_position * in_instance.w + in_instance.xyz, 1.0);
+    v_normal = yaw * in_normal;
+    v_yaw = in_yaw_threshold.xy;
+    v_threshold = in_yaw_threshold.z;
+#else
     vec4 world = m_model * vec4(in_position, 1.0);
-    v_world = world.xyz;
     v_normal = mat3(m_model) * in_normal;
+    v_yaw = vec2(1.0, 0.0);
+#endif
+    v_world = world.xyz;
     v_uv = in_texcoord_0;
     gl_Position = m_proj * m_view * world;
 }

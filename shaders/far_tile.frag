@@ -9,7 +9,8 @@ uniform vec3 leaf_material;
 uniform vec3 bark_material;
 uniform int lighting_mode;         // 0 normal texture, 2 colour only (1 pre-lit has no far variant)
 
-uniform vec3 slice_normal;         // BAKE: the horizon slice's front
+uniform vec3 slice_normal;
+uniform vec4 debug_color;         // BAKE: the horizon slice's front
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -55,6 +56,7 @@ void main() {
     vec3 m = leaf ? leaf_material : bark_material;
     vec3 c = shade(srgb_to_linear(albedo.rgb), n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
 #ifndef BAKE
-    f_color = vec4(linear_to_srgb(c), 1.0);
+    f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
+    f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
 #endif
 }

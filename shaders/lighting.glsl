@@ -22,3 +22,16 @@ vec3 shade(vec3 albedo, vec3 n, vec3 view_dir, float specular, float shininess,
     vec3 spec = sun_color * specular * pow(max(dot(n, h), 0.0), shininess) * step(0.0, ndl) * shadow;
     return ambient + diffuse + through + spec;
 }
+
+// Aerial perspective: distant surfaces fade into the sky's horizon colour, so
+// the far edge of the loaded world dissolves instead of ending. Zero density
+// (the default of an unset uniform) leaves colours untouched.
+uniform vec3 fog_color;
+uniform float fog_density;   // per metre
+uniform vec3 fog_origin;     // the eye
+
+vec3 apply_fog(vec3 srgb, vec3 world) {
+    float d = length(world - fog_origin);
+    float f = 1.0 - exp(-fog_density * d);
+    return mix(srgb, fog_color, clamp(f, 0.0, 1.0));
+}

@@ -9,6 +9,11 @@ uniform float specular;
 uniform float shininess;
 uniform float translucency;
 uniform bool two_sided;
+uniform vec4 debug_color;
+uniform vec3 debug_band_color;   // LOD view: plants inside the transition band
+#ifdef INSTANCED
+flat in float v_keep;
+#endif
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -21,5 +26,10 @@ void main() {
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
     vec3 c = shade(srgb_to_linear(tex.rgb), normalize(v_normal), view_dir,
                    specular, shininess, translucency, two_sided, 1.0);
-    f_color = vec4(linear_to_srgb(c), 1.0);
+    f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
+    vec3 dc = debug_color.rgb;
+#ifdef INSTANCED
+    if (v_keep < 0.999) dc = debug_band_color;
+#endif
+    f_color.rgb = mix(f_color.rgb, dc, debug_color.a);
 }

@@ -209,6 +209,8 @@ def mask_value(world: WorldSpec, scale_m: float, x, z) -> np.ndarray:
     x, z = x.ravel(), z.ravel()
     if x.size == 0:
         return np.zeros(shape)
+    if isinstance(scale_m, bool) or not isinstance(scale_m, numbers.Real) or not 0 < scale_m < math.inf:
+        raise ValueError(f"mask_value: scale_m must be a positive finite number, got {scale_m!r}")
     scale_m = float(scale_m)
     key = derive_key(world.seed, "mask", scale_m)
     step = scale_m / _MASK_STEPS
@@ -246,7 +248,7 @@ def _check_tile(world: WorldSpec, tx, tz):
     lim = MAX_ABS_COORD / world.tile_size
     if max(abs(int(tx)), abs(int(tx) + 1), abs(int(tz)), abs(int(tz) + 1)) > lim:
         raise ValueError(f"tile ({tx}, {tz}) lies beyond +-{MAX_ABS_COORD:g} m "
-                         f"(|tile index| < {int(lim)} for tile_size {world.tile_size:g})")
+                         f"(|tile index| + 1 <= {int(lim)} for tile_size {world.tile_size:g})")
     return int(tx), int(tz)
 
 
@@ -363,7 +365,7 @@ def _region_arrays(world: WorldSpec, tile):
             free = ~taken
             x, z, hh, cells = x[free], z[free], hh[free], cells[free]
         lo, hi = rule.elevation
-        amp = world.terrain.amplitude
+        amp = world.terrain.amplitude * 1.001  # |height| <= amplitude, float32 rounding aside
         if rule.max_slope < 90.0 or lo > -amp or hi < amp:
             if rule.max_slope < 90.0:
                 y, gx, gz = height_and_gradient(world, x, z)
@@ -510,6 +512,8 @@ def _check_region(world: WorldSpec, region):
         return tuple(world.extent)
     if isinstance(region, (str, bytes)) or not hasattr(region, "__len__") or len(region) != 4:
         raise ValueError(f"region must be (x0, z0, x1, z1), got {region!r}")
+    if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in region):
+        raise ValueError(f"region {region!r} must hold four numbers")
     r = tuple(float(v) for v in region)
     if not all(math.isfinite(v) and abs(v) <= MAX_ABS_COORD for v in r):
         raise ValueError(f"region {region!r} must be finite and within +-{MAX_ABS_COORD:g} m")

@@ -1,0 +1,137 @@
+"""``cloudforest-view``: the streaming viewer, in a window or headless.
+
+With no ``--server`` it starts a local ``cloudforest-server`` as a child
+process on a free loopback port and stops it on exit (the client never
+imports the server; it runs it as a program).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import httpx
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextmanager
+def local_server(world: str | None, cache: str | None, log_path: Path, workers: int = 1):
+    port = free_port()
+    cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--log-level", "warning",
+           "--workers", str(workers)]
+    if world:
+        cmd += ["--world", world]
+    if cache:
+        cmd += ["--cache", cache]
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    log = open(log_path, "w")
+    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.time() + 60
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"the local server exited; see {log_path}")
+            try:
+                if httpx.get(url + "/api/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.time() > deadline:
+                raise RuntimeError(f"the local server did not start within 60 s; see {log_path}")
+            time.sleep(0.2)
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        log.close()
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size {text!r} must look like 1024x768") from None
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise argparse.ArgumentTypeError(f"size {text!r} must be within 16..8192 per side")
+    return w, h
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="cloudforest-view", description=__doc__)
+    ap.add_argument("--server", default=None, help="server URL, e.g. http://127.0.0.1:8750 (default: start one)")
+    ap.add_argument("--world", default=None, help="world name or id (default: the server's)")
+    ap.add_argument("--headless", action="store_true", help="fly a camera path offscreen instead of a window")
+    ap.add_argument("--path", default=None, help="camera path JSON, or a built-in world's name (default: the world's)")
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--size", type=parse_size, default=(1024, 768))
+    ap.add_argument("--out", default="out/flythrough")
+    ap.add_argument("--save-every", type=int, default=1, help="write every n-th frame as PNG (0: none)")
+    ap.add_argument("--lighting", choices=("normal", "prelit", "color"), default="normal")
+    ap.add_argument("--debug-lod", action="store_true", help="colour plants and tiles by LOD class")
+    ap.add_argument("--cache", default=None, help="the local server's cache folder")
+    ap.add_argument("--client-cache", default=None, help="the client's asset cache folder")
+    args = ap.parse_args(argv)
+    if args.frames < 1:
+        ap.error("--frames must be >= 1")
+    out = Path(args.out)
+    try:
+        if args.server:
+            return run(args, args.server.rstrip("/"), out)
+        with local_server(args.world, args.cache, out / "server.log") as url:
+            return run(args, url, out)
+    except (RuntimeError, ValueError, TimeoutError) as err:
+        print(f"cloudforest-view: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def run(args, url: str, out: Path) -> int:
+    from .renderer import RenderOptions
+    options = RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod)
+    if args.headless or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return run_headless(args, url, out, options)
+    from .viewer import run_window
+    return run_window(url, args.world, args.size, options, args.client_cache)
+
+
+def run_headless(args, url: str, out: Path, options) -> int:
+    from shared.gl import create_context
+
+    from .app import ForestClient
+    from .camera_path import CameraPath
+    from .headless import fly
+    ctx = create_context(window=False)
+    client = ForestClient(url, ctx, world=args.world, cache_dir=args.client_cache)
+    try:
+        client.wait_ready()
+        name = client.scene.world.name
+        shipped = name in ("mixed-300", "forest-1000", "small-forest-300", "endless")
+        path = CameraPath.load(args.path or (name if shipped else "mixed-300"))
+        summary = fly(client, path, args.frames, args.size, out, options, save_every=args.save_every)
+    finally:
+        client.close()
+    fm = summary["frame_ms"]
+    print(f"{summary['frames']} frames of {summary['world']} at {args.size[0]}x{args.size[1]} on {summary['renderer']}: "
+          f"frame time min/median/max {fm['min']:.0f}/{fm['median']:.0f}/{fm['max']:.0f} ms, "
+          f"{summary['draw_calls_mean']:.0f} draw calls, {summary['bytes_received'] / 1e6:.1f} MB streamed")
+    print(f"pictures, stats.csv and summary.json in {out.resolve()}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

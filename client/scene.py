@@ -1,0 +1,183 @@
+"""What the client has on hand, per tile and LOD class; no GL handles.
+
+Tiles arrive decoded from the stream. The scene keeps them in LRU order under
+a memory bound (tiles of the current tile set are never evicted), and each
+frame turns the instance tiles in view into per-species instance arrays:
+geometry (near ring and band, with a keep fraction) and billboards (band and
+middle ring, with an alpha threshold), after the paper's crossfade.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shared.cloud import BillboardCloud
+from shared.crossfade import alpha_threshold, band_state, keep_fraction
+from shared.far_tile import FarTile
+from shared.placement import decode_instances
+from shared.species import get_species
+
+KINDS = ("instances", "far", "horizon")
+
+
+@dataclass
+class Tile:
+    key: tuple            # (level, x, z, kind)
+    lod: int
+    payload: object       # arrays (instances), FarTile or BillboardCloud
+    nbytes: int
+    bounds: np.ndarray    # (2, 3) box, for culling
+
+
+@dataclass
+class Frame:
+    geometry: list        # per species (N, 7) float32 or None
+    billboards: list      # per species (M, 7) float32 or None
+    far: list = field(default_factory=list)
+    horizon: list = field(default_factory=list)
+    terrain: list = field(default_factory=list)
+    plants: dict = field(default_factory=dict)
+
+
+def frustum_planes(vp: np.ndarray) -> np.ndarray:
+    """(6, 4) inward planes (a, b, c, d) of a view-projection matrix (Gribb-Hartmann)."""
+    r = vp
+    planes = np.array([r[3] + r[0], r[3] - r[0], r[3] + r[1], r[3] - r[1], r[3] + r[2], r[3] - r[2]])
+    return planes / np.linalg.norm(planes[:, :3], axis=1, keepdims=True)
+
+
+def boxes_visible(planes: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(K,) bool: axis-aligned boxes (K, 3) not entirely outside any plane."""
+    pos = np.where(planes[None, :, :3] >= 0, hi[:, None, :], lo[:, None, :])  # the box's most inward corner
+    return np.all(np.einsum("kpc,pc->kp", pos, planes[:, :3]) + planes[None, :, 3] >= 0, axis=1)
+
+
+class Scene:
+    def __init__(self, world, memory_bytes: int = 512 << 20, near: float = 30.0, band: float = 15.0,
+                 min_pixels: float = 6.0):
+        self.world = world
+        self.memory_bytes = int(memory_bytes)
+        self.near, self.band = float(near), float(band)
+        self.min_pixels = float(min_pixels)
+        self.tiles: "OrderedDict[tuple, Tile]" = OrderedDict()
+        self.wanted: list = []          # the current tile set, nearest first: (key, lod, distance)
+        self.wanted_keys: set = set()
+        self.heights = np.array([get_species(r.species).height for r in world.species])
+        self.bytes = 0
+
+    # ---- tiles ---------------------------------------------------------------------
+    def add(self, level: int, x: int, z: int, kind: str, lod: int, data: bytes) -> Tile:
+        key = (level, x, z, kind)
+        if kind == "instances":
+            p = decode_instances(self.world, x, z, data)
+            payload = {"pos": p.positions.astype(np.float32), "scale": p.scale.astype(np.float32),
+                       "cos": np.cos(p.rotation).astype(np.float32), "sin": np.sin(p.rotation).astype(np.float32),
+                       "species": p.species.astype(np.int64)}
+            lo = p.positions.min(0) if len(p) else np.zeros(3)
+            hi = p.positions.max(0) + [0, self.heights.max() * 1.5, 0] if len(p) else np.ones(3)
+            nbytes = sum(a.nbytes for a in payload.values())
+        elif kind == "far":
+            payload = FarTile.from_bytes(data)
+            lo, hi = payload.bounds
+            nbytes = payload.nbytes
+        elif kind == "horizon":
+            payload = BillboardCloud.from_bytes(data)
+            c = payload.corners.reshape(-1, 3)
+            lo, hi = c.min(0), c.max(0)
+            nbytes = payload.color.nbytes * 3
+        else:
+            raise ValueError(f"unknown tile kind {kind!r}")
+        old = self.tiles.pop(key, None)
+        if old is not None:
+            self.bytes -= old.nbytes
+        t = Tile(key, lod, payload, nbytes, np.stack([np.asarray(lo, float), np.asarray(hi, float)]))
+        self.tiles[key] = t
+        self.bytes += nbytes
+        return t
+
+    def set_tileset(self, tiles: list) -> None:
+        """``tiles``: [(level, x, z, kind, lod, distance)] as the server's tileset message."""
+        self.wanted = [((t[0], t[1], t[2], t[3]), int(t[4]), float(t[5])) for t in tiles]
+        self.wanted_keys = {w[0] for w in self.wanted}
+        for key in self.wanted_keys:
+            if key in self.tiles:
+                self.tiles.move_to_end(key)
+
+    def missing(self) -> list:
+        return [w for w in self.wanted if w[0] not in self.tiles]
+
+    def evict(self) -> list[tuple]:
+        """Drop least recently used tiles outside the tile set until under the bound."""
+        removed = []
+        for key in list(self.tiles):
+            if self.bytes <= self.memory_bytes:
+                break
+            if key in self.wanted_keys:
+                continue
+            t = self.tiles.pop(key)
+            self.bytes -= t.nbytes
+            removed.append(key)
+        return removed
+
+    def have(self) -> list[tuple]:
+        return list(self.tiles)
+
+    # ---- per frame -------------------------------------------------------------------
+    def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float) -> Frame:
+        planes = frustum_planes(view_proj)
+        n_species = len(self.heights)
+        geo_parts = [[] for _ in range(n_species)]
+        bb_parts = [[] for _ in range(n_species)]
+        out = Frame([None] * n_species, [None] * n_species)
+        counts = {"near": 0, "band": 0, "middle": 0}
+        cam = np.asarray(camera_pos, np.float32)
+        inst = [(k, lod, d) for k, lod, d in self.wanted if k[3] == "instances" and k in self.tiles]
+        if inst:
+            lo = np.array([self.tiles[k].bounds[0] for k, _, _ in inst])
+            hi = np.array([self.tiles[k].bounds[1] for k, _, _ in inst])
+            vis = boxes_visible(planes, lo, hi)
+            # the max distance at which each species still covers min_pixels
+            dmax = self.heights * focal_px / self.min_pixels
+            for (k, lod, d), v in zip(inst, vis):
+                if not v:
+                    continue
+                p = self.tiles[k].payload
+                pos = p["pos"]
+                if len(pos) == 0:
+                    continue
+                dist = np.linalg.norm(pos - cam, axis=1)
+                sp = p["species"]
+                alive = dist <= dmax[sp] * p["scale"]
+                state = band_state(dist, self.near, self.band)
+                geo = alive & (state < 5)
+                bb = alive & (state > 0)
+                counts["near"] += int(np.count_nonzero(geo & (state == 0)))
+                counts["band"] += int(np.count_nonzero(geo & (state > 0)))
+                counts["middle"] += int(np.count_nonzero(bb & (state == 5)))
+                for mask, parts, value in ((geo, geo_parts, keep_fraction(state)),
+                                           (bb, bb_parts, alpha_threshold(state))):
+                    idx = np.flatnonzero(mask)
+                    if len(idx) == 0:
+                        continue
+                    rows = np.column_stack([pos[idx], p["scale"][idx], p["cos"][idx], p["sin"][idx],
+                                            value[idx]]).astype(np.float32)
+                    s = sp[idx]
+                    order = np.argsort(s, kind="stable")
+                    bounds = np.searchsorted(s[order], np.arange(n_species + 1))
+                    for j in range(n_species):
+                        if bounds[j + 1] > bounds[j]:
+                            parts[j].append(rows[order[bounds[j]:bounds[j + 1]]])
+        for j in range(n_species):
+            out.geometry[j] = np.concatenate(geo_parts[j]) if geo_parts[j] else None
+            out.billboards[j] = np.concatenate(bb_parts[j]) if bb_parts[j] else None
+        for kind, lst in (("far", out.far), ("horizon", out.horizon)):
+            keys = [k for k, _, _ in self.wanted if k[3] == kind and k in self.tiles]
+            if keys:
+                lo = np.array([self.tiles[k].bounds[0] for k in keys])
+                hi = np.array([self.tiles[k].bounds[1] for k in keys])
+                lst.extend(k for k, v in zip(keys, boxes_visible(planes, lo, hi)) if v)
+        out.terrain = [k[:3] for k, _, _ in self.wanted]
+        out.plants = counts
+        return out

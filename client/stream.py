@@ -1,0 +1,130 @@
+"""The websocket side of the client, on its own thread with its own event loop.
+
+The render thread calls :meth:`StreamClient.set_camera` as often as it likes
+(latest wins) and drains :meth:`poll`; this thread keeps a connection, says
+hello with the tiles the client already holds, forwards camera updates, and
+on a dropped connection reconnects with exponential backoff and resumes from
+the current camera.
+"""
+from __future__ import annotations
+
+import asyncio
+import logging
+import queue
+import threading
+import time
+
+from websockets.asyncio.client import connect
+
+from shared import protocol as P
+
+log = logging.getLogger("cloudforest.client")
+
+
+class StreamClient:
+    def __init__(self, ws_url: str, world: str | None = None, have=lambda: ()):
+        self.ws_url = ws_url
+        self.world = world
+        self.have = have                   # callable -> tile keys on hand, for the hello
+        self.inbox: "queue.Queue[dict]" = queue.Queue()
+        self.bytes_received = 0
+        self.frames_received = 0
+        self.connects = 0
+        self.connected = threading.Event()
+        self._camera = None
+        self._seq = 0
+        self._wake = None
+        self._loop = None
+        self._stop = False
+        self._outbox: list[bytes] = []
+        self._thread = threading.Thread(target=self._run, name="cloudforest-stream", daemon=True)
+
+    # ---- render-thread API ---------------------------------------------------------------
+    def start(self) -> "StreamClient":
+        self._thread.start()
+        return self
+
+    def set_camera(self, position, direction, fov, viewport, far) -> int:
+        self._seq += 1
+        self._camera = (self._seq, tuple(map(float, position)), tuple(map(float, direction)), float(fov),
+                        (int(viewport[0]), int(viewport[1])), float(far))
+        self._notify()
+        return self._seq
+
+    def release(self, keys) -> None:
+        tiles = sorted({tuple(k[:3]) for k in keys})
+        if tiles:
+            self._outbox.append(P.pack({"type": "release", "tiles": [list(t) for t in tiles]}))
+            self._notify()
+
+    def poll(self, limit: int = 10_000) -> list[dict]:
+        out = []
+        while len(out) < limit:
+            try:
+                out.append(self.inbox.get_nowait())
+            except queue.Empty:
+                break
+        return out
+
+    def stop(self) -> None:
+        self._stop = True
+        self._notify()
+        self._thread.join(timeout=5)
+
+    def _notify(self):
+        if self._loop is not None and self._wake is not None:
+            self._loop.call_soon_threadsafe(self._wake.set)
+
+    # ---- stream thread --------------------------------------------------------------------
+    def _run(self):
+        asyncio.run(self._main())
+
+    async def _main(self):
+        self._loop = asyncio.get_running_loop()
+        self._wake = asyncio.Event()
+        backoff = 0.25
+        while not self._stop:
+            try:
+                async with connect(self.ws_url, max_size=None, open_timeout=10, ping_interval=20) as ws:
+                    self.connects += 1
+                    await ws.send(P.make_hello(self.world, have=[k[:3] for k in self.have()]))
+                    backoff = 0.25
+                    self.connected.set()
+                    await self._session(ws)
+            except Exception as err:
+                if self._stop:
+                    break
+                log.info("stream connection lost (%s); retrying in %.1f s", type(err).__name__, backoff)
+                self.inbox.put({"type": "disconnected", "reason": str(err)})
+            self.connected.clear()
+            if self._stop:
+                break
+            await asyncio.sleep(backoff)
+            backoff = min(backoff * 2, 5.0)
+
+    async def _session(self, ws):
+        async def receiver():
+            async for frame in ws:
+                self.bytes_received += len(frame)
+                self.frames_received += 1
+                self.inbox.put(P.unpack(frame))
+
+        recv = asyncio.create_task(receiver())
+        sent_seq = None
+        try:
+            while not self._stop and not recv.done():
+                cam = self._camera
+                if cam is not None and cam[0] != sent_seq:
+                    sent_seq = cam[0]
+                    await ws.send(P.make_camera(*cam))
+                while self._outbox:
+                    await ws.send(self._outbox.pop(0))
+                self._wake.clear()
+                try:
+                    await asyncio.wait_for(self._wake.wait(), timeout=0.5)
+                except asyncio.TimeoutError:
+                    pass
+            if recv.done() and recv.exception():
+                raise recv.exception()
+        finally:
+            recv.cancel()

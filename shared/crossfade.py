@@ -1,0 +1,57 @@
+"""The geometry-to-billboard crossfade (paper, sec. 4, Fig. 4 a-f).
+
+Across the transition band a plant goes through six states: state 0 is the
+full geometry with the billboards' alpha test at 1.0 (invisible); each later
+state drops the alpha threshold by 0.1 and removes a fifth of the leaves;
+state 5 is the billboard cloud alone at threshold 0.5. Leaves leave in a
+fixed per-leaf order (their rank), so a plant never flickers as it moves
+through the band; bark stays until the last state.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+THRESHOLDS = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)
+N_STATES = len(THRESHOLDS)
+
+
+def fade_ranks(model, seed: int = 0) -> np.ndarray:
+    """(V,) float32 rank per vertex: 0 for bark, (0, 1] for leaves.
+
+    A vertex is drawn while its rank <= the state's keep fraction. Each leaf
+    (its vertices) gets one rank from a seeded permutation of the leaf
+    triangles; a vertex shared by several leaves keeps the smallest.
+    """
+    ranks = np.zeros(len(model.positions), np.float32)
+    leaf = np.flatnonzero(model.leaf_mask)
+    if len(leaf) == 0:
+        return ranks
+    rng = np.random.default_rng(seed)
+    # Both triangles of a leaf quad are consecutive; give a pair one rank.
+    group = np.arange(len(leaf)) // 2
+    order = rng.permutation(group.max() + 1)
+    tri_rank = (order[group] + 1).astype(np.float64) / (group.max() + 1)
+    ranks_full = np.full(len(model.positions), np.inf)
+    np.minimum.at(ranks_full, model.triangles[leaf].reshape(-1), np.repeat(tri_rank, 3))
+    touched = np.isfinite(ranks_full)
+    ranks[touched] = ranks_full[touched]
+    return ranks
+
+
+def band_state(distance: np.ndarray, near: float, band: float) -> np.ndarray:
+    """(N,) int state 0..5 for distances; < near gives 0, >= near + band gives 5."""
+    if band <= 0 or near < 0:
+        raise ValueError(f"need near >= 0 and band > 0, got near={near}, band={band}")
+    # State k covers t in ((k - 1) / 5, k / 5]: the band's start is state 0, its end state 5.
+    t = (np.asarray(distance, np.float64) - near) / band
+    return np.clip(np.ceil(t * (N_STATES - 1) - 1e-9), 0, N_STATES - 1).astype(np.int64)
+
+
+def keep_fraction(state: np.ndarray) -> np.ndarray:
+    """Fraction of the leaves still drawn as geometry in each state (1 ... 0)."""
+    return 1.0 - np.asarray(state, np.float64) / (N_STATES - 1)
+
+
+def alpha_threshold(state: np.ndarray) -> np.ndarray:
+    """The billboards' alpha-test threshold in each state (1.0 ... 0.5)."""
+    return np.asarray(THRESHOLDS)[np.asarray(state)]
