@@ -6,7 +6,8 @@ Prints markdown tables: per world, positions per second generated tile by
 tile (``plants_in_tile``) and in blocks (``count_plants``' path), tile time
 p50 / p99, bytes per plant of encoded instance tiles; then count_plants time
 for forest-1000 and the peak traced memory of counting forest-1000 against
-holding all its positions.
+holding all its positions (and of counting 1 km^2 of the endless world, about
+twice as many plants, to show that counting stays flat).
 """
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ import tracemalloc
 import numpy as np
 
 from shared.placement import (
+    _mask_chunk,
     count_plants,
     encode_instances,
     plants_in_tile,
@@ -31,6 +33,7 @@ from shared.world import BUILTIN_WORLDS
 # Tiles timed per world: all of a bounded world's tiles, a 6 x 6 block far out
 # (tile 100000, -250000 onwards) for the endless one.
 FAR = (100_000, -250_000)
+BIG = (0.0, 0.0, 1000.0, 1000.0)  # 1 km^2 of the endless world, for the memory check
 
 
 def world_tiles(world):
@@ -105,8 +108,14 @@ def main() -> None:
         counts = count_plants(forest)
         runs.append(time.perf_counter() - t)
     total = sum(counts.values())
+    # Cold caches for both, so the mask chunks they build count too.
+    _mask_chunk.cache_clear()
     _, peak_count = peak_memory(lambda: count_plants(forest))
+    _mask_chunk.cache_clear()
     held, peak_hold = peak_memory(lambda: [plants_in_tile(forest, tx, tz) for tx, tz in tiles_in_region(forest)])
+    endless = BUILTIN_WORLDS["endless"]
+    _mask_chunk.cache_clear()
+    big, peak_big = peak_memory(lambda: count_plants(endless, BIG))
     held_bytes = sum(p.positions.nbytes + p.rotation.nbytes + p.scale.nbytes + p.species.nbytes for p in held)
     print(f"\n| forest-1000 | value |\n|---|---:|")
     print(f"| positions (count_plants) | {total:,} ({', '.join(f'{k} {v:,}' for k, v in counts.items())}) |")
@@ -114,6 +123,8 @@ def main() -> None:
     print(f"| peak traced memory, count_plants | {peak_count / 2**20:.1f} MiB |")
     print(f"| peak traced memory, holding all positions | {peak_hold / 2**20:.1f} MiB "
           f"(arrays {held_bytes / 2**20:.1f} MiB) |")
+    print(f"| for scale: peak traced memory, count_plants of endless over {BIG} "
+          f"({sum(big.values()):,} positions) | {peak_big / 2**20:.1f} MiB |")
 
 
 if __name__ == "__main__":

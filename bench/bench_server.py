@@ -27,8 +27,10 @@ process on a free loopback port with a fresh temporary cache, and measures:
    (msgpack bytes as received) over the wall time of the run, all clients together.
    The server's bake counter must not move during a run ("bakes" column): the tiles are
    served from the cache (instance tiles are computed per request, by design).
+   "server CPU" is the server process's CPU time (all its threads) over the run's wall
+   time: 100% is one core, the most its event loop and the GIL allow.
    Two scenarios: ``inside`` (the path above: near and middle instance tiles and far
-   tiles) and ``far-only`` (the same line moved out to z = -290 m, outside the world, so
+   tiles) and ``far-only`` (the same line moved out to z = -310 m, 160 m outside the world, so
    every selected tile is a cached far tile).
 3. **Memory**: VmRSS of the server process and, separately, of its child processes (the
    spawn-started bake workers and multiprocessing's resource tracker), from /proc, sampled
@@ -132,6 +134,15 @@ def rss_kib(pid: int) -> int:
     except (FileNotFoundError, ProcessLookupError, PermissionError):
         pass
     return 0
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (its threads included), from /proc/PID/stat."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError):
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def descendants(pid: int) -> list[int]:
@@ -320,7 +331,7 @@ def main() -> int:
     clients = [int(c) for c in args.clients.split(",")]
     scenarios = [s for s in args.scenarios.split(",") if s]
     compression = None if args.compression == "none" else "deflate"
-    paths = {"inside": flight_path(updates, -140.0), "far-only": flight_path(updates, -290.0)}
+    paths = {"inside": flight_path(updates, -140.0), "far-only": flight_path(updates, -310.0)}
     for s in scenarios:
         if s not in paths:
             ap.error(f"unknown scenario {s!r}; expected inside, far-only")
@@ -330,7 +341,8 @@ def main() -> int:
     print("$ " + shlex.join([".venv/bin/python", "bench/bench_server.py", *sys.argv[1:]]))
     print(f"\nmachine: {os.cpu_count()} cores ({cpu}), Python {platform.python_version()}, "
           f"websockets {websockets.__version__}; server: --world {WORLD} --workers {args.workers}, "
-          f"fresh cache; clients in one asyncio process on the same machine\n")
+          f"fresh cache; clients in one asyncio process on the same machine; load average at start "
+          f"{os.getloadavg()[0]:.1f}\n")
 
     tmp = Path(tempfile.mkdtemp(prefix="cf-bench-"))
     server = Server(tmp / "cache", args.workers)
@@ -372,14 +384,15 @@ def main() -> int:
               f"set is streamed again; runs stop after {budget:g} s. Warm-up (cold far tiles baked): "
               + "; ".join(warm_notes) + ".\n")
         print("| scenario | clients | updates | tiles (inst/far) | tiles/s | MB/s | tile p50 ms | tile p99 ms "
-              "| set p50 ms | set p99 ms | bakes | errors | server RSS peak MiB |")
-        print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+              "| set p50 ms | set p99 ms | bakes | errors | server CPU | server RSS peak MiB |")
+        print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
         for name in scenarios:
             for n in clients:
                 bakes0 = server.health()["bakes"]
-                t0 = time.perf_counter()
+                t0, cpu0 = time.perf_counter(), cpu_seconds(server.proc.pid)
                 stats, wall = asyncio.run(stream_run(server.ws_url, n, paths[name], args.far, budget,
                                                      args.update_timeout, compression))
+                cpu = (cpu_seconds(server.proc.pid) - cpu0) / (time.perf_counter() - t0)
                 peak = sampler.peak(t0, time.perf_counter())
                 mem_rows.append((f"peak during {name}, {n} client{'s' if n > 1 else ''}", *peak))
                 bakes = server.health()["bakes"] - bakes0
@@ -394,7 +407,7 @@ def main() -> int:
                 print(f"| {name} | {n} | {ups}/{n * updates} | {tiles:,} ({inst:,}/{far:,}) | {tiles / wall:,.0f} | "
                       f"{nbytes / wall / 1e6:.1f} | {pct(tile_lat, 50) * 1e3:.0f} | {pct(tile_lat, 99) * 1e3:.0f} | "
                       f"{pct(set_lat, 50) * 1e3:.0f} | {pct(set_lat, 99) * 1e3:.0f} | {bakes} | {errs} | "
-                      f"{peak[0] / 1024:.0f} |", flush=True)
+                      f"{cpu:.0%} | {peak[0] / 1024:.0f} |", flush=True)
         print()
 
         mem_rows.append(("after the streaming runs", *sampler.sample()[1:]))

@@ -131,5 +131,5 @@ class ForestClient:
 
     def close(self) -> None:
         self.stream.stop()
-        self.renderer.release()
+        self.renderer.close()
         self.assets.close()

@@ -58,12 +58,12 @@ class FrameStats:
 class _Species:
     """GL resources of one species: instanced geometry and billboard cloud."""
 
-    def __init__(self, ctx, geo_prog, bb_prog, model: PlantModel, cloud: BillboardCloud):
+    def __init__(self, ctx, geo_prog, bb_prog, model: PlantModel, cloud: BillboardCloud,
+                 coarse: BillboardCloud | None = None):
         ranks = fade_ranks(model)
         verts = np.hstack([model.positions, model.normals, model.uvs, ranks[:, None]]).astype("f4")
         self.vbo = ctx.buffer(verts.tobytes())
         self.inst_geo = ctx.buffer(reserve=INSTANCE_FLOATS * 4 * 1024, dynamic=True)
-        self.inst_bb = ctx.buffer(reserve=INSTANCE_FLOATS * 4 * 1024, dynamic=True)
         self.parts = []
         for mi, mat in enumerate(model.materials):
             tris = model.triangles[model.material == mi]
@@ -76,30 +76,47 @@ class _Species:
             tex = upload_texture(ctx, mat.texture, repeat=not mat.is_leaf, alpha_cutoff=0.5 if mat.is_leaf else None)
             self.parts.append((vao, ibo, tex, mat, tris.size))
         self.triangles = model.n_triangles
-        bverts, btris = cloud_vertices(cloud)
-        self.bb_vbo = ctx.buffer(bverts.tobytes())
-        self.bb_ibo = ctx.buffer(btris.tobytes())
-        self.bb_vao = ctx.vertex_array(bb_prog, [
-            (self.bb_vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0"),
-            (self.inst_bb, "4f 3f/i", "in_instance", "in_yaw_threshold")], self.bb_ibo, skip_errors=True)
-        self.bb_textures = [upload_texture(ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254),
-                            upload_texture(ctx, cloud.normal, repeat=False),
-                            upload_texture(ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254)]
-        self.bb_indices = btris.size
-        self.bb_quads = cloud.n_billboards
-        self.materials = cloud.meta.get("materials", {})
-
-    @staticmethod
-    def _fill(buf: moderngl.Buffer, data: np.ndarray) -> None:
-        raw = np.ascontiguousarray(data, dtype="f4").tobytes()
-        if len(raw) > buf.size:
-            buf.orphan(max(len(raw), 2 * buf.size))
-        buf.write(raw)
+        self.full = _CloudGpu(ctx, bb_prog, cloud)
+        self.coarse = _CloudGpu(ctx, bb_prog, coarse) if coarse is not None else None
 
     def release(self):
         for vao, ibo, tex, _, _ in self.parts:
             vao.release(); ibo.release(); tex.release()
-        for obj in (self.vbo, self.inst_geo, self.inst_bb, self.bb_vbo, self.bb_ibo, self.bb_vao, *self.bb_textures):
+        for obj in (self.vbo, self.inst_geo):
+            obj.release()
+        self.full.release()
+        if self.coarse is not None:
+            self.coarse.release()
+
+
+def _fill(buf: moderngl.Buffer, data: np.ndarray) -> None:
+    """Write per-frame instance data, growing the buffer when it is too small."""
+    raw = np.ascontiguousarray(data, dtype="f4").tobytes()
+    if len(raw) > buf.size:
+        buf.orphan(max(len(raw), 2 * buf.size))
+    buf.write(raw)
+
+
+class _CloudGpu:
+    """An instanced billboard cloud: quads, atlases and a per-frame instance buffer."""
+
+    def __init__(self, ctx, prog, cloud: BillboardCloud):
+        verts, tris = cloud_vertices(cloud)
+        self.inst = ctx.buffer(reserve=INSTANCE_FLOATS * 4 * 1024, dynamic=True)
+        self.vbo = ctx.buffer(verts.tobytes())
+        self.ibo = ctx.buffer(tris.tobytes())
+        self.vao = ctx.vertex_array(prog, [
+            (self.vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0"),
+            (self.inst, "4f 3f/i", "in_instance", "in_yaw_threshold")], self.ibo, skip_errors=True)
+        self.textures = [upload_texture(ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254),
+                         upload_texture(ctx, cloud.normal, repeat=False),
+                         upload_texture(ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254)]
+        self.indices = tris.size
+        self.quads = cloud.n_billboards
+        self.materials = cloud.meta.get("materials", {})
+
+    def release(self):
+        for obj in (self.vao, self.vbo, self.ibo, self.inst, *self.textures):
             obj.release()
 
 
@@ -122,7 +139,8 @@ class ForestRenderer:
     def set_species(self, models: list[PlantModel], clouds: list[BillboardCloud], coarse: list[BillboardCloud]):
         for s in self.species:
             s.release()
-        self.species = [_Species(self.ctx, self.geo_prog, self.bb_prog, m, c) for m, c in zip(models, clouds)]
+        self.species = [_Species(self.ctx, self.geo_prog, self.bb_prog, m, c, k)
+                        for m, c, k in zip(models, clouds, coarse)]
         if self.far_pass is not None:
             self.far_pass.release_all()
         self.far = {}
@@ -172,35 +190,14 @@ class ForestRenderer:
         st = FrameStats()
         common = self._common(camera, light, aspect, opt)
         dbg = (lambda k: (*DEBUG_COLORS[k], 0.85)) if opt.debug_lod else (lambda k: (0.0, 0.0, 0.0, 0.0))
-        # sky
-        ctx.disable(moderngl.DEPTH_TEST)
-        vp = camera.projection(aspect) @ camera.view()
-        set_uniforms(self.sky_prog, {"m_inv_view_proj": np.linalg.inv(vp), "fog_color": opt.fog_color,
-                                     "zenith_color": opt.zenith_color, "sun_dir": tuple(light.sun_dir)})
-        self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
-        st.draw_calls += 1
+        # Front to back: near geometry first, sky last, so that the depth test
+        # rejects hidden fragments before they are shaded (llvmpipe pays per fragment).
         ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<="
         ctx.disable(moderngl.CULL_FACE)
-        if opt.terrain:
-            set_uniforms(self.terrain_prog, {**common, "debug_color": dbg("terrain")})
-            for key in frame.terrain:
-                t = self.terrain.get(key)
-                if t is not None:
-                    t[0].render(moderngl.TRIANGLES, vertices=t[3])
-                    st.draw_calls += 1
-                    st.triangles += t[3] // 3
-                    st.tiles["terrain"] += 1
         mode = opt.lighting if opt.lighting in LIGHTING_MODES else "normal"
-        if opt.horizon:
-            for key in frame.horizon:
-                g = self.horizon.get(key)
-                if g is not None:
-                    set_uniforms(self.horizon_pass.prog, {"fog_origin": camera.position, "fog_color": opt.fog_color,
-                                                          "fog_density": float(opt.fog_density),
-                                                          "debug_color": dbg("horizon")})
-                    st.draw_calls += self.horizon_pass.draw(g, camera, light, aspect, mode="color" if mode == "prelit" else mode)
-                    st.triangles += g.n_indices // 3
-                    st.tiles["horizon"] += 1
+        self._draw_geometry(frame, common, opt, dbg, st)
+        self._draw_billboards(frame, common, opt, mode, dbg, st)
         if opt.far and self.far_pass is not None and frame.far:
             self.far_pass.begin(camera, light, aspect, mode=mode)
             set_uniforms(self.far_pass.prog, {"fog_origin": camera.position, "fog_color": opt.fog_color,
@@ -211,15 +208,42 @@ class ForestRenderer:
                     st.draw_calls += self.far_pass.draw(g)
                     st.triangles += g.n_indices // 3
                     st.tiles["far"] += 1
-        self._draw_billboards(frame, common, opt, mode, dbg, st)
-        self._draw_geometry(frame, common, opt, dbg, st)
+        if opt.horizon:
+            for key in frame.horizon:
+                g = self.horizon.get(key)
+                if g is not None:
+                    set_uniforms(self.horizon_pass.prog, {"fog_origin": camera.position, "fog_color": opt.fog_color,
+                                                          "fog_density": float(opt.fog_density),
+                                                          "debug_color": dbg("horizon")})
+                    st.draw_calls += self.horizon_pass.draw(g, camera, light, aspect, mode="color" if mode == "prelit" else mode)
+                    st.triangles += g.n_indices // 3
+                    st.tiles["horizon"] += 1
+        if opt.terrain:
+            set_uniforms(self.terrain_prog, {**common, "debug_color": dbg("terrain")})
+            for key in frame.terrain:
+                t = self.terrain.get(key)
+                if t is not None:
+                    t[0].render(moderngl.TRIANGLES, vertices=t[3])
+                    st.draw_calls += 1
+                    st.triangles += t[3] // 3
+                    st.tiles["terrain"] += 1
+        # sky, at the far plane, behind everything drawn
+        vp = camera.projection(aspect) @ camera.view()
+        set_uniforms(self.sky_prog, {"m_inv_view_proj": np.linalg.inv(vp), "fog_color": opt.fog_color,
+                                     "zenith_color": opt.zenith_color, "sun_dir": tuple(light.sun_dir)})
+        self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
+        st.draw_calls += 1
+        ctx.depth_func = "<"
         return st
 
     def _draw_billboards(self, frame, common, opt, mode, dbg, st):
         prog = self.bb_prog
         set_uniforms(prog, {**common, "texture0": 0, "texture1": 1, "texture2": 2, "alpha_cutoff": 0.5,
                             "lighting_mode": LIGHTING_MODES.index(mode)})
-        for s, inst in zip(self.species, frame.billboards):
+        jobs = [(s.full, inst) for s, inst in zip(self.species, frame.billboards)]
+        if frame.coarse is not None:
+            jobs += [(s.coarse, inst) for s, inst in zip(self.species, frame.coarse) if s.coarse is not None]
+        for g, inst in jobs:
             if inst is None or len(inst) == 0:
                 continue
             band = inst[:, 6] > 0.5 + 1e-6
@@ -231,17 +255,17 @@ class ForestRenderer:
             inst = inst[keep]
             if len(inst) == 0:
                 continue
-            s._fill(s.inst_bb, inst)
-            for i, t in enumerate(s.bb_textures):
+            _fill(g.inst, inst)
+            for i, t in enumerate(g.textures):
                 t.use(i)
-            leaf = s.materials.get("leaf", {"specular": 0.08, "shininess": 24.0, "translucency": 0.5})
-            bark = s.materials.get("bark", {"specular": 0.15, "shininess": 12.0})
+            leaf = g.materials.get("leaf", {"specular": 0.08, "shininess": 24.0, "translucency": 0.5})
+            bark = g.materials.get("bark", {"specular": 0.15, "shininess": 12.0})
             set_uniforms(prog, {"leaf_material": (leaf["specular"], leaf["shininess"], leaf["translucency"]),
                                 "bark_material": (bark["specular"], bark["shininess"], 0.0),
                                 "debug_color": dbg("middle"), "debug_band_color": DEBUG_COLORS["band"]})
-            s.bb_vao.render(moderngl.TRIANGLES, vertices=s.bb_indices, instances=len(inst))
+            g.vao.render(moderngl.TRIANGLES, vertices=g.indices, instances=len(inst))
             st.draw_calls += 1
-            st.triangles += 2 * s.bb_quads * len(inst)
+            st.triangles += 2 * g.quads * len(inst)
 
     def _draw_geometry(self, frame, common, opt, dbg, st):
         prog = self.geo_prog
@@ -258,7 +282,7 @@ class ForestRenderer:
             inst = inst[keep]
             if len(inst) == 0:
                 continue
-            s._fill(s.inst_geo, inst)
+            _fill(s.inst_geo, inst)
             for vao, _, tex, mat, n in s.parts:
                 tex.use(0)
                 set_uniforms(prog, {"alpha_cutoff": 0.5 if mat.is_leaf else 0.0, "specular": mat.specular,
@@ -269,7 +293,8 @@ class ForestRenderer:
                 st.draw_calls += 1
             st.triangles += s.triangles * len(inst)
 
-    def release(self):
+    def close(self):
+        """Release every GL object the renderer owns."""
         for s in self.species:
             s.release()
         self.species = []

@@ -34,7 +34,8 @@ class Tile:
 @dataclass
 class Frame:
     geometry: list        # per species (N, 7) float32 or None
-    billboards: list      # per species (M, 7) float32 or None
+    billboards: list      # per species (M, 7) float32 or None: full clouds (band, inner middle ring)
+    coarse: list = None   # per species (K, 7) float32 or None: coarse clouds (outer middle ring)
     far: list = field(default_factory=list)
     horizon: list = field(default_factory=list)
     terrain: list = field(default_factory=list)
@@ -55,16 +56,21 @@ def boxes_visible(planes: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
 
 
 class Scene:
-    def __init__(self, world, memory_bytes: int = 512 << 20, near: float = 30.0, band: float = 15.0,
-                 min_pixels: float = 6.0):
+    def __init__(self, world, memory_bytes: int = 512 << 20, near: float = 12.0, band_ratio: float = 0.5,
+                 coarse_after: float = 30.0, min_pixels: float = 10.0):
         self.world = world
         self.memory_bytes = int(memory_bytes)
-        self.near, self.band = float(near), float(band)
         self.min_pixels = float(min_pixels)
         self.tiles: "OrderedDict[tuple, Tile]" = OrderedDict()
         self.wanted: list = []          # the current tile set, nearest first: (key, lod, distance)
         self.wanted_keys: set = set()
         self.heights = np.array([get_species(r.species).height for r in world.species])
+        # Small plants switch to billboards early: their geometry is dense and their
+        # parallax small (the paper's last open problem is exactly this cost).
+        self.near = np.clip(1.5 * self.heights, 4.0, near)
+        self.band = np.maximum(band_ratio * self.near, 3.0)
+        # Beyond this, the coarse cloud (a few quads) replaces the full one.
+        self.coarse_after = self.near + self.band + coarse_after * np.clip(self.heights / 16.0, 0.25, 1.0)
         self.bytes = 0
 
     # ---- tiles ---------------------------------------------------------------------
@@ -130,7 +136,8 @@ class Scene:
         n_species = len(self.heights)
         geo_parts = [[] for _ in range(n_species)]
         bb_parts = [[] for _ in range(n_species)]
-        out = Frame([None] * n_species, [None] * n_species)
+        coarse_parts = [[] for _ in range(n_species)]
+        out = Frame([None] * n_species, [None] * n_species, [None] * n_species)
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
         inst = [(k, lod, d) for k, lod, d in self.wanted if k[3] == "instances" and k in self.tiles]
@@ -150,14 +157,19 @@ class Scene:
                 dist = np.linalg.norm(pos - cam, axis=1)
                 sp = p["species"]
                 alive = dist <= dmax[sp] * p["scale"]
-                state = band_state(dist, self.near, self.band)
+                # per-species rings: the state is computed in units of each species' band
+                t = (dist - self.near[sp]) / self.band[sp]
+                state = band_state(t, 0.0, 1.0)
                 geo = alive & (state < 5)
                 bb = alive & (state > 0)
+                coarse = bb & (dist > self.coarse_after[sp])
+                bb &= ~coarse
                 counts["near"] += int(np.count_nonzero(geo & (state == 0)))
                 counts["band"] += int(np.count_nonzero(geo & (state > 0)))
-                counts["middle"] += int(np.count_nonzero(bb & (state == 5)))
+                counts["middle"] += int(np.count_nonzero((bb | coarse) & (state == 5)))
                 for mask, parts, value in ((geo, geo_parts, keep_fraction(state)),
-                                           (bb, bb_parts, alpha_threshold(state))):
+                                           (bb, bb_parts, alpha_threshold(state)),
+                                           (coarse, coarse_parts, alpha_threshold(state))):
                     idx = np.flatnonzero(mask)
                     if len(idx) == 0:
                         continue
@@ -169,9 +181,17 @@ class Scene:
                     for j in range(n_species):
                         if bounds[j + 1] > bounds[j]:
                             parts[j].append(rows[order[bounds[j]:bounds[j + 1]]])
+        def front_to_back(parts):
+            # Near first, so the depth test rejects what later, farther plants would shade.
+            if not parts:
+                return None
+            a = np.concatenate(parts)
+            return a[np.argsort(np.einsum("ij,ij->i", a[:, :3] - cam, a[:, :3] - cam), kind="stable")]
+
         for j in range(n_species):
-            out.geometry[j] = np.concatenate(geo_parts[j]) if geo_parts[j] else None
-            out.billboards[j] = np.concatenate(bb_parts[j]) if bb_parts[j] else None
+            out.geometry[j] = front_to_back(geo_parts[j])
+            out.billboards[j] = front_to_back(bb_parts[j])
+            out.coarse[j] = front_to_back(coarse_parts[j])
         for kind, lst in (("far", out.far), ("horizon", out.horizon)):
             keys = [k for k, _, _ in self.wanted if k[3] == kind and k in self.tiles]
             if keys:

@@ -14,7 +14,7 @@ BAKE_VERSION = 1  # bump when a baker's output changes for the same recipe
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 CLOUD_PARAMS = {"method": "hierarchy", "n_billboards": 64, "atlas_size": 1024}
 COARSE_PARAMS = {"method": "hierarchy", "n_billboards": 6, "atlas_size": 256}
-MODEL_DETAIL = 0.5
+MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle
 HORIZON = {"k": 3, "texels": 256}
 
 KINDS = ("model", "cloud", "far", "horizon")

@@ -546,12 +546,12 @@ def tiles_in_region(world: WorldSpec, region=None) -> Iterator[tuple[int, int]]:
 
 
 def _block_side(world: WorldSpec) -> int:
-    """Tiles per side of the blocks count_plants generates at once: about
-    2e5 candidate cells each, so per-call overhead is amortised while memory
-    stays bounded (tens of MB) whatever the region."""
+    """Tiles per side of the blocks count_plants generates at once: up to
+    about 1e5 candidate cells each, so per-call overhead is amortised while
+    the peak memory stays a few MiB whatever the region."""
     cells = sum((world.tile_size / p.cell) ** 2 for p in _plans(world)
                 if world.species[p.index].density > 0.0)
-    return max(1, min(16, int(math.sqrt(2e5 / max(cells, 1.0)))))
+    return max(1, min(16, int(math.sqrt(1e5 / max(cells, 1.0)))))
 
 
 def count_plants(world: WorldSpec, region=None,
@@ -596,7 +596,7 @@ def encode_instances(world: WorldSpec, tx: int, tz: int, plants: TilePlants) -> 
     Layout, little-endian:
 
     header  magic ``b"CFI1"`` | uint32 count N | int32 base height in cm
-            (floor of the lowest plant's y) | uint32 crc32 of
+            (the lowest plant's y, rounded) | uint32 crc32 of
             ``f"{world.id}:{tx}:{tz}"`` (catches decoding against the wrong
             world or tile)
     plant   4 x uint16: x, y, z, packed, where

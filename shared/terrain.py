@@ -19,6 +19,7 @@ runs in float32, which leaves micrometre-level noise on the heights.
 """
 from __future__ import annotations
 
+import hashlib
 import struct
 from functools import lru_cache
 
@@ -75,8 +76,7 @@ def derive_key(*parts: int | float | str) -> int:
         if isinstance(p, bool) or not isinstance(p, (int, float, str, np.integer, np.floating)):
             raise ValueError(f"derive_key: unsupported part {p!r}")
         if isinstance(p, str):
-            v = int.from_bytes(p.encode("utf-8")[:8].ljust(8, b"\0"), "little") ^ (len(p) << 56)
-            v ^= _mix_py(int.from_bytes(p.encode("utf-8")[8:40].ljust(32, b"\0"), "little") & _MASK64)
+            v = int.from_bytes(hashlib.blake2b(p.encode("utf-8"), digest_size=8).digest(), "little")
         elif isinstance(p, (float, np.floating)):
             v = struct.unpack("<Q", struct.pack("<d", float(p) + 0.0))[0]  # +0.0: -0.0 == 0.0
         else:

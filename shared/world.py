@@ -321,7 +321,7 @@ _MIXED_RULES = _rules(
     ("oak", 240.0, 3.8, {"scale": (0.8, 1.25), "mask": (70.0, 0.5, True), "max_slope": 30.0}),
     ("birch", 250.0, 3.0, {"scale": (0.8, 1.15)}),
     ("hazel", 3400.0, 1.0, {"scale": (0.7, 1.3), "mask": (40.0, 0.35, False)}),
-    ("fern", 58000.0, 0.24, {"scale": (0.6, 1.4), "mask": (25.0, 0.2, False)}),
+    ("fern", 61000.0, 0.24, {"scale": (0.6, 1.4), "mask": (25.0, 0.2, False)}),
 )
 
 # A dense stand: the trees are near the packing limit of their min_distance.

@@ -1,0 +1,231 @@
+"""Pre-bake: ``server.prebake.prebake`` and ``cloudforest-server prebake`` fill the cache, resume, reject bad input.
+
+One small bake (region -50,-50,0,0 at level 0 of mixed-300: the 5 species' model, cloud
+and coarse cloud, plus the far and horizon asset of the single tile 0/-1/-1) is shared by
+the module; tests that change a cache work on a copy of it.
+"""
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from server import recipes
+from server.cache import AssetCache
+from server.cli import main as cli_main
+from server.prebake import prebake
+from shared.cloud import BillboardCloud
+from shared.far_tile import FarTile
+from shared.model import PlantModel
+from shared.world import load_world
+
+ROOT = Path(__file__).resolve().parents[2]
+REGION = (-50.0, -50.0, 0.0, 0.0)   # exactly the base tile 0/-1/-1 (tiles are 50 m)
+TILE = (0, -1, -1)
+
+
+def expected_assets(world) -> dict[str, str]:
+    """asset id -> kind, computed from the recipes (not from prebake's own plan)."""
+    out, coarse = {}, []
+    for rule in world.species:
+        out[recipes.asset_id(recipes.model_recipe(rule.species))] = "model"
+        out[recipes.asset_id(recipes.cloud_recipe(rule.species, recipes.CLOUD_PARAMS))] = "cloud"
+        cid = recipes.asset_id(recipes.cloud_recipe(rule.species, recipes.COARSE_PARAMS))
+        out[cid] = "coarse"
+        coarse.append(cid)
+    out[recipes.asset_id(recipes.far_recipe(world.to_dict(), TILE, coarse))] = "far"
+    out[recipes.asset_id(recipes.horizon_recipe(world.to_dict(), TILE, coarse))] = "horizon"
+    return out
+
+
+def cache_files(root: Path) -> dict[str, tuple[int, int]]:
+    """asset file name -> (size, mtime_ns), temporary files included (there must be none)."""
+    return {p.name: (p.stat().st_size, p.stat().st_mtime_ns) for p in Path(root).glob("*/*") if p.is_file()}
+
+
+def run_cli(*args, timeout=120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "server.cli", "prebake", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world("mixed-300")
+
+
+@pytest.fixture(scope="module")
+def baked(tmp_path_factory, world):
+    """The region baked once with the function API; (cache dir, summary, summary file)."""
+    root = tmp_path_factory.mktemp("prebake") / "cache"
+    summary_file = root.parent / "summary.json"
+    t = time.perf_counter()
+    summary = prebake(world, AssetCache(root), region=REGION, levels=(0,), workers=2, summary_path=summary_file)
+    assert time.perf_counter() - t < 45, "the small region should bake in well under a minute"
+    return root, summary, summary_file
+
+
+@pytest.fixture
+def cache_copy(baked, tmp_path):
+    dst = tmp_path / "cache"
+    shutil.copytree(baked[0], dst)
+    return dst
+
+
+def test_prebake_fills_the_cache_with_every_asset(baked, world):
+    root, summary, summary_file = baked
+    want = expected_assets(world)
+    assert len(want) == 3 * len(world.species) + 2 == 17
+    assert summary["assets"] == len(want)
+    assert summary["baked"] == len(want) and summary["skipped"] == 0 and summary["failed"] == 0
+    assert summary["world"] == "mixed-300" and summary["world_id"] == world.id
+    assert summary["region"] == list(REGION) and summary["levels"] == [0]
+    files = cache_files(root)
+    assert set(files) == set(want), "the cache holds exactly the planned assets, no temporary files"
+    assert summary["cache_bytes"] == sum(size for size, _ in files.values())
+    assert json.loads(summary_file.read_text()) == summary
+
+
+def test_prebaked_assets_are_valid_payloads(baked, world):
+    cache = AssetCache(baked[0])
+    for aid, kind in expected_assets(world).items():
+        data = cache.get(aid)  # verifies magic, length and SHA-256
+        assert data is not None, f"{kind} {aid} is missing or corrupt"
+        if kind == "model":
+            assert PlantModel.from_bytes(data).n_triangles > 0
+        elif kind in ("cloud", "coarse", "horizon"):
+            assert BillboardCloud.from_bytes(data).n_billboards > 0
+        else:
+            FarTile.from_bytes(data)
+    assert cache.corrupt == 0
+
+
+def test_second_cli_run_skips_everything_and_is_fast(baked, world, tmp_path):
+    root = baked[0]
+    before = cache_files(root)
+    summary_file = tmp_path / "again.json"
+    t = time.perf_counter()
+    r = run_cli("--world", "mixed-300", "--region=-50,-50,0,0", "--levels", "0", "--cache", str(root),
+                "--summary", str(summary_file))
+    wall = time.perf_counter() - t
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(summary_file.read_text())
+    assert json.loads(r.stdout) == summary
+    assert summary["assets"] == 17 and summary["baked"] == 0 and summary["skipped"] == 17 and summary["failed"] == 0
+    assert summary["seconds"] < 2.0, summary
+    assert wall < 15, f"a run with nothing to bake took {wall:.1f} s"
+    assert cache_files(root) == before, "a resumed run must not rewrite cached files"
+
+
+def test_run_resumes_after_a_partial_bake(cache_copy, world):
+    want = expected_assets(world)
+    horizon = next(aid for aid, kind in want.items() if kind == "horizon")
+    (cache_copy / horizon[:2] / horizon).unlink()
+    summary = prebake(world, AssetCache(cache_copy), region=REGION, levels=(0,), workers=1)
+    assert summary["baked"] == 1 and summary["skipped"] == 16 and summary["failed"] == 0, summary
+    assert set(cache_files(cache_copy)) == set(want)
+
+
+def test_cli_prebake_of_a_two_tile_region_adds_only_the_new_tile(cache_copy, world, tmp_path):
+    # -50..0 x -50..25 covers base tiles 0/-1/-1 and 0/-1/0: only the second one's far + horizon are new
+    summary_file = tmp_path / "two.json"
+    r = run_cli("--world", "mixed-300", "--region=-50,-50,0,25", "--levels", "0", "--cache", str(cache_copy),
+                "--summary", str(summary_file), "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(summary_file.read_text())
+    assert summary["assets"] == 19 and summary["baked"] == 2 and summary["skipped"] == 17, summary
+    assert len(cache_files(cache_copy)) == 19
+
+
+@pytest.mark.parametrize("region,message", [
+    ("0,0,-50,-50", "empty or inverted"),
+    ("-50,-50,-50,0", "empty or inverted"),
+    ("nan,0,1,1", "empty or inverted"),
+    ("1,2,3", "four numbers"),
+    ("1,2,3,4,5", "four numbers"),
+])
+def test_bad_region_exits_2_with_a_clear_message(region, message, tmp_path, capsys):
+    rc = cli_main(["prebake", "--world", "mixed-300", f"--region={region}", "--levels", "0",
+                   "--cache", str(tmp_path / "c"), "--summary", str(tmp_path / "s.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "error" in err and message in err and "region" in err, err
+    assert not (tmp_path / "s.json").exists()
+    assert not list((tmp_path / "c").glob("*/*")), "nothing is baked for a bad region"
+
+
+@pytest.mark.xfail(strict=True, reason="bug: the message is Python's float/int conversion error "
+                   "('could not convert string to float', 'cannot convert float NaN to integer'), "
+                   "naming neither --region nor the bad value")
+@pytest.mark.parametrize("region", ["a,b,c,d", "-50,-50,inf,0"])
+def test_unparsable_or_infinite_region_names_region(region, tmp_path, capsys):
+    rc = cli_main(["prebake", "--world", "mixed-300", f"--region={region}", "--levels", "0",
+                   "--cache", str(tmp_path / "c"), "--summary", str(tmp_path / "s.json")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "region" in err, err
+
+
+def test_bad_region_through_the_real_command_exits_2(tmp_path):
+    r = run_cli("--world", "mixed-300", "--region=10,10,0,0", "--levels", "0", "--cache", str(tmp_path / "c"),
+                "--summary", str(tmp_path / "s.json"))
+    assert r.returncode == 2
+    assert "cloudforest-server: error:" in r.stderr and "empty or inverted" in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "s.json").exists()
+
+
+@pytest.mark.xfail(strict=True, reason="bug: argparse takes '-50,...' for an option, so the documented "
+                   "'--region x0,z0,x1,z1' form fails for a negative x0; only '--region=-50,...' works")
+def test_region_with_negative_x0_as_a_separate_argument(tmp_path, capsys):
+    # an inverted region: once argparse accepts the value, prebake rejects it before baking anything
+    try:
+        rc = cli_main(["prebake", "--world", "mixed-300", "--region", "-50,-50,-60,0", "--levels", "0",
+                       "--cache", str(tmp_path / "c"), "--summary", str(tmp_path / "s.json")])
+    except SystemExit as exit_:  # argparse's usage error
+        rc = exit_.code
+    err = capsys.readouterr().err
+    assert rc == 2 and "empty or inverted" in err, err
+
+
+@pytest.mark.xfail(strict=True, reason="bug: plan() does not clip the region to the world's extent; tiles "
+                   "outside it are baked (an empty far tile is stored, the horizon bake fails: exit 1)")
+def test_region_outside_a_bounded_world_is_rejected(cache_copy, tmp_path):
+    r = run_cli("--world", "mixed-300", "--region=1000,1000,1050,1050", "--levels", "0",
+                "--cache", str(cache_copy), "--summary", str(tmp_path / "s.json"), "--workers", "1")
+    assert r.returncode == 2 and ("extent" in r.stderr or "outside" in r.stderr), (r.returncode, r.stderr[-500:])
+
+
+def test_unbounded_world_needs_a_region(tmp_path, world):
+    with pytest.raises(ValueError, match="unbounded world needs --region"):
+        prebake(load_world("endless"), AssetCache(tmp_path / "c"), region=None, levels=(0,))
+    r = run_cli("--world", "endless", "--levels", "0", "--cache", str(tmp_path / "c"),
+                "--summary", str(tmp_path / "s.json"))
+    assert r.returncode == 2 and "unbounded world needs --region" in r.stderr, r.stderr
+    assert not (tmp_path / "s.json").exists()
+    assert not list((tmp_path / "c").glob("*/*"))
+
+
+def test_function_rejects_an_inverted_region_before_baking(tmp_path, world):
+    with pytest.raises(ValueError, match="empty or inverted"):
+        prebake(world, AssetCache(tmp_path / "c"), region=(0.0, 0.0, -1.0, 5.0), levels=(0,))
+    assert not list((tmp_path / "c").glob("*/*"))
+
+
+def test_unknown_world_exits_2(tmp_path, capsys):
+    rc = cli_main(["prebake", "--world", "atlantis", "--region=0,0,1,1", "--levels", "0",
+                   "--cache", str(tmp_path / "c"), "--summary", str(tmp_path / "s.json")])
+    assert rc == 2 and "unknown world 'atlantis'" in capsys.readouterr().err
+
+
+@pytest.mark.xfail(strict=True, reason="bug: run_local() skips an asset when its file exists (`aid in "
+                   "forest.cache` checks is_file only), so a corrupt cached file is counted as skipped and "
+                   "stays corrupt; the cache's checksum is only checked when the server reads it")
+def test_corrupt_cached_file_is_baked_again(cache_copy, world):
+    coarse = next(aid for aid, kind in expected_assets(world).items() if kind == "coarse")
+    path = cache_copy / coarse[:2] / coarse
+    with open(path, "r+b") as f:
+        f.truncate(os.path.getsize(path) // 2)
+    summary = prebake(world, AssetCache(cache_copy), region=REGION, levels=(0,), workers=1)
+    assert summary["baked"] == 1 and summary["skipped"] == 16, summary
+    assert AssetCache(cache_copy).get(coarse) is not None
