@@ -28,7 +28,7 @@ process on a free loopback port with a fresh temporary cache, and measures:
    The server's bake counter must not move during a run ("bakes" column): the tiles are
    served from the cache (instance tiles are computed per request, by design).
    "server CPU" is the server process's CPU time (all its threads) over the run's wall
-   time: 100% is one core, the most its event loop and the GIL allow.
+   time: 100% is one core (its event loop is one thread; worker threads can add a little).
    Two scenarios: ``inside`` (the path above: near and middle instance tiles and far
    tiles) and ``far-only`` (the same line moved out to z = -310 m, 160 m outside the world, so
    every selected tile is a cached far tile).
@@ -372,7 +372,7 @@ def main() -> int:
         warm_notes = []
         for name in scenarios:
             bakes0 = server.health()["bakes"]
-            st, wall = asyncio.run(stream_run(server.ws_url, 1, paths[name], args.far, 600.0,
+            st, wall = asyncio.run(stream_run(server.ws_url, 1, paths[name], args.far, 180.0,
                                               args.update_timeout, compression))
             warm_notes.append(f"{name}: {wall:.1f} s, {server.health()['bakes'] - bakes0} bakes, "
                               f"{st[0].updates}/{updates} updates")

@@ -151,11 +151,12 @@ class ForestRenderer:
 
     def upload(self, kind: str, key, payload) -> int:
         """Upload one tile's payload; returns its GPU bytes (for the upload budget)."""
+        # Empty tiles (clearings) are remembered as None: on hand, nothing to draw.
         if kind == "far":
-            self.far[key] = self.far_pass.upload(payload)
+            self.far[key] = self.far_pass.upload(payload) if len(payload.indices) else None
             return payload.nbytes
         if kind == "horizon":
-            self.horizon[key] = self.horizon_pass.upload(payload)
+            self.horizon[key] = self.horizon_pass.upload(payload) if payload.n_billboards else None
             return payload.color.nbytes * 2
         if kind == "terrain":
             world, level, x, z = payload
@@ -169,9 +170,13 @@ class ForestRenderer:
 
     def release(self, kind: str, key) -> None:
         if kind == "far" and key in self.far:
-            self.far_pass.release(self.far.pop(key))
+            g = self.far.pop(key)
+            if g is not None:
+                self.far_pass.release(g)
         elif kind == "horizon" and key in self.horizon:
-            self.horizon_pass.release(self.horizon.pop(key))
+            g = self.horizon.pop(key)
+            if g is not None:
+                self.horizon_pass.release(g)
         elif kind == "terrain" and key in self.terrain:
             for obj in self.terrain.pop(key)[:3]:
                 obj.release()

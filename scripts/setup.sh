@@ -13,10 +13,12 @@ apt_install() {
 }
 
 have_egl() {
-  ldconfig -p 2>/dev/null | grep -q 'libEGL_mesa.so' && ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1
+  ldconfig -p 2>/dev/null | grep -q 'libEGL_mesa.so' && ldconfig -p 2>/dev/null | grep -q 'libGL.so.1' \
+    && ls /usr/lib/*/dri/swrast_dri.so >/dev/null 2>&1
 }
 if ! have_egl; then
-  apt_install libegl1 libegl-mesa0 libgl1-mesa-dri
+  # moderngl's EGL backend also loads libGL.so.1 (libgl1)
+  apt_install libegl1 libegl-mesa0 libgl1-mesa-dri libgl1
 fi
 
 PY=${PYTHON:-python3}

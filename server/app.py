@@ -24,6 +24,9 @@ def _error(status: int, code: str, detail: str) -> JSONResponse:
     return JSONResponse({"error": code, "detail": detail}, status_code=status)
 
 
+REVALIDATE = "no-cache"  # name-addressed URLs: their content changes when a world's spec does
+
+
 def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery) -> FastAPI:
     app = FastAPI(title="cloudforest", version="0.1.0",
                   description="Implicit forests: baked billboard clouds and tiles, streamed.")
@@ -51,9 +54,10 @@ def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery) -> FastAPI:
     async def _bake(request: Request, err: BakeError):
         return _error(503, "bake_failed", str(err))
 
-    def etagged(request: Request, asset_id: str, data: bytes, media: str) -> Response:
-        headers = {"ETag": f'"{asset_id}"', "Cache-Control": IMMUTABLE}
-        if request.headers.get("if-none-match", "").strip() in (f'"{asset_id}"', asset_id, f'W/"{asset_id}"'):
+    def etagged(request: Request, asset_id: str, data: bytes, media: str, cache: str = IMMUTABLE) -> Response:
+        headers = {"ETag": f'"{asset_id}"', "Cache-Control": cache}
+        tags = {t.strip() for t in request.headers.get("if-none-match", "").split(",")}
+        if tags & {f'"{asset_id}"', asset_id, f'W/"{asset_id}"', "*"}:
             return Response(status_code=304, headers=headers)
         return Response(data, media_type=media, headers=headers)
 
@@ -82,7 +86,7 @@ def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery) -> FastAPI:
         key = forest.check_tile(w, level, x, z)
         data = await forest.instances(w, key)
         return Response(data, media_type="application/x-cloudforest-instances",
-                        headers={"Cache-Control": IMMUTABLE})
+                        headers={"Cache-Control": REVALIDATE})
 
     @app.get("/api/worlds/{world_id}/tiles/{level}/{x}/{z}/{kind}")
     async def tile_asset(world_id: str, level: int, x: int, z: int, kind: str, request: Request):
@@ -91,7 +95,7 @@ def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery) -> FastAPI:
         w = forest.world(world_id)
         key = forest.check_tile(w, level, x, z)
         aid = forest.tile_asset_id(w, key, kind)
-        return etagged(request, aid, await forest.asset(aid), recipes.MEDIA_TYPES[kind])
+        return etagged(request, aid, await forest.asset(aid), recipes.MEDIA_TYPES[kind], cache=REVALIDATE)
 
     @app.get("/api/assets/{asset_id}")
     async def asset(asset_id: str, request: Request):

@@ -28,11 +28,18 @@ def main(argv=None) -> int:
     b.add_argument("--levels", default="0,1", help="pyramid levels of far/horizon tiles (default 0,1)")
     b.add_argument("--dask", default=None, help="a Dask scheduler address to bake on instead of local workers")
     b.add_argument("--summary", default="prebake-summary.json")
-    args = ap.parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # "--region -50,-50,0,0" would read as an option; glue the value on.
+    for i in range(len(argv) - 1):
+        if argv[i] == "--region" and argv[i + 1].startswith("-"):
+            argv[i:i + 2] = [f"--region={argv[i + 1]}", ""]
+    args = ap.parse_args([a for a in argv if a != ""])
 
     from .cache import AssetCache
     from .forest import resolve_world
     try:
+        if args.workers < 1:
+            raise ValueError(f"--workers {args.workers} must be at least 1")
         world = resolve_world(args.world)
         cache = AssetCache(args.cache, max_bytes=int(args.cache_size * 2**30))
     except (ValueError, OSError) as err:
@@ -47,13 +54,18 @@ def main(argv=None) -> int:
         app = create_app(world, cache, Bakery(args.workers))
         print(f"serving world {world.name} ({world.id}) on http://{args.host}:{args.port} "
               f"(API docs at /docs, cache {cache.root})", flush=True)
-        uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level, ws_max_size=1 << 20)
+        # Tiles are already compact binary; per-message deflate cut throughput 12-15x (bench_server).
+        uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level, ws_max_size=1 << 20,
+                    ws_per_message_deflate=False)
         return 0
     from .prebake import prebake
     try:
-        region = tuple(float(v) for v in args.region.split(",")) if args.region else None
+        try:
+            region = tuple(float(v) for v in args.region.split(",")) if args.region else None
+        except ValueError:
+            raise ValueError(f"--region {args.region!r} must be four numbers x0,z0,x1,z1") from None
         if region is not None and len(region) != 4:
-            raise ValueError("--region needs four numbers x0,z0,x1,z1")
+            raise ValueError(f"--region {args.region!r} must be four numbers x0,z0,x1,z1")
         levels = tuple(int(v) for v in args.levels.split(","))
         summary = prebake(world, cache, region, levels, args.workers, args.dask, args.summary)
     except ValueError as err:

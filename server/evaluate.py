@@ -61,12 +61,17 @@ def compare(ref: np.ndarray, test: np.ndarray) -> dict:
     inter = ma & mb
     ca, cb = _composite(ref), _composite(test)
     rmse = float(np.sqrt(np.mean((ca[union] - cb[union]) ** 2))) if union.any() else 0.0
+    # Shading alone: where both show the plant, silhouette differences left out.
+    shading = float(np.sqrt(np.mean((ca[inter] - cb[inter]) ** 2))) if inter.any() else 0.0
     # SSIM on luminance, averaged over the union of the silhouettes: over the
     # whole frame the flat background dominates and hides the differences.
     lum = np.array([0.2126, 0.7152, 0.0722])
     _, smap = structural_similarity(ca @ lum, cb @ lum, data_range=1.0, full=True)
     ssim = float(smap[union].mean()) if union.any() else 1.0
-    return {"iou": float(inter.sum() / max(union.sum(), 1)), "rmse": rmse, "ssim": ssim}
+    # The plant's overall brightness: how the light's direction reads at a glance.
+    tone = float(abs((ca[ma] @ lum).mean() - (cb[mb] @ lum).mean())) if ma.any() and mb.any() else 1.0
+    return {"iou": float(inter.sum() / max(union.sum(), 1)), "rmse": rmse, "ssim": ssim, "rmse_shading": shading,
+            "tone_error": tone}
 
 
 class Evaluator:
@@ -108,10 +113,11 @@ class Evaluator:
                     cam = self.cameras[ci]
                     img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), cam, lt)
                     rows.append(dict(compare(self.reference[li][ci], img), sub=ci % stride == 0))
-            out[mode] = {k: float(np.mean([r[k] for r in rows])) for k in ("iou", "rmse", "ssim")}
+            keys = ("iou", "rmse", "ssim", "rmse_shading", "tone_error")
+            out[mode] = {k: float(np.mean([r[k] for r in rows])) for k in keys}
             if mi == 0:  # the same mode on the comparison views, for like-for-like tables
                 sub = [r for r in rows if r["sub"]]
-                out[mode + "@sub"] = {k: float(np.mean([r[k] for r in sub])) for k in ("iou", "rmse", "ssim")}
+                out[mode + "@sub"] = {k: float(np.mean([r[k] for r in sub])) for k in keys}
         bp.release_all()
         return out
 

@@ -72,6 +72,9 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
         tile = merge_far_tile(clouds, pos, rot, scale, sp, meta={"tile": recipe["tile"], "world": world.id})
         if kind == "far":
             return tile.to_bytes()
+        if tile.n_plants == 0 or len(tile.indices) == 0:  # a clearing or a lake: nothing to slice
+            from server.bake.horizon import empty_horizon
+            return empty_horizon(level, tile).to_bytes()
         from server.bake.horizon import bake_horizon_tile
         from shared.passes.far_tiles import FarTilePass
         fp = FarTilePass(gl(), clouds)

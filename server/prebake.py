@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from pathlib import Path
 
 from tqdm import tqdm
 
-from shared.tiles import TileKey
+from shared.tiles import MAX_LEVEL, TileKey
 from shared.world import WorldSpec
 
 from . import recipes
@@ -49,7 +50,7 @@ async def run_local(forest: Forest, items, progress) -> dict:
 
     async def one(aid, recipe):
         nonlocal done, skipped, failed
-        if aid in forest.cache:
+        if await asyncio.to_thread(forest.cache.get, aid) is not None:  # checks the checksum too
             skipped += 1
         else:
             async with sem:
@@ -73,7 +74,7 @@ def run_dask(forest: Forest, items, scheduler: str, progress) -> dict:
 
     from . import jobs
     client = Client(scheduler)
-    done = skipped = 0
+    done = skipped = failed = 0
     pending = [(a, r) for a, r in items if a not in forest.cache]
     skipped = len(items) - len(pending)
     progress.update(skipped)
@@ -84,11 +85,15 @@ def run_dask(forest: Forest, items, scheduler: str, progress) -> dict:
             inputs = {d: forest.cache.get(d) for d in r.get("coarse", [])}
             futures[client.submit(jobs.run, r, inputs, pure=False)] = aid
         for fut, aid in futures.items():
-            forest.cache.put(aid, fut.result())
-            done += 1
+            try:
+                forest.cache.put(aid, fut.result())
+                done += 1
+            except Exception as err:
+                failed += 1
+                tqdm.write(f"failed {aid}: {err}")
             progress.update(1)
     client.close()
-    return {"baked": done, "skipped": skipped, "failed": 0}
+    return {"baked": done, "skipped": skipped, "failed": failed}
 
 
 def prebake(world: WorldSpec, cache: AssetCache, region=None, levels=(0, 1), workers: int = 1,
@@ -97,19 +102,35 @@ def prebake(world: WorldSpec, cache: AssetCache, region=None, levels=(0, 1), wor
         if world.extent is None:
             raise ValueError("an unbounded world needs --region x0,z0,x1,z1")
         region = world.extent
+    if len(region) != 4 or not all(math.isfinite(v) for v in region):
+        raise ValueError(f"region {region!r} must be four finite numbers")
     x0, z0, x1, z1 = region
     if not (x0 < x1 and z0 < z1):
         raise ValueError(f"region {region!r} is empty or inverted")
+    if world.extent is not None:  # tiles outside a bounded world hold nothing to bake
+        ex0, ez0, ex1, ez1 = world.extent
+        x0, z0, x1, z1 = max(x0, ex0), max(z0, ez0), min(x1, ex1), min(z1, ez1)
+        if not (x0 < x1 and z0 < z1):
+            raise ValueError(f"region {tuple(region)} lies outside the world's extent {world.extent}")
+        region = (x0, z0, x1, z1)
+    if not levels or any(not isinstance(lv, int) or not 0 <= lv <= MAX_LEVEL for lv in levels):
+        raise ValueError(f"levels {levels!r} must be integers within 0..{MAX_LEVEL}")
+    n_tiles = sum(math.ceil((x1 - x0) / (world.tile_size * 2**lv) + 1) * math.ceil((z1 - z0) / (world.tile_size * 2**lv) + 1)
+                  for lv in levels)
+    if n_tiles > 100_000:
+        raise ValueError(f"region and levels give about {n_tiles:,} tiles; pre-bake at most 100,000 per run")
     bakery = Bakery(workers)
-    forest = Forest(world, cache, bakery)
-    items = plan(forest, world, region, levels)
-    t0 = time.perf_counter()
-    with tqdm(total=len(items), desc=f"prebake {world.name}", unit="asset", smoothing=0.1) as bar:
-        if dask:
-            counts = run_dask(forest, items, dask, bar)
-        else:
-            counts = asyncio.run(run_local(forest, items, bar))
-    bakery.close()
+    try:
+        forest = Forest(world, cache, bakery)
+        items = plan(forest, world, region, levels)
+        t0 = time.perf_counter()
+        with tqdm(total=len(items), desc=f"prebake {world.name}", unit="asset", smoothing=0.1) as bar:
+            if dask:
+                counts = run_dask(forest, items, dask, bar)
+            else:
+                counts = asyncio.run(run_local(forest, items, bar))
+    finally:
+        bakery.close()
     summary = {"world": world.name, "world_id": world.id, "region": list(region), "levels": list(levels),
                "assets": len(items), **counts, "seconds": round(time.perf_counter() - t0, 2),
                "cache_dir": str(cache.root), "cache_bytes": cache.total_bytes}

@@ -15,6 +15,7 @@ import os
 import re
 import struct
 import tempfile
+import time
 from pathlib import Path
 
 log = logging.getLogger("cloudforest.store")
@@ -50,8 +51,14 @@ class BlobStore:
         self.corrupt = 0
         self._sizes: dict[str, int] = {}
         for path in self.root.glob("*/*"):
-            if path.name.endswith(".tmp") or ".tmp" in path.name:
-                path.unlink(missing_ok=True)  # left by a process killed mid-write
+            if path.name.endswith(".tmp"):
+                # Left by a process killed mid-write; a young one may belong to a
+                # live writer sharing this folder, so only stale ones go.
+                try:
+                    if time.time() - path.stat().st_mtime > 3600:
+                        path.unlink(missing_ok=True)
+                except FileNotFoundError:
+                    pass
             elif ASSET_ID.fullmatch(path.name):
                 self._sizes[path.name] = path.stat().st_size
 

@@ -104,3 +104,12 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
 def far_pass_format() -> str:
     from shared.far_tile import VERTEX_FORMAT
     return VERTEX_FORMAT
+
+
+def empty_horizon(level: int, tile: FarTile) -> BillboardCloud:
+    """The horizon tile of a tile without plants: no slices, a tiny transparent atlas."""
+    blank = np.zeros((4, 4, 4), np.uint8)
+    return BillboardCloud(corners=np.zeros((0, 4, 3)), normals=np.zeros((0, 3)), clusters=np.zeros(0),
+                          rects=np.zeros((0, 4)), color=blank, normal=blank, prelit=blank,
+                          meta={"kind": "horizon", "level": int(level), "slices": 0, "n_plants": 0,
+                                "layers": tile.layers})

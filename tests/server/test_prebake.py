@@ -42,9 +42,13 @@ def expected_assets(world) -> dict[str, str]:
     return out
 
 
-def cache_files(root: Path) -> dict[str, tuple[int, int]]:
-    """asset file name -> (size, mtime_ns), temporary files included (there must be none)."""
-    return {p.name: (p.stat().st_size, p.stat().st_mtime_ns) for p in Path(root).glob("*/*") if p.is_file()}
+def cache_files(root: Path) -> dict[str, tuple[int, str]]:
+    """asset file name -> (size, content digest), temporary files included (there must be none).
+
+    Not the mtime: reading an asset touches it on purpose (LRU recency)."""
+    import hashlib
+    return {p.name: (p.stat().st_size, hashlib.sha256(p.read_bytes()).hexdigest())
+            for p in Path(root).glob("*/*") if p.is_file()}
 
 
 def run_cli(*args, timeout=120) -> subprocess.CompletedProcess:
@@ -143,7 +147,7 @@ def test_cli_prebake_of_a_two_tile_region_adds_only_the_new_tile(cache_copy, wor
 @pytest.mark.parametrize("region,message", [
     ("0,0,-50,-50", "empty or inverted"),
     ("-50,-50,-50,0", "empty or inverted"),
-    ("nan,0,1,1", "empty or inverted"),
+    ("nan,0,1,1", "finite"),
     ("1,2,3", "four numbers"),
     ("1,2,3,4,5", "four numbers"),
 ])
@@ -156,9 +160,6 @@ def test_bad_region_exits_2_with_a_clear_message(region, message, tmp_path, caps
     assert not list((tmp_path / "c").glob("*/*")), "nothing is baked for a bad region"
 
 
-@pytest.mark.xfail(strict=True, reason="bug: the message is Python's float/int conversion error "
-                   "('could not convert string to float', 'cannot convert float NaN to integer'), "
-                   "naming neither --region nor the bad value")
 @pytest.mark.parametrize("region", ["a,b,c,d", "-50,-50,inf,0"])
 def test_unparsable_or_infinite_region_names_region(region, tmp_path, capsys):
     rc = cli_main(["prebake", "--world", "mixed-300", f"--region={region}", "--levels", "0",
@@ -175,8 +176,6 @@ def test_bad_region_through_the_real_command_exits_2(tmp_path):
     assert not (tmp_path / "s.json").exists()
 
 
-@pytest.mark.xfail(strict=True, reason="bug: argparse takes '-50,...' for an option, so the documented "
-                   "'--region x0,z0,x1,z1' form fails for a negative x0; only '--region=-50,...' works")
 def test_region_with_negative_x0_as_a_separate_argument(tmp_path, capsys):
     # an inverted region: once argparse accepts the value, prebake rejects it before baking anything
     try:
@@ -188,8 +187,6 @@ def test_region_with_negative_x0_as_a_separate_argument(tmp_path, capsys):
     assert rc == 2 and "empty or inverted" in err, err
 
 
-@pytest.mark.xfail(strict=True, reason="bug: plan() does not clip the region to the world's extent; tiles "
-                   "outside it are baked (an empty far tile is stored, the horizon bake fails: exit 1)")
 def test_region_outside_a_bounded_world_is_rejected(cache_copy, tmp_path):
     r = run_cli("--world", "mixed-300", "--region=1000,1000,1050,1050", "--levels", "0",
                 "--cache", str(cache_copy), "--summary", str(tmp_path / "s.json"), "--workers", "1")
@@ -218,9 +215,6 @@ def test_unknown_world_exits_2(tmp_path, capsys):
     assert rc == 2 and "unknown world 'atlantis'" in capsys.readouterr().err
 
 
-@pytest.mark.xfail(strict=True, reason="bug: run_local() skips an asset when its file exists (`aid in "
-                   "forest.cache` checks is_file only), so a corrupt cached file is counted as skipped and "
-                   "stays corrupt; the cache's checksum is only checked when the server reads it")
 def test_corrupt_cached_file_is_baked_again(cache_copy, world):
     coarse = next(aid for aid, kind in expected_assets(world).items() if kind == "coarse")
     path = cache_copy / coarse[:2] / coarse

@@ -1,0 +1,106 @@
+"""The transition band, pixel by pixel: geometry thins out while the billboards grow in."""
+import numpy as np
+import pytest
+
+from server.bake.cloud_baker import build_cloud
+from shared.camera import Camera
+from shared.crossfade import THRESHOLDS, alpha_threshold, band_state, fade_ranks, keep_fraction
+from shared.generator import generate
+from shared.lighting import Light
+from shared.passes.target import OffscreenTarget
+from client.renderer import ForestRenderer, RenderOptions
+from client.scene import Frame
+
+
+def test_band_states_and_order():
+    assert list(band_state(np.array([0.0, 10.0, 10.5, 12.0, 14.0, 20.0]), 10.0, 5.0)) == [0, 0, 1, 2, 4, 5]
+    assert list(alpha_threshold(np.arange(6))) == list(THRESHOLDS) == [1.0, 0.9, 0.8, 0.7, 0.6, 0.5]
+    assert list(keep_fraction(np.arange(6))) == pytest.approx([1.0, 0.8, 0.6, 0.4, 0.2, 0.0])
+    m = generate("hazel", detail=0.5)
+    r = fade_ranks(m)
+    leaf_vertices = np.unique(m.triangles[m.leaf_mask])
+    bark_vertices = np.unique(m.triangles[~m.leaf_mask])
+    assert np.all(r[bark_vertices] == 0) and np.all(r[leaf_vertices] > 0)
+    assert np.array_equal(r, fade_ranks(m)), "the order must be stable"
+
+
+@pytest.fixture(scope="module")
+def renderer(gl_ctx):
+    m = generate("hazel", detail=0.5)
+    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512)
+    r = ForestRenderer(gl_ctx)
+    r.set_species([m], [cloud], [cloud])
+    yield r
+    r.close()
+
+
+def draw(gl_ctx, renderer, geometry=None, billboards=None):
+    cam = Camera(position=(0, 1.5, 8), target=(0, 1.5, 0), fov=35, near=0.1, far=100)
+    opt = RenderOptions(terrain=False, far=False, horizon=False, fog_density=0.0)
+    with OffscreenTarget(gl_ctx, (160, 160)) as t:
+        t.use(clear=(0, 0, 0, 0))
+        st = renderer.draw(Frame([geometry], [billboards], [None]), cam, Light(), 1.0, opt)
+        img = t.read()
+    # the sky fills the background: a plant pixel is one that differs from an empty frame
+    return img, st
+
+
+def test_crossfade_steps_read_back(gl_ctx, renderer):
+    empty, _ = draw(gl_ctx, renderer)
+    geo_cov, bb_cov = [], []
+    for state in range(6):
+        row = np.array([[0, 0, 0, 1.0, 1.0, 0.0, 0.0]], np.float32)
+        g = row.copy(); g[0, 6] = keep_fraction(state)
+        b = row.copy(); b[0, 6] = alpha_threshold(state)
+        gi, _ = draw(gl_ctx, renderer, geometry=g if state < 5 else None)
+        bi, _ = draw(gl_ctx, renderer, billboards=b if state > 0 else None)
+        geo_cov.append((np.abs(gi.astype(int) - empty).sum(2) > 30).mean())
+        bb_cov.append((np.abs(bi.astype(int) - empty).sum(2) > 30).mean())
+    print("geometry coverage by state", np.round(geo_cov, 4), "billboards", np.round(bb_cov, 4))
+    assert bb_cov[0] == 0.0 and geo_cov[5] == 0.0, "band start: geometry only; end: billboards only"
+    assert geo_cov[0] > 0.05 and bb_cov[5] > 0.05
+    assert all(a > b for a, b in zip(geo_cov[:5], geo_cov[1:5])), "geometry must thin out step by step"
+    assert all(a < b for a, b in zip(bb_cov[1:], bb_cov[2:])), "billboards must grow in step by step"
+
+
+def ellipsoid():
+    """Smooth normals with a clear left and right, unlike foliage."""
+    import trimesh
+    from shared.model import BARK, Material, PlantModel
+    s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    s.apply_scale([1.0, 0.85, 0.7])
+    s.apply_translation([0, 1.5, 0])
+    tex = np.full((8, 8, 4), 255, np.uint8)
+    tex[..., :3] = (150, 110, 70)
+    n = len(s.faces)
+    return PlantModel(positions=s.vertices, normals=s.vertex_normals, uvs=np.zeros((len(s.vertices), 2)),
+                      triangles=s.faces, material=np.zeros(n), branch=np.zeros(n), parent=[-1], level=[0],
+                      base=[[0, 0, 0]], axis=[[0, 1, 0]], materials=(Material("bark", BARK, tex),))
+
+
+def test_instanced_billboards_follow_the_light_prelit_do_not(gl_ctx):
+    m = ellipsoid()
+    cloud = build_cloud(m, ctx=gl_ctx, method="kmeans", n_billboards=3, atlas_size=256, flat_threshold=0.0)
+    renderer = ForestRenderer(gl_ctx)
+    renderer.set_species([m], [cloud], [cloud])
+    row = np.array([[0, 0, 0, 1.0, 1.0, 0.0, 0.5]], np.float32)
+    cam = Camera(position=(0, 1.5, 8), target=(0, 1.5, 0), fov=35, near=0.1, far=100)
+    empty, _ = draw(gl_ctx, renderer)
+
+    def asymmetry(mode, sun):
+        """Mean brightness of the plant's left half minus its right half."""
+        opt = RenderOptions(terrain=False, far=False, horizon=False, fog_density=0.0, lighting=mode)
+        with OffscreenTarget(gl_ctx, (160, 160)) as t:
+            t.use(clear=(0, 0, 0, 0))
+            renderer.draw(Frame([None], [row], [None]), cam, Light(sun_dir=sun), 1.0, opt)
+            img = t.read().astype(float)
+        plant = np.abs(img - empty).sum(2) > 30
+        g = img[..., :3].mean(2)
+        return g[:, :80][plant[:, :80]].mean() - g[:, 80:][plant[:, 80:]].mean()
+
+    left, right = (-1.0, 0.4, 0.3), (1.0, 0.4, 0.3)
+    a, b = asymmetry("normal", left), asymmetry("normal", right)
+    assert a > b + 5, f"normal-mapped billboards must brighten toward the sun: {a:.1f} vs {b:.1f}"
+    pa, pb = asymmetry("prelit", left), asymmetry("prelit", right)
+    renderer.close()
+    assert abs(pa - pb) < 0.5, "pre-lit billboards must not follow the light"
