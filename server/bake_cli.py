@@ -105,6 +105,28 @@ def cmd_cloud(args) -> int:
     return 0
 
 
+def cmd_world(args) -> int:
+    from server.world_report import report
+    region = None
+    if args.region:
+        try:
+            region = tuple(float(v) for v in args.region.split(","))
+        except ValueError:
+            raise ValueError(f"--region {args.region!r} must be four numbers x0,z0,x1,z1") from None
+        if len(region) != 4 or not (region[0] < region[2] and region[1] < region[3]):
+            raise ValueError(f"--region {args.region!r} must be x0,z0,x1,z1 with x0 < x1 and z0 < z1")
+    r = report(args.world, Path(args.out), region, args.pixel)
+    w = r["world"]
+    extent = "unbounded" if w.extent is None else " x ".join(f"{w.extent[i + 2] - w.extent[i]:g} m" for i in (0, 1))
+    print(f"world {w.name}  id {w.id}  extent {extent}  tile {w.tile_size:g} m  seed {w.seed}")
+    print(f"region {r['region']}: {r['tiles']} tiles, {r['total']:,} plants "
+          f"(counted in {r['seconds']:.1f} s, positions not kept); terrain {r['height_range'][0]:.1f}..{r['height_range'][1]:.1f} m")
+    for name, n in r["species"].items():
+        print(f"  {name:8s} {n:>10,}")
+    print(f"density map and shaded relief in {Path(args.out).resolve()}/")
+    return 0
+
+
 def cmd_evaluate(args) -> int:
     from server.quality_report import run_report
     return run_report(args)
@@ -128,6 +150,13 @@ def main(argv=None) -> int:
     p.add_argument("--out", default="out/cloud")
     p.set_defaults(func=cmd_cloud)
 
+    p = sub.add_parser("world", help="a world's id, extent, tile and plant counts; density map and relief PNGs")
+    p.add_argument("world", help="built-in world name or id, or a .json/.toml world file")
+    p.add_argument("--region", default=None, help="x0,z0,x1,z1 metres (default: the extent; 1 km^2 for unbounded)")
+    p.add_argument("--pixel", type=float, default=1.0, help="metres per pixel of the pictures (default 1)")
+    p.add_argument("--out", default="out/world")
+    p.set_defaults(func=cmd_world)
+
     p = sub.add_parser("evaluate", help="quality report: billboard clouds against geometry, per method and budget")
     p.add_argument("--models", default="all", help="comma-separated presets / model files, or 'all' (presets + ez-tree)")
     p.add_argument("--methods", default="hierarchy,kmeans,isodata,decoret,crossed2")
@@ -137,6 +166,11 @@ def main(argv=None) -> int:
     p.add_argument("--ez-scale", type=float, default=0.2, help="scale for ez-tree models (their units are not metres)")
     p.add_argument("--out", default="out/quality")
     p.set_defaults(func=cmd_evaluate)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    for i in range(len(argv) - 1):  # "--region -50,..." would read as an option
+        if argv[i] == "--region" and argv[i + 1].startswith("-"):
+            argv[i:i + 2] = [f"--region={argv[i + 1]}"]
+            break
     args = parser.parse_args(argv)
     try:
         return args.func(args)
