@@ -43,6 +43,7 @@ class Server:
         self.url = f"http://127.0.0.1:{self.port}"
         self.ws_url = f"ws://127.0.0.1:{self.port}/ws"
         self.cache_dir = cache_dir
+        os.makedirs(cache_dir, exist_ok=True)
         self.log = open(os.path.join(cache_dir, "server.log"), "w")
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "server.cli", "serve", "--port", str(self.port), "--cache", str(cache_dir),
