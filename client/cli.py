@@ -82,6 +82,9 @@ def main(argv=None) -> int:
     ap.add_argument("--save-every", type=int, default=1, help="write every n-th frame as PNG (0: none)")
     ap.add_argument("--lighting", choices=("normal", "prelit", "color"), default="normal")
     ap.add_argument("--debug-lod", action="store_true", help="colour plants and tiles by LOD class")
+    ap.add_argument("--samples", type=int, default=None,
+                    help="MSAA samples (default 4 on a GPU, 0 on llvmpipe, where 4x costs about 8x)")
+    ap.add_argument("--far", type=float, default=None, help="view distance in metres (default: the path's)")
     ap.add_argument("--cache", default=None, help="the local server's cache folder")
     ap.add_argument("--client-cache", default=None, help="the client's asset cache folder")
     args = ap.parse_args(argv)
@@ -122,11 +125,17 @@ def run_headless(args, url: str, out: Path, options) -> int:
         name = client.scene.world.name
         shipped = name in ("mixed-300", "forest-1000", "small-forest-300", "endless")
         path = CameraPath.load(args.path or (name if shipped else "mixed-300"))
-        summary = fly(client, path, args.frames, args.size, out, options, save_every=args.save_every)
+        if args.far:
+            path.far = args.far
+        from shared.gl import is_software
+        samples = args.samples if args.samples is not None else (0 if is_software(ctx) else 4)
+        summary = fly(client, path, args.frames, args.size, out, options, save_every=args.save_every,
+                      samples=samples)
     finally:
         client.close()
     fm = summary["frame_ms"]
-    print(f"{summary['frames']} frames of {summary['world']} at {args.size[0]}x{args.size[1]} on {summary['renderer']}: "
+    print(f"{summary['frames']} frames of {summary['world']} at {args.size[0]}x{args.size[1]} "
+          f"({summary['samples']}x MSAA) on {summary['renderer']}: "
           f"frame time min/median/max {fm['min']:.0f}/{fm['median']:.0f}/{fm['max']:.0f} ms, "
           f"{summary['draw_calls_mean']:.0f} draw calls, {summary['bytes_received'] / 1e6:.1f} MB streamed")
     print(f"pictures, stats.csv and summary.json in {out.resolve()}/")

@@ -37,7 +37,7 @@ def rss_mb() -> float:
 
 def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, int], out: Path,
         options: RenderOptions | None = None, light: Light | None = None, wait: float = 120.0,
-        save_every: int = 1, progress: bool = True) -> dict:
+        save_every: int = 1, progress: bool = True, samples: int = 4) -> dict:
     """Fly ``path`` in ``frames`` steps; before each frame wait (up to ``wait`` s) until every
     tile the server selected for this camera is on hand, so pictures are repeatable."""
     out.mkdir(parents=True, exist_ok=True)
@@ -46,7 +46,7 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
     w, h = size
     aspect = w / h
     rows = []
-    target = OffscreenTarget(client.ctx, size, samples=4)
+    target = OffscreenTarget(client.ctx, size, samples=samples)
     world = client.scene.world
     bar = tqdm(range(frames), desc="frames", unit="frame", disable=not progress)
     for i in bar:
@@ -83,7 +83,8 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
         wr.writerows(rows)
     ft = np.array([r["frame_ms"] for r in rows])
     summary = {
-        "world": world.name, "frames": frames, "size": list(size), "renderer": describe(client.ctx),
+        "world": world.name, "frames": frames, "size": list(size), "samples": target.samples,
+        "renderer": describe(client.ctx),
         "machine": platform.processor() or platform.machine(),
         "frame_ms": {"min": float(ft.min()), "median": float(np.median(ft)), "max": float(ft.max())},
         "fps_median": float(1000.0 / np.median(ft)),
