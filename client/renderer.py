@@ -204,9 +204,8 @@ class ForestRenderer:
         self._draw_geometry(frame, common, opt, dbg, st)
         self._draw_billboards(frame, common, opt, mode, dbg, st)
         if opt.far and self.far_pass is not None and frame.far:
-            self.far_pass.begin(camera, light, aspect, mode=mode)
-            set_uniforms(self.far_pass.prog, {"fog_origin": camera.position, "fog_color": opt.fog_color,
-                                              "fog_density": float(opt.fog_density), "debug_color": dbg("far")})
+            self.far_pass.begin(camera, light, aspect, mode=mode, fog=(opt.fog_color, opt.fog_density),
+                                debug_color=dbg("far"))
             for key in frame.far:
                 g = self.far.get(key)
                 if g is not None:
@@ -217,10 +216,10 @@ class ForestRenderer:
             for key in frame.horizon:
                 g = self.horizon.get(key)
                 if g is not None:
-                    set_uniforms(self.horizon_pass.prog, {"fog_origin": camera.position, "fog_color": opt.fog_color,
-                                                          "fog_density": float(opt.fog_density),
-                                                          "debug_color": dbg("horizon")})
-                    st.draw_calls += self.horizon_pass.draw(g, camera, light, aspect, mode="color" if mode == "prelit" else mode)
+                    st.draw_calls += self.horizon_pass.draw(g, camera, light, aspect,
+                                                            mode="color" if mode == "prelit" else mode,
+                                                            fog=(opt.fog_color, opt.fog_density),
+                                                            debug_color=dbg("horizon"))
                     st.triangles += g.n_indices // 3
                     st.tiles["horizon"] += 1
         if opt.terrain:

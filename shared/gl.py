@@ -15,6 +15,9 @@ _MISSING_HELP = (
 )
 
 
+_standalone: moderngl.Context | None = None
+
+
 class GLContextError(RuntimeError):
     """No GL context could be made; the message names the packages to install."""
 
@@ -33,11 +36,17 @@ def create_context(window: bool | None = None, require: int = GL_VERSION) -> mod
         except Exception as err:  # no current context: fall through to EGL
             if window:
                 raise GLContextError(_MISSING_HELP.format(err=err)) from err
+    global _standalone
+    if _standalone is not None and _standalone.version_code >= require:
+        # One standalone context per process: a second one would become current
+        # and leave every object of the first drawing into the wrong context.
+        return _standalone
     backend = os.environ.get("CLOUDFOREST_GL_BACKEND", "egl")
     try:
-        return moderngl.create_standalone_context(require=require, backend=backend)
+        _standalone = moderngl.create_standalone_context(require=require, backend=backend)
     except Exception as err:
         raise GLContextError(_MISSING_HELP.format(err=err)) from err
+    return _standalone
 
 
 def describe(ctx: moderngl.Context) -> str:

@@ -18,7 +18,6 @@ def gl_ctx():
 
     ctx = create_context(window=False)
     yield ctx
-    ctx.release()
 
 
 @pytest.fixture(scope="session")

@@ -54,7 +54,10 @@ class BillboardPass:
         return gpu
 
     def draw(self, gpu: GpuCloud, camera: Camera, light: Light, aspect: float,
-             model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, mode: str = "normal") -> int:
+             model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, mode: str = "normal",
+             fog: tuple | None = None, debug_color=(0.0, 0.0, 0.0, 0.0)) -> int:
+        """Draw one cloud. ``fog`` is (colour, density per metre); programs are shared,
+        so every draw sets all of its uniforms."""
         if mode not in LIGHTING_MODES:
             raise ValueError(f"lighting mode {mode!r} must be one of {LIGHTING_MODES}")
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
@@ -72,6 +75,8 @@ class BillboardPass:
             "lighting_mode": LIGHTING_MODES.index(mode), "alpha_cutoff": float(alpha_cutoff),
             "leaf_material": (leaf["specular"], leaf["shininess"], leaf["translucency"]),
             "bark_material": (bark["specular"], bark["shininess"], 0.0),
+            "fog_color": fog[0] if fog else (0.0, 0.0, 0.0), "fog_density": float(fog[1]) if fog else 0.0,
+            "fog_origin": camera.position, "debug_color": tuple(debug_color),
             **light.uniforms(),
         })
         if "m_model_normal" in self.prog:

@@ -65,8 +65,8 @@ class FarTilePass:
         return gpu
 
     def begin(self, camera: Camera, light: Light, aspect: float, mode: str = "normal",
-              alpha_cutoff: float = 0.5) -> None:
-        """Per-frame state shared by every tile drawn after it."""
+              alpha_cutoff: float = 0.5, fog: tuple | None = None, debug_color=(0.0, 0.0, 0.0, 0.0)) -> None:
+        """Per-frame state shared by every tile drawn after it; ``fog`` is (colour, density)."""
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
         for i, t in enumerate(self.textures):
@@ -77,6 +77,8 @@ class FarTilePass:
             "lighting_mode": 0 if mode == "normal" else 2,
             "leaf_material": (self.leaf["specular"], self.leaf["shininess"], self.leaf["translucency"]),
             "bark_material": (self.bark["specular"], self.bark["shininess"], 0.0),
+            "fog_color": fog[0] if fog else (0.0, 0.0, 0.0), "fog_density": float(fog[1]) if fog else 0.0,
+            "fog_origin": camera.position, "debug_color": tuple(debug_color),
             **light.uniforms(),
         })
 

@@ -63,6 +63,8 @@ class GeometryPass:
             "camera_pos": camera.position,
             "view_forward": camera.forward,
             "ortho": camera.is_ortho,
+            # programs are shared between passes: reset what other users may have set
+            "fog_density": 0.0, "debug_color": (0.0, 0.0, 0.0, 0.0),
             **light.uniforms(),
         })
         calls = 0

@@ -1,5 +1,6 @@
 import asyncio
 import os
+import time
 
 import pytest
 
@@ -49,11 +50,15 @@ def test_lru_eviction_keeps_recent(tmp_path):
     assert c.get(ids[1]) is None
 
 
-def test_leftover_temp_files_are_removed_on_start(tmp_path):
+def test_stale_temp_files_are_removed_on_start_live_ones_kept(tmp_path):
     (tmp_path / "01").mkdir()
-    (tmp_path / "01" / (AID + ".abc.tmp")).write_bytes(b"half")
+    stale = tmp_path / "01" / (AID + ".abc.tmp")
+    live = tmp_path / "01" / (AID + ".def.tmp")
+    stale.write_bytes(b"half")
+    live.write_bytes(b"being written by another process")
+    os.utime(stale, (time.time() - 7200, time.time() - 7200))
     AssetCache(tmp_path)
-    assert not list(tmp_path.rglob("*.tmp"))
+    assert not stale.exists() and live.exists()
 
 
 def test_single_flight_under_50_concurrent_requests(tmp_path):

@@ -114,7 +114,7 @@ def test_killed_worker_leaves_nothing_served(server):
             out = subprocess.run(["pgrep", "-P", str(server.proc.pid)], capture_output=True, text=True).stdout
             for pid in out.split():
                 if "multiprocessing" in open(f"/proc/{pid}/cmdline", "rb").read().decode(errors="ignore"):
-                    await asyncio.sleep(1.0)  # let the bake start inside the worker
+                    await asyncio.sleep(0.2)  # the bake is queued or running in the worker
                     os.kill(int(pid), signal.SIGKILL)
                     killed.append(pid)
         return await task, killed

@@ -14,6 +14,7 @@ def test_missing_backend_error_names_packages(monkeypatch):
     def boom(**kw):
         raise Exception("eglGetDisplay failed")
     monkeypatch.setattr(moderngl, "create_standalone_context", boom)
+    monkeypatch.setattr("shared.gl._standalone", None)  # no cached context to fall back on
     with pytest.raises(GLContextError, match="libegl-mesa0"):
         create_context(window=False)
 
