@@ -73,7 +73,7 @@ def main():
             client = ForestClient(url, ctx)
             client.wait_ready(timeout=900)
             import subprocess
-            server_pid = int(subprocess.run(["pgrep", "-f", f"--world {wfile}"], capture_output=True,
+            server_pid = int(subprocess.run(["pgrep", "-f", "--", f"--world {wfile}"], capture_output=True,
                                             text=True).stdout.split()[0])
             target = OffscreenTarget(ctx, size, samples=0)
             times, mem_c, mem_s = [], [], []
