@@ -108,11 +108,8 @@ class BillboardCloud:
         return cls(**arrays, meta=header["meta"])
 
     def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_bytes(self.to_bytes())
-        tmp.replace(path)
-        return path
+        """Write one ``.npz`` file atomically (temp file + rename)."""
+        return npzio.write_atomic(path, self.to_bytes())
 
     @classmethod
     def load(cls, path: str | Path) -> "BillboardCloud":

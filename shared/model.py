@@ -232,11 +232,7 @@ class PlantModel:
 
     def save(self, path: str | Path) -> Path:
         """Write one ``.npz`` file atomically (temp file + rename)."""
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_bytes(self.to_bytes())
-        tmp.replace(path)
-        return path
+        return npzio.write_atomic(path, self.to_bytes())
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "PlantModel":

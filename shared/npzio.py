@@ -6,7 +6,9 @@ one asset would differ; content-addressed assets should not.
 from __future__ import annotations
 
 import io
+import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 
@@ -29,3 +31,15 @@ def dumps(arrays: dict, compress: bool = True) -> bytes:
 def loads(data: bytes):
     """An NpzFile (mapping name -> array) over ``data``; never unpickles."""
     return np.load(io.BytesIO(data), allow_pickle=False)
+
+
+def write_atomic(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and a rename: never half a file."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_bytes(data)
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
