@@ -4,6 +4,7 @@ import time
 
 import msgpack
 import pytest
+from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from shared import protocol as P
@@ -147,13 +148,18 @@ def test_fuzzed_frames_get_errors_and_the_server_keeps_serving(server):
     sent, errors = 0, 0
 
     def drain(wait):
+        """Read what has arrived; False once the server has closed the connection."""
         nonlocal errors
         try:
             while True:
                 if P.unpack(ws.recv(timeout=wait)).get("type") == "error":
                     errors += 1
         except TimeoutError:
-            pass
+            return True
+        except ConnectionClosed as err:
+            # a client sending only garbage is dropped after 100 errors, with 1002
+            assert err.rcvd is None or err.rcvd.code in (P.CLOSE_PROTOCOL_ERROR, P.CLOSE_TOO_BIG, 1000)
+            return False
 
     with connect(server.ws_url, max_size=None) as ws:
         hello(ws)
@@ -163,8 +169,8 @@ def test_fuzzed_frames_get_errors_and_the_server_keeps_serving(server):
                 sent += 1
             except Exception:
                 break  # the server may close a connection that sent only garbage
-            if i % 50 == 0:
-                drain(0.001)
+            if i % 50 == 0 and not drain(0.001):
+                break
         try:
             drain(0.5)
         except Exception:
