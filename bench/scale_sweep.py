@@ -49,56 +49,73 @@ def tree_rss(pid: int) -> float:
     return total / 1024
 
 
+def measure_one(wfile: Path, label: str, frames: int, size, far: float) -> dict:
+    """Run in a process of its own, so the client's RSS is this world's alone."""
+    from shared.world import WorldSpec
+    world = WorldSpec.from_json(wfile.read_text())
+    ctx = create_context(window=False)
+    with local_server(str(wfile), None, wfile.with_suffix(".log")) as url:
+        import subprocess
+        client = ForestClient(url, ctx)
+        client.wait_ready(timeout=900)
+        server_pid = int(subprocess.run(["pgrep", "-f", "--", f"--world {wfile}"], capture_output=True,
+                                        text=True).stdout.split()[0])
+        target = OffscreenTarget(ctx, size, samples=0)
+        times, mem_c, mem_s = [], [], []
+        for i in range(frames):
+            x = -125.0 + 250.0 * i / max(frames - 1, 1)
+            y = float(height(world, x, 0.0)) + 30.0
+            cam = Camera(position=(x, y, -20.0), target=(x + 60.0, y - 12.0, 40.0), fov=60, near=0.3, far=far)
+            deadline = time.time() + 600
+            client.update(cam, size, far)
+            while not client.complete() and time.time() < deadline:
+                time.sleep(0.05)
+                client.update(cam, size, far)
+            target.use(clear=(0, 0, 0, 1))
+            t0 = time.perf_counter()
+            client.render(cam, Light(), size[0] / size[1], RenderOptions(), size[1] / (2 * np.tan(np.radians(30))))
+            ctx.finish()
+            times.append((time.perf_counter() - t0) * 1e3)
+            mem_c.append(rss_mb())
+            mem_s.append(tree_rss(server_pid))
+        row = {"world": label, "frame_ms": float(np.median(times)), "client_mb": float(np.max(mem_c)),
+               "server_mb": float(np.max(mem_s)), "streamed_mb": client.stream.bytes_received / 1e6}
+        target.release()
+        client.close()
+    return row
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--size", default="512x384")
     ap.add_argument("--far", type=float, default=1500.0)
+    ap.add_argument("--one", nargs=2, metavar=("WORLD_JSON", "LABEL"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     size = tuple(int(v) for v in args.size.split("x"))
+    if args.one:
+        print("ROW " + json.dumps(measure_one(Path(args.one[0]), args.one[1], args.frames, size, args.far)))
+        return
     base = load_world("mixed-300")
     worlds = []
     for km2 in (0.1, 1.0, 10.0, 100.0):
         half = 500.0 * np.sqrt(km2)
         worlds.append((f"{km2:g} km^2", replace(base, name=f"sweep-{km2:g}", extent=(-half, -half, half, half))))
     worlds.append(("unbounded", replace(base, name="sweep-endless", extent=None)))
-    ctx = create_context(window=False)
-    print(f"command: {' '.join(sys.argv)}\nrenderer: {describe(ctx)}\n", flush=True)
+    print(f"command: {' '.join(sys.argv)}\n", flush=True)
     rows = []
     tmp = Path(tempfile.mkdtemp())
+    import subprocess
     for label, world in worlds:
         wfile = tmp / f"{world.name}.json"
         wfile.write_text(world.to_json(indent=1))
-        with local_server(str(wfile), None, tmp / f"{world.name}.log") as url:
-            client = ForestClient(url, ctx)
-            client.wait_ready(timeout=900)
-            import subprocess
-            server_pid = int(subprocess.run(["pgrep", "-f", "--", f"--world {wfile}"], capture_output=True,
-                                            text=True).stdout.split()[0])
-            target = OffscreenTarget(ctx, size, samples=0)
-            times, mem_c, mem_s = [], [], []
-            for i in range(args.frames):
-                x = -125.0 + 250.0 * i / max(args.frames - 1, 1)
-                y = float(height(world, x, 0.0)) + 30.0
-                cam = Camera(position=(x, y, -20.0), target=(x + 60.0, y - 12.0, 40.0), fov=60, near=0.3,
-                             far=args.far)
-                deadline = time.time() + 600
-                client.update(cam, size, args.far)
-                while not client.complete() and time.time() < deadline:
-                    time.sleep(0.05)
-                    client.update(cam, size, args.far)
-                target.use(clear=(0, 0, 0, 1))
-                t0 = time.perf_counter()
-                client.render(cam, Light(), size[0] / size[1], RenderOptions(), size[1] / (2 * np.tan(np.radians(30))))
-                ctx.finish()
-                times.append((time.perf_counter() - t0) * 1e3)
-                mem_c.append(rss_mb())
-                mem_s.append(tree_rss(server_pid))
-            rows.append({"world": label, "frame_ms": float(np.median(times)), "client_mb": float(np.max(mem_c)),
-                         "server_mb": float(np.max(mem_s)), "streamed_mb": client.stream.bytes_received / 1e6})
-            print(f"  {label}: {rows[-1]}", flush=True)
-            target.release()
-            client.close()
+        out = subprocess.run([sys.executable, __file__, "--one", str(wfile), label, "--frames", str(args.frames),
+                              "--size", args.size, "--far", str(args.far)], capture_output=True, text=True)
+        line = [l for l in out.stdout.splitlines() if l.startswith("ROW ")]
+        if not line:
+            raise RuntimeError(f"{label}: {out.stderr[-2000:]}")
+        rows.append(json.loads(line[0][4:]))
+        print(f"  {label}: {rows[-1]}", flush=True)
     b = rows[0]
     print("\n| world | frame ms (median) | ratio | client RSS MiB | ratio | server RSS MiB | ratio | MB streamed | ratio |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
