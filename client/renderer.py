@@ -157,7 +157,7 @@ class ForestRenderer:
             return payload.nbytes
         if kind == "horizon":
             self.horizon[key] = self.horizon_pass.upload(payload) if payload.n_billboards else None
-            return payload.color.nbytes * 2
+            return payload.color.nbytes + payload.normal.nbytes
         if kind == "terrain":
             world, level, x, z = payload
             pos, nrm, tris = terrain_tile_mesh(world, x, z, level=level, resolution=16 if level else 24)

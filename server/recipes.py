@@ -9,13 +9,13 @@ from __future__ import annotations
 import hashlib
 import json
 
-BAKE_VERSION = 1  # bump when a baker's output changes for the same recipe
+BAKE_VERSION = 2  # bump when a baker's output changes for the same recipe
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 CLOUD_PARAMS = {"method": "hierarchy", "n_billboards": 64, "atlas_size": 1024}
 COARSE_PARAMS = {"method": "hierarchy", "n_billboards": 6, "atlas_size": 256}
 MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle
-HORIZON = {"k": 3, "texels": 256}
+HORIZON = {"k": 3, "texels": 128}  # 256 made 4 MB tiles: 855 MB streamed over forest-1000's path
 
 KINDS = ("model", "cloud", "far", "horizon")
 MEDIA_TYPES = {"model": "application/x-cloudforest-plant", "cloud": "application/x-cloudforest-cloud",

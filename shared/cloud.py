@@ -36,7 +36,8 @@ class BillboardCloud:
     rects    (N, 4)    float32  atlas rectangle u0, v0, u1, v1 (uv, origin bottom-left)
     color    (H, W, 4) uint8    albedo (sRGB) + alpha: 0 outside; inside 128..254 = 0.5 + dither/2
     normal   (H, W, 4) uint8    object-space normal * 0.5 + 0.5, alpha 255 for leaf texels, 0 for bark
-    prelit   (H, W, 4) uint8    lit colour with shadows for ``meta['prelit_sun']``, alpha as ``color``
+    prelit   (H, W, 4) uint8    lit colour with shadows for ``meta['prelit_sun']``, alpha as ``color``;
+                                (1, 1, 4) when the asset has no pre-lit variant (horizon tiles)
     """
 
     corners: np.ndarray
@@ -63,8 +64,10 @@ class BillboardCloud:
             if img.ndim != 3 or img.shape[2] != 4:
                 raise ValueError(f"{name} atlas must be (H, W, 4) uint8, got {img.shape}")
             setattr(self, name, img)
-        if not (self.color.shape == self.normal.shape == self.prelit.shape):
-            raise ValueError("color, normal and prelit atlases must have the same size")
+        if self.color.shape != self.normal.shape:
+            raise ValueError("color and normal atlases must have the same size")
+        if self.prelit.shape != self.color.shape and self.prelit.shape[:2] != (1, 1):
+            raise ValueError("the prelit atlas must match the colour atlas, or be 1x1 (no pre-lit variant)")
         if n and (self.rects.min() < 0 or self.rects.max() > 1):
             raise ValueError("atlas rects must lie within [0, 1]")
 
@@ -80,9 +83,13 @@ class BillboardCloud:
     def id(self) -> str:
         return self.meta.get("id", "")
 
+    @property
+    def has_prelit(self) -> bool:
+        return self.prelit.shape == self.color.shape
+
     def atlas_bytes(self) -> int:
-        """GPU memory of the three atlases with full mip chains (x 4/3)."""
-        return int(3 * self.color.nbytes * 4 / 3)
+        """GPU memory of the atlases with full mip chains (x 4/3)."""
+        return int((self.color.nbytes + self.normal.nbytes + self.prelit.nbytes) * 4 / 3)
 
     def quad_uvs(self) -> np.ndarray:
         """(N, 4, 2) atlas uv of each corner."""

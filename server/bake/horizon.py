@@ -96,7 +96,9 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
     uv = np.stack([x / atlas, y / atlas, (x + w) / atlas, (y + h) / atlas], 1)
     return BillboardCloud(
         corners=np.array([q[0] for q in quads]), normals=np.array([q[1] for q in quads]),
-        clusters=np.arange(len(quads)), rects=uv, color=color, normal=normal, prelit=color.copy(),
+        clusters=np.arange(len(quads)), rects=uv, color=color, normal=normal,
+        # no pre-lit variant: the horizon is drawn normal-mapped or colour-only
+        prelit=np.zeros((1, 1, 4), np.uint8),
         meta={"kind": "horizon", "level": int(level), "slices": 2 * k, "texels": texels,
               "texels_per_metre": density, "n_plants": tile.n_plants, "layers": tile.layers})
 
@@ -110,6 +112,6 @@ def empty_horizon(level: int, tile: FarTile) -> BillboardCloud:
     """The horizon tile of a tile without plants: no slices, a tiny transparent atlas."""
     blank = np.zeros((4, 4, 4), np.uint8)
     return BillboardCloud(corners=np.zeros((0, 4, 3)), normals=np.zeros((0, 3)), clusters=np.zeros(0),
-                          rects=np.zeros((0, 4)), color=blank, normal=blank, prelit=blank,
+                          rects=np.zeros((0, 4)), color=blank, normal=blank, prelit=np.zeros((1, 1, 4), np.uint8),
                           meta={"kind": "horizon", "level": int(level), "slices": 0, "n_plants": 0,
                                 "layers": tile.layers})
