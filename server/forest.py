@@ -7,6 +7,7 @@ through the bakery, and computes instance tiles on the fly (cheap, never stored)
 from __future__ import annotations
 
 import asyncio
+from collections import OrderedDict
 from dataclasses import dataclass
 
 from shared.placement import encode_instances, plants_in_tile
@@ -43,6 +44,11 @@ class Forest:
         self.worlds[world.id] = world
         self.recipes: dict[str, dict] = {}
         self._species: dict[str, list[SpeciesAssets]] = {}
+        # Instance tiles are cheap but not free (5-20 ms) and every viewer nearby
+        # asks for the same ones: keep the most recent encoded tiles in memory.
+        self._instances: "OrderedDict[tuple, bytes]" = OrderedDict()
+        self._instances_bytes = 0
+        self.instance_cache_bytes = 64 << 20
 
     # ---- worlds ------------------------------------------------------------------
     def world(self, ref: str | None) -> WorldSpec:
@@ -91,10 +97,22 @@ class Forest:
         if key.level != 0:
             raise BadRequest(f"instance tiles exist at level 0 only, got level {key.level}")
 
+        ck = (world.id, key.x, key.z)
+        data = self._instances.get(ck)
+        if data is not None:
+            self._instances.move_to_end(ck)
+            return data
+
         def make():
             return encode_instances(world, key.x, key.z, plants_in_tile(world, key.x, key.z))
 
-        return await asyncio.to_thread(make)
+        data = await asyncio.to_thread(make)
+        self._instances[ck] = data
+        self._instances_bytes += len(data)
+        while self._instances_bytes > self.instance_cache_bytes and self._instances:
+            _, old = self._instances.popitem(last=False)
+            self._instances_bytes -= len(old)
+        return data
 
     def tile_asset_id(self, world: WorldSpec, key: TileKey, kind: str) -> str:
         coarse = [s.coarse for s in self.species(world)]

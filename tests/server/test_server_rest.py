@@ -125,3 +125,27 @@ def test_killed_worker_leaves_nothing_served(server):
     assert not os.path.exists(os.path.join(server.cache_dir, aid[:2], aid))
     ok = httpx.get(server.url + f"/api/assets/{aid}", timeout=180)
     assert ok.status_code == 200 and BillboardCloud.from_bytes(ok.content).n_billboards > 0
+
+
+def test_instance_tiles_are_served_from_memory_the_second_time():
+    from server.bakery import Bakery
+    from server.cache import AssetCache
+    from server.forest import Forest
+    from shared.tiles import TileKey
+    import tempfile
+    w = load_world("mixed-300")
+    f = Forest(w, AssetCache(tempfile.mkdtemp()), Bakery(1))
+    f.instance_cache_bytes = 200_000  # about two tiles
+
+    async def run():
+        a = await f.instances(w, TileKey(0, 0, 0))
+        t = time.perf_counter()
+        b = await f.instances(w, TileKey(0, 0, 0))
+        hit = time.perf_counter() - t
+        for x in range(1, 5):
+            await f.instances(w, TileKey(0, x, 0))
+        return a, b, hit
+
+    a, b, hit = asyncio.run(run())
+    assert a is b and hit < 0.005
+    assert f._instances_bytes <= 200_000 and (w.id, 0, 0) not in f._instances
