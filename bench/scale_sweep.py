@@ -25,7 +25,7 @@ from client.cli import local_server
 from client.headless import rss_mb
 from client.renderer import RenderOptions
 from shared.camera import Camera
-from shared.gl import create_context, describe
+from shared.gl import create_context
 from shared.lighting import Light
 from shared.passes.target import OffscreenTarget
 from shared.terrain import height

@@ -36,6 +36,7 @@ from client.renderer import RenderOptions
 from shared.gl import create_context, describe
 from shared.lighting import Light
 from shared.passes.target import OffscreenTarget
+from shared.far_tile import far_species_mask
 from shared.placement import count_plants, plants_in_tile
 
 PAPER = {"mixed-300": ("Fig. 5/6", "365,000", "20,000-25,000", "500,000-15,000,000", "4-7"),
@@ -54,13 +55,12 @@ def settle(client, cam, size, far, timeout=600):
 
 def no_merge_frame(client, frame):
     world = client.scene.world
-    heights = client.scene.heights
-    keep = heights >= 2.0  # the same species a far tile keeps at level 0
     coarse = [[] for _ in world.species]
     for key, lod, _ in client.scene.wanted:
         if key[3] != "far":
             continue
         level, x, z = key[:3]
+        keep = far_species_mask(client.scene.heights, level)  # the species the far tile holds
         n = 1 << level
         for bx in range(x * n, (x + 1) * n):
             for bz in range(z * n, (z + 1) * n):

@@ -107,10 +107,6 @@ class ForestClient:
                 budget -= self.renderer.upload("terrain", key[:3], (self.scene.world, *key[:3]))
             if kind in ("far", "horizon") and key in self.scene.tiles and not self.renderer.has(kind, key):
                 budget -= self.renderer.upload(kind, key, self.scene.tiles[key].payload)
-        # GPU copies of tiles the scene no longer holds
-        for kind in ("far", "horizon"):
-            for key in [k for k in getattr(self.renderer, kind) if k not in self.scene.tiles]:
-                self.renderer.release(kind, key)
 
     def complete(self) -> bool:
         """Every tile of the current tile set (for the latest camera) is on hand and uploaded."""

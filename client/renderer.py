@@ -17,7 +17,6 @@ import numpy as np
 from shared.camera import Camera
 from shared.cloud import LIGHTING_MODES, BillboardCloud
 from shared.crossfade import fade_ranks
-from shared.far_tile import FarTile
 from shared.lighting import Light
 from shared.model import PlantModel
 from shared.passes.billboards import BillboardPass, cloud_vertices

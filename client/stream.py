@@ -12,7 +12,6 @@ import asyncio
 import logging
 import queue
 import threading
-import time
 
 from websockets.asyncio.client import connect
 

@@ -107,14 +107,10 @@ def cmd_cloud(args) -> int:
 
 def cmd_world(args) -> int:
     from server.world_report import report
-    region = None
-    if args.region:
-        try:
-            region = tuple(float(v) for v in args.region.split(","))
-        except ValueError:
-            raise ValueError(f"--region {args.region!r} must be four numbers x0,z0,x1,z1") from None
-        if len(region) != 4 or not (region[0] < region[2] and region[1] < region[3]):
-            raise ValueError(f"--region {args.region!r} must be x0,z0,x1,z1 with x0 < x1 and z0 < z1")
+    from server.cli_args import parse_region
+    region = parse_region(args.region)
+    if region is not None and not (region[0] < region[2] and region[1] < region[3]):
+        raise ValueError(f"--region {args.region!r} must be x0,z0,x1,z1 with x0 < x1 and z0 < z1")
     r = report(args.world, Path(args.out), region, args.pixel)
     w = r["world"]
     extent = "unbounded" if w.extent is None else " x ".join(f"{w.extent[i + 2] - w.extent[i]:g} m" for i in (0, 1))
@@ -166,12 +162,8 @@ def main(argv=None) -> int:
     p.add_argument("--ez-scale", type=float, default=0.2, help="scale for ez-tree models (their units are not metres)")
     p.add_argument("--out", default="out/quality")
     p.set_defaults(func=cmd_evaluate)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    for i in range(len(argv) - 1):  # "--region -50,..." would read as an option
-        if argv[i] == "--region" and argv[i + 1].startswith("-"):
-            argv[i:i + 2] = [f"--region={argv[i + 1]}"]
-            break
-    args = parser.parse_args(argv)
+    from server.cli_args import glue_negative_values
+    args = parser.parse_args(glue_negative_values(list(sys.argv[1:] if argv is None else argv)))
     try:
         return args.func(args)
     except (ValueError, OSError) as err:

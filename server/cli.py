@@ -7,6 +7,9 @@ import logging
 import sys
 
 
+from .cli_args import glue_negative_values, parse_region
+
+
 def _common(p):
     p.add_argument("--world", default=None, help="built-in world name or id, or a .json/.toml file (default mixed-300)")
     p.add_argument("--cache", default=None, help="cache folder (default ~/.cache/cloudforest)")
@@ -28,12 +31,7 @@ def main(argv=None) -> int:
     b.add_argument("--levels", default="0,1", help="pyramid levels of far/horizon tiles (default 0,1)")
     b.add_argument("--dask", default=None, help="a Dask scheduler address to bake on instead of local workers")
     b.add_argument("--summary", default="prebake-summary.json")
-    argv = list(sys.argv[1:] if argv is None else argv)
-    # "--region -50,-50,0,0" would read as an option; glue the value on.
-    for i in range(len(argv) - 1):
-        if argv[i] == "--region" and argv[i + 1].startswith("-"):
-            argv[i:i + 2] = [f"--region={argv[i + 1]}", ""]
-    args = ap.parse_args([a for a in argv if a != ""])
+    args = ap.parse_args(glue_negative_values(list(sys.argv[1:] if argv is None else argv)))
 
     from .cache import AssetCache
     from .forest import resolve_world
@@ -60,12 +58,7 @@ def main(argv=None) -> int:
         return 0
     from .prebake import prebake
     try:
-        try:
-            region = tuple(float(v) for v in args.region.split(",")) if args.region else None
-        except ValueError:
-            raise ValueError(f"--region {args.region!r} must be four numbers x0,z0,x1,z1") from None
-        if region is not None and len(region) != 4:
-            raise ValueError(f"--region {args.region!r} must be four numbers x0,z0,x1,z1")
+        region = parse_region(args.region)
         levels = tuple(int(v) for v in args.levels.split(","))
         summary = prebake(world, cache, region, levels, args.workers, args.dask, args.summary)
     except ValueError as err:

@@ -22,14 +22,10 @@ def gl():
 
 
 def far_species_mask(world, level: int) -> np.ndarray:
-    """Which species slots a far tile of ``level`` keeps: small plants vanish first.
-
-    Ground plants never reach far tiles (sub-pixel beyond the middle ring);
-    shrubs stay at level 0 only; trees everywhere.
-    """
+    """Which species slots of ``world`` a far tile of ``level`` keeps."""
+    from shared.far_tile import far_species_mask as by_height
     from shared.species import get_species
-    heights = np.array([get_species(r.species).height for r in world.species])
-    return heights >= (2.0 if level == 0 else 8.0)
+    return by_height([get_species(r.species).height for r in world.species], level)
 
 
 def tile_plants(world, key: tuple[int, int, int], keep: np.ndarray | None = None):

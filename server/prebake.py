@@ -20,7 +20,6 @@ from tqdm import tqdm
 from shared.tiles import MAX_LEVEL, TileKey
 from shared.world import WorldSpec
 
-from . import recipes
 from .bakery import Bakery
 from .cache import AssetCache
 from .forest import Forest

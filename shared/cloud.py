@@ -7,7 +7,6 @@ model and the build parameters, so a server can find a baked cloud before
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path

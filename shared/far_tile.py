@@ -14,7 +14,6 @@ Pure numpy; holds no GL handles.
 """
 from __future__ import annotations
 
-import io
 import json
 from dataclasses import dataclass
 
@@ -27,6 +26,15 @@ VERTEX_DTYPE = np.dtype([("position", "<u2", 3), ("uv", "<u2", 2), ("normal", "i
                          ("layer", "u1"), ("rotation", "i1", 2)])
 VERTEX_FORMAT = "3u2 2u2 3i1 1u1 2i1"
 FORMAT_VERSION = 1
+
+
+def far_species_mask(heights: np.ndarray, level: int) -> np.ndarray:
+    """(S,) bool: which species a far tile of ``level`` keeps, by plant height (m).
+
+    Small plants vanish first: ground plants never reach far tiles (sub-pixel
+    beyond the middle ring), shrubs stay at level 0 only, trees everywhere.
+    """
+    return np.asarray(heights, np.float64) >= (2.0 if level == 0 else 8.0)
 
 
 def yaw_matrices(rotation: np.ndarray) -> np.ndarray:

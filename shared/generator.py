@@ -146,7 +146,7 @@ def _tube_mesh(br: _Branches, ring: int, v_scale: float):
     return (pos.reshape(-1, 3), radial.reshape(-1, 3), uv.reshape(-1, 2), tris.reshape(-1, 3), tri_branch)
 
 
-def _quads(corners: np.ndarray, normals: np.ndarray, uv_rect: np.ndarray | None = None):
+def _quads(corners: np.ndarray, normals: np.ndarray):
     """Quads (N, 4, 3) corners in winding order -> vertex arrays and two triangles each."""
     n = len(corners)
     uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64)

@@ -11,7 +11,6 @@ The model holds no GL handles; renderers upload it themselves.
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path

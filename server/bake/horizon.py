@@ -16,7 +16,7 @@ import numpy as np
 
 from shared.camera import look_at, orthographic
 from shared.cloud import BillboardCloud
-from shared.far_tile import FarTile
+from shared.far_tile import VERTEX_FORMAT, FarTile
 from shared.passes.common import set_uniforms
 from shared.passes.far_tiles import FarTilePass
 from shared.shaders import load_program
@@ -58,7 +58,7 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
     rects, density = layout(ext, atlas_size=atlas, padding=2)
     prog = load_program(ctx, "far_tile.vert", "far_tile.frag", {"BAKE": 1})
     gpu = far_pass.upload(tile)
-    vao = ctx.vertex_array(prog, [(gpu.vbo, far_pass_format(), "in_position", "in_texcoord_0", "in_normal",
+    vao = ctx.vertex_array(prog, [(gpu.vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
                                    "in_layer", "in_rotation")], gpu.ibo, skip_errors=True)
     atts = [ctx.texture((atlas, atlas), 4) for _ in range(2)]
     depth = ctx.depth_renderbuffer((atlas, atlas))
@@ -101,11 +101,6 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
         prelit=np.zeros((1, 1, 4), np.uint8),
         meta={"kind": "horizon", "level": int(level), "slices": 2 * k, "texels": texels,
               "texels_per_metre": density, "n_plants": tile.n_plants, "layers": tile.layers})
-
-
-def far_pass_format() -> str:
-    from shared.far_tile import VERTEX_FORMAT
-    return VERTEX_FORMAT
 
 
 def empty_horizon(level: int, tile: FarTile) -> BillboardCloud:

@@ -78,7 +78,6 @@ def test_lod_colours_where_the_selection_put_them(client, gl_ctx):
         return (np.abs(rgb - c).max(axis=2) < 60).mean()
 
     # far tiles at the top of the picture, the middle ring below them
-    top, bottom = rgb[: SIZE[1] // 3], rgb[SIZE[1] // 2:]
     assert share("far") > 0.002 and share("middle") > 0.01, (share("far"), share("middle"))
     far_c = np.array(DEBUG_COLORS["far"]) * 255 * 0.85
     mid_c = np.array(DEBUG_COLORS["middle"]) * 255 * 0.85

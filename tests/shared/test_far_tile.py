@@ -31,7 +31,6 @@ def test_merge_layout_and_round_trip(coarse_clouds):
     assert len(tile.vertices) == 4 * quads and len(tile.indices) == 6 * quads
     assert VERTEX_DTYPE.itemsize == 16
     # dequantised corners match the float transform within the quantisation step
-    i = 0
     c = coarse_clouds[sp[0]]
     want = (yaw_matrices(rot[:1])[0] @ c.corners.reshape(-1, 3).T).T * scale[0] + pos[0]
     step = (tile.bounds[1] - tile.bounds[0]) / 65535
