@@ -5,7 +5,7 @@
 Clusters: k-means (scipy ``kmeans2``, fixed seed) on the vertex positions of
 the generated oak, spruce, birch and hazel and, when ../shared/models/ez-tree
 is present, of the imported ez-tree OBJs. For every cluster it fits the PCA
-box, the regression-plane box and the jittered box of :mod:`shared.boxes`,
+box, the regression-plane box and the jittered box of :mod:`shared.cloud.boxes`,
 and ``trimesh.bounds.oriented_bounds`` (volume = product of its extents).
 
 Prints a markdown table: volume ratio to trimesh per method (mean, median,
@@ -30,8 +30,8 @@ from scipy.cluster.vq import kmeans2
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared.boxes import fit_boxes, minimum_volume_box  # noqa: E402
-from shared.generator import generate  # noqa: E402
+from shared.cloud.boxes import fit_boxes, minimum_volume_box  # noqa: E402
+from shared.plant.generator import generate  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[2] / "shared" / "models" / "ez-tree"
 GENERATED = {"oak": 512, "spruce": 512, "birch": 384, "hazel": 192}
@@ -72,7 +72,7 @@ def load_inputs(scale: float):
     for name, k in GENERATED.items():
         out.append((name, "generator", generate(name, seed=0).positions.astype(np.float64), max(2, int(k * scale))))
     if MODELS.is_dir():
-        from shared.importer import load_model
+        from shared.plant.importer import load_model
         for name, k in IMPORTED.items():
             path = MODELS / f"{name}.obj"
             if path.exists():

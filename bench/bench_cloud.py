@@ -14,8 +14,8 @@ import sys
 import time
 
 from server.bake.cloud_baker import build_cloud
-from shared.generator import generate
-from shared.gl import create_context, describe
+from shared.plant.generator import generate
+from shared.gl.context import create_context, describe
 
 METHODS = ("hierarchy", "kmeans", "isodata", "decoret", "crossed2")
 

@@ -17,8 +17,8 @@ import numpy as np
 
 from server.bake.cloud_baker import build_cloud
 from server.evaluate import Evaluator
-from shared.gl import create_context, describe
-from shared.sources import load_plant
+from shared.gl.context import create_context, describe
+from shared.plant.sources import load_plant
 
 EZ = Path(__file__).resolve().parents[2] / "shared" / "models" / "ez-tree"
 

@@ -21,14 +21,14 @@ import tracemalloc
 
 import numpy as np
 
-from shared.placement import (
+from shared.world.placement import (
     _mask_chunk,
     count_plants,
     encode_instances,
     plants_in_tile,
     tiles_in_region,
 )
-from shared.world import BUILTIN_WORLDS
+from shared.world.spec import BUILTIN_WORLDS
 
 # Tiles timed per world: all of a bounded world's tiles, a 6 x 6 block far out
 # (tile 100000, -250000 onwards) for the endless one.

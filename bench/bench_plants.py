@@ -13,8 +13,8 @@ import statistics
 import time
 from pathlib import Path
 
-from shared.generator import generate
-from shared.species import PRESETS
+from shared.plant.generator import generate
+from shared.plant.species import PRESETS
 
 MODELS = Path(__file__).resolve().parents[2] / "shared" / "models" / "ez-tree"
 
@@ -42,7 +42,7 @@ def main() -> None:
             print(f"| {label} | generator | {m.n_triangles:,} | {m.n_branches:,} | {med * 1e3:.0f} | {best * 1e3:.0f} "
                   f"| {m.n_triangles / med / 1e6:.2f} M |")
     if MODELS.is_dir():
-        from shared.importer import load_model
+        from shared.plant.importer import load_model
         for path in sorted(MODELS.glob("*.obj")):
             m, med, best = timed(lambda: load_model(path), max(1, args.repeat // 2))
             print(f"| {path.stem} | ez-tree OBJ import | {m.n_triangles:,} | {m.n_branches:,} | {med * 1e3:.0f} "

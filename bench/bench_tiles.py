@@ -30,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from shared.tiles import CameraView, Lod, LodConfig, select_tiles  # noqa: E402
+from shared.world.tiles import CameraView, Lod, LodConfig, select_tiles  # noqa: E402
 
 
 def flight(x0: float, steps: int, length: float):

@@ -16,12 +16,12 @@ from PIL import Image
 from client.renderer import ForestRenderer, RenderOptions
 from client.scene import Frame
 from server.bake.cloud_baker import build_cloud
-from shared.camera import frame_bounds
-from shared.crossfade import N_STATES, alpha_threshold, keep_fraction
-from shared.generator import generate
-from shared.gl import create_context
-from shared.lighting import Light
-from shared.passes.target import OffscreenTarget
+from shared.render.camera import frame_bounds
+from shared.render.crossfade import N_STATES, alpha_threshold, keep_fraction
+from shared.plant.generator import generate
+from shared.gl.context import create_context
+from shared.render.lighting import Light
+from shared.gl.target import OffscreenTarget
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "img" / "results"
 

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from shared.generator import generate
-from shared.gl import create_context
-from shared.reference import composite, render_views
-from shared.species import PRESETS
+from shared.plant.generator import generate
+from shared.gl.context import create_context
+from shared.render.reference import composite, render_views
+from shared.plant.species import PRESETS
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "img" / "plants"
@@ -27,7 +27,7 @@ def main() -> None:
     ctx = create_context(window=False)
     models = [(name, "preset", generate(name, seed=0)) for name in PRESETS]
     if MODELS.is_dir():
-        from shared.importer import load_model
+        from shared.plant.importer import load_model
         models += [(p.stem, "ez-tree import", load_model(p)) for p in sorted(MODELS.glob("*.obj"))]
     print("| model | source | picture | triangles | bark | leaf | branches by level |")
     print("|---|---|---|---:|---:|---:|---|")

@@ -24,12 +24,12 @@ from client.app import ForestClient
 from client.cli import local_server
 from client.headless import rss_mb
 from client.renderer import RenderOptions
-from shared.camera import Camera
-from shared.gl import create_context
-from shared.lighting import Light
-from shared.passes.target import OffscreenTarget
-from shared.terrain import height
-from shared.world import load_world
+from shared.render.camera import Camera
+from shared.gl.context import create_context
+from shared.render.lighting import Light
+from shared.gl.target import OffscreenTarget
+from shared.world.terrain import height
+from shared.world.spec import load_world
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "img" / "results"
 
@@ -51,7 +51,7 @@ def tree_rss(pid: int) -> float:
 
 def measure_one(wfile: Path, label: str, frames: int, size, far: float) -> dict:
     """Run in a process of its own, so the client's RSS is this world's alone."""
-    from shared.world import WorldSpec
+    from shared.world.spec import WorldSpec
     world = WorldSpec.from_json(wfile.read_text())
     ctx = create_context(window=False)
     with local_server(str(wfile), None, wfile.with_suffix(".log")) as url:

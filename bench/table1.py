@@ -33,11 +33,11 @@ from client.app import ForestClient
 from client.camera_path import CameraPath
 from client.cli import local_server
 from client.renderer import RenderOptions
-from shared.gl import create_context, describe
-from shared.lighting import Light
-from shared.passes.target import OffscreenTarget
-from shared.far_tile import far_species_mask
-from shared.placement import count_plants, plants_in_tile
+from shared.gl.context import create_context, describe
+from shared.render.lighting import Light
+from shared.gl.target import OffscreenTarget
+from shared.world.far_tile import far_species_mask
+from shared.world.placement import count_plants, plants_in_tile
 
 PAPER = {"mixed-300": ("Fig. 5/6", "365,000", "20,000-25,000", "500,000-15,000,000", "4-7"),
          "forest-1000": ("Fig. 7/8", "390,000", "5,000-10,000", "15,000,000-150,000,000", "2-5"),

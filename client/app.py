@@ -10,11 +10,11 @@ import time
 
 import numpy as np
 
-from shared.camera import Camera
-from shared.cloud import BillboardCloud
-from shared.lighting import Light
-from shared.model import PlantModel
-from shared.world import WorldSpec
+from shared.render.camera import Camera
+from shared.cloud.asset import BillboardCloud
+from shared.render.lighting import Light
+from shared.plant.model import PlantModel
+from shared.world.spec import WorldSpec
 
 from .assets import AssetClient
 from .renderer import ForestRenderer, RenderOptions

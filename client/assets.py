@@ -5,7 +5,7 @@ import time
 
 import httpx
 
-from shared.blobstore import BlobStore, check_id, default_cache_dir
+from shared.wire.blobstore import BlobStore, check_id, default_cache_dir
 
 
 class AssetClient:

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from shared.camera import Camera
-from shared.terrain import height
+from shared.render.camera import Camera
+from shared.world.terrain import height
 
 
 @dataclass

@@ -113,7 +113,7 @@ def run(args, url: str, out: Path) -> int:
 
 
 def run_headless(args, url: str, out: Path, options) -> int:
-    from shared.gl import create_context
+    from shared.gl.context import create_context
 
     from .app import ForestClient
     from .camera_path import CameraPath
@@ -127,7 +127,7 @@ def run_headless(args, url: str, out: Path, options) -> int:
         path = CameraPath.load(args.path or (name if shipped else "mixed-300"))
         if args.far:
             path.far = args.far
-        from shared.gl import is_software
+        from shared.gl.context import is_software
         samples = args.samples if args.samples is not None else (0 if is_software(ctx) else 4)
         summary = fly(client, path, args.frames, args.size, out, options, save_every=args.save_every,
                       samples=samples)

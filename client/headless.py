@@ -12,9 +12,9 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from shared.gl import describe
-from shared.lighting import Light
-from shared.passes.target import OffscreenTarget
+from shared.gl.context import describe
+from shared.render.lighting import Light
+from shared.gl.target import OffscreenTarget
 
 from .app import ForestClient
 from .camera_path import CameraPath

@@ -14,16 +14,16 @@ from dataclasses import dataclass, field
 import moderngl
 import numpy as np
 
-from shared.camera import Camera
-from shared.cloud import LIGHTING_MODES, BillboardCloud
-from shared.crossfade import fade_ranks
-from shared.lighting import Light
-from shared.model import PlantModel
-from shared.passes.billboards import BillboardPass, cloud_vertices
-from shared.passes.common import set_uniforms, upload_texture
-from shared.passes.far_tiles import FarTilePass
-from shared.shaders import load_program
-from shared.terrain import terrain_tile_mesh
+from shared.render.camera import Camera
+from shared.cloud.asset import LIGHTING_MODES, BillboardCloud
+from shared.render.crossfade import fade_ranks
+from shared.render.lighting import Light
+from shared.plant.model import PlantModel
+from shared.render.passes.billboards import BillboardPass, cloud_vertices
+from shared.gl.upload import set_uniforms, upload_texture
+from shared.render.passes.far_tiles import FarTilePass
+from shared.gl.shaders import load_program
+from shared.world.terrain import terrain_tile_mesh
 
 DEBUG_COLORS = {  # LOD debug view: near red, band orange, middle green, far blue, horizon violet
     "near": (0.9, 0.15, 0.1), "band": (1.0, 0.6, 0.0), "middle": (0.2, 0.8, 0.2),

@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shared.cloud import BillboardCloud
-from shared.crossfade import alpha_threshold, band_state, keep_fraction
-from shared.far_tile import FarTile
-from shared.placement import decode_instances
-from shared.species import get_species
+from shared.cloud.asset import BillboardCloud
+from shared.render.crossfade import alpha_threshold, band_state, keep_fraction
+from shared.world.far_tile import FarTile
+from shared.world.placement import decode_instances
+from shared.plant.species import get_species
 
 KINDS = ("instances", "far", "horizon")
 

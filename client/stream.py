@@ -15,7 +15,7 @@ import threading
 
 from websockets.asyncio.client import connect
 
-from shared import protocol as P
+from shared.wire import protocol as P
 
 log = logging.getLogger("cloudforest.client")
 

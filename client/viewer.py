@@ -13,10 +13,10 @@ import moderngl
 import numpy as np
 from PIL import Image, ImageDraw
 
-from shared.camera import Camera
-from shared.lighting import Light, sun_direction
-from shared.passes.common import set_uniforms
-from shared.shaders import load_program
+from shared.render.camera import Camera
+from shared.render.lighting import Light, sun_direction
+from shared.gl.upload import set_uniforms
+from shared.gl.shaders import load_program
 
 from .app import ForestClient
 from .camera_path import CameraPath

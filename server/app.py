@@ -8,7 +8,7 @@ from fastapi import FastAPI, Request, WebSocket
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 
-from shared.world import WorldSpec
+from shared.world.spec import WorldSpec
 
 from . import recipes
 from .bakery import Bakery, BakeError
@@ -104,7 +104,7 @@ def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery) -> FastAPI:
                                                                       "application/octet-stream"))
 
     async def cloud_of(asset_id: str):
-        from shared.cloud import BillboardCloud
+        from shared.cloud.asset import BillboardCloud
         if forest.kind(asset_id) not in ("cloud", "horizon"):
             raise NotFound(f"asset {asset_id} is not a billboard cloud")
         return BillboardCloud.from_bytes(await forest.asset(asset_id))

@@ -19,8 +19,8 @@ def _plant_args(p: argparse.ArgumentParser) -> None:
 def cmd_plant(args) -> int:
     from PIL import Image
 
-    from shared.reference import composite, render_views
-    from shared.sources import load_plant
+    from shared.render.reference import composite, render_views
+    from shared.plant.sources import load_plant
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -68,9 +68,9 @@ def cmd_cloud(args) -> int:
 
     from server.bake.cloud_baker import build_cloud
     from server.evaluate import Evaluator
-    from shared.gl import create_context
-    from shared.reference import composite
-    from shared.sources import load_plant
+    from shared.gl.context import create_context
+    from shared.render.reference import composite
+    from shared.plant.sources import load_plant
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-"""The server's bake cache: a :class:`shared.blobstore.BlobStore` whose misses
+"""The server's bake cache: a :class:`shared.wire.blobstore.BlobStore` whose misses
 are baked, once, however many requests wait for the same asset (single-flight).
 """
 from __future__ import annotations
@@ -7,7 +7,7 @@ import asyncio
 from pathlib import Path
 from typing import Awaitable, Callable
 
-from shared.blobstore import ASSET_ID, BlobStore, InvalidId, check_id, default_cache_dir
+from shared.wire.blobstore import ASSET_ID, BlobStore, InvalidId, check_id, default_cache_dir
 
 InvalidAssetId = InvalidId
 __all__ = ["AssetCache", "InvalidAssetId", "check_id", "default_cache_dir", "ASSET_ID"]

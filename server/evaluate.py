@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 from skimage.metrics import structural_similarity
 
-from shared.camera import Camera
-from shared.cloud import BillboardCloud
-from shared.lighting import Light, sun_direction
-from shared.model import PlantModel
-from shared.passes.billboards import BillboardPass
-from shared.passes.geometry import GeometryPass
-from shared.passes.target import OffscreenTarget
+from shared.render.camera import Camera
+from shared.cloud.asset import BillboardCloud
+from shared.render.lighting import Light, sun_direction
+from shared.plant.model import PlantModel
+from shared.render.passes.billboards import BillboardPass
+from shared.render.passes.geometry import GeometryPass
+from shared.gl.target import OffscreenTarget
 
 BACKGROUND = np.array([0.5, 0.5, 0.5])
 

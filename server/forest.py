@@ -10,9 +10,9 @@ import asyncio
 from collections import OrderedDict
 from dataclasses import dataclass
 
-from shared.placement import encode_instances, plants_in_tile
-from shared.tiles import MAX_LEVEL, TileKey
-from shared.world import BUILTIN_WORLDS, WorldSpec, load_world
+from shared.world.placement import encode_instances, plants_in_tile
+from shared.world.tiles import MAX_LEVEL, TileKey
+from shared.world.spec import BUILTIN_WORLDS, WorldSpec, load_world
 
 from . import recipes
 from .bakery import Bakery

@@ -16,21 +16,21 @@ _ctx = None
 def gl():
     global _ctx
     if _ctx is None:
-        from shared.gl import create_context
+        from shared.gl.context import create_context
         _ctx = create_context(window=False)
     return _ctx
 
 
 def far_species_mask(world, level: int) -> np.ndarray:
     """Which species slots of ``world`` a far tile of ``level`` keeps."""
-    from shared.far_tile import far_species_mask as by_height
-    from shared.species import get_species
+    from shared.world.far_tile import far_species_mask as by_height
+    from shared.plant.species import get_species
     return by_height([get_species(r.species).height for r in world.species], level)
 
 
 def tile_plants(world, key: tuple[int, int, int], keep: np.ndarray | None = None):
     """All plants of the base tiles under pyramid tile ``key`` (level, x, z), concatenated."""
-    from shared.placement import plants_in_tile
+    from shared.world.placement import plants_in_tile
     level, x, z = key
     n = 1 << level
     parts = []
@@ -49,18 +49,18 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
     kind = recipe["kind"]
     inputs = inputs or {}
     if kind == "model":
-        from shared.generator import generate
+        from shared.plant.generator import generate
         return generate(recipe["species"], seed=recipe["seed"], detail=recipe["detail"]).to_bytes()
     if kind == "cloud":
-        from shared.generator import generate
+        from shared.plant.generator import generate
         from server.bake.cloud_baker import build_cloud
         m = recipe["model"]
         model = generate(m["species"], seed=m["seed"], detail=m["detail"])
         return build_cloud(model, ctx=gl(), **recipe["params"]).to_bytes()
     if kind in ("far", "horizon"):
-        from shared.cloud import BillboardCloud
-        from shared.far_tile import merge_far_tile
-        from shared.world import WorldSpec
+        from shared.cloud.asset import BillboardCloud
+        from shared.world.far_tile import merge_far_tile
+        from shared.world.spec import WorldSpec
         world = WorldSpec.from_dict(recipe["world"])
         level = recipe["tile"][0]
         clouds = [BillboardCloud.from_bytes(inputs[i]) for i in recipe["coarse"]]
@@ -72,7 +72,7 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
             from server.bake.horizon import empty_horizon
             return empty_horizon(level, tile).to_bytes()
         from server.bake.horizon import bake_horizon_tile
-        from shared.passes.far_tiles import FarTilePass
+        from shared.render.passes.far_tiles import FarTilePass
         fp = FarTilePass(gl(), clouds)
         try:
             return bake_horizon_tile(gl(), fp, tile, level, k=recipe["k"], texels=recipe["texels"]).to_bytes()

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from shared.tiles import MAX_LEVEL, TileKey
-from shared.world import WorldSpec
+from shared.world.tiles import MAX_LEVEL, TileKey
+from shared.world.spec import WorldSpec
 
 from .bakery import Bakery
 from .cache import AssetCache

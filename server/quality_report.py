@@ -14,9 +14,9 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from shared.gl import create_context, describe
-from shared.reference import composite
-from shared.species import PRESETS
+from shared.gl.context import create_context, describe
+from shared.render.reference import composite
+from shared.plant.species import PRESETS
 
 from .bake.cloud_baker import build_cloud
 from .evaluate import Evaluator
@@ -27,7 +27,7 @@ FIELDS = ("model", "method", "budget", "billboards", "clusters", "build_s", "atl
 
 
 def _models(spec: str, ez_scale: float):
-    from shared.sources import load_plant
+    from shared.plant.sources import load_plant
     names = list(PRESETS) + ([str(p) for p in sorted(EZ_TREE.glob("*.obj"))] if EZ_TREE.is_dir() else []) \
         if spec == "all" else spec.split(",")
     for name in names:

@@ -13,8 +13,8 @@ import time
 
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
-from shared import protocol as P
-from shared.tiles import Lod, CameraView, select_tiles
+from shared.wire import protocol as P
+from shared.world.tiles import Lod, CameraView, select_tiles
 
 from .bakery import BakeError
 from .forest import Forest, NotFound

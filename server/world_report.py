@@ -8,9 +8,9 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from shared.placement import plants_in_tile, tiles_in_region
-from shared.terrain import height, normal
-from shared.world import load_world
+from shared.world.placement import plants_in_tile, tiles_in_region
+from shared.world.terrain import height, normal
+from shared.world.spec import load_world
 
 # One colour per species slot (trees dark, undergrowth light), for the density map.
 PALETTE = np.array([[30, 70, 45], [70, 110, 30], [150, 170, 60], [110, 150, 80], [170, 200, 120],

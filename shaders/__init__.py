@@ -1,1 +1,1 @@
-"""GLSL programs, shipped in the wheel as package data (see shared.shaders)."""
+"""GLSL programs, shipped in the wheel as package data (see shared.gl.shaders)."""

@@ -14,7 +14,7 @@ MODELS = Path(__file__).resolve().parents[2] / "shared" / "models" / "ez-tree"
 @pytest.fixture(scope="session")
 def gl_ctx():
     """One headless EGL context for the whole run (llvmpipe without a GPU)."""
-    from shared.gl import create_context
+    from shared.gl.context import create_context
 
     ctx = create_context(window=False)
     yield ctx

@@ -1,6 +1,6 @@
 """Build and bake a billboard cloud for a plant model.
 
-plan (shared.billboards) -> atlas layout -> one GL pass per billboard into
+plan (shared.cloud.billboards) -> atlas layout -> one GL pass per billboard into
 three atlas attachments -> read back, dither the alpha, dilate the colours.
 """
 from __future__ import annotations
@@ -10,14 +10,14 @@ import time
 import moderngl
 import numpy as np
 
-from shared.billboards import METHODS, plan_billboards
-from shared.camera import look_at, orthographic
-from shared.cloud import BillboardCloud, cloud_id
-from shared.gl import create_context
-from shared.lighting import Light, sun_direction
-from shared.model import PlantModel
-from shared.passes.common import set_uniforms, upload_texture
-from shared.shaders import load_program
+from shared.cloud.billboards import METHODS, plan_billboards
+from shared.render.camera import look_at, orthographic
+from shared.cloud.asset import BillboardCloud, cloud_id
+from shared.gl.context import create_context
+from shared.render.lighting import Light, sun_direction
+from shared.plant.model import PlantModel
+from shared.gl.upload import set_uniforms, upload_texture
+from shared.gl.shaders import load_program
 
 from .atlas import dilate, dither_alpha, layout, nearest_inside
 

@@ -14,12 +14,12 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from shared.camera import look_at, orthographic
-from shared.cloud import BillboardCloud
-from shared.far_tile import VERTEX_FORMAT, FarTile
-from shared.passes.common import set_uniforms
-from shared.passes.far_tiles import FarTilePass
-from shared.shaders import load_program
+from shared.render.camera import look_at, orthographic
+from shared.cloud.asset import BillboardCloud
+from shared.world.far_tile import VERTEX_FORMAT, FarTile
+from shared.gl.upload import set_uniforms
+from shared.render.passes.far_tiles import FarTilePass
+from shared.gl.shaders import load_program
 
 from .atlas import dilate, dither_alpha, layout, nearest_inside
 

@@ -7,9 +7,9 @@ import pytest
 from client.app import ForestClient
 from client.camera_path import CameraPath
 from client.renderer import DEBUG_COLORS, RenderOptions
-from shared.camera import Camera
-from shared.lighting import Light
-from shared.passes.target import OffscreenTarget
+from shared.render.camera import Camera
+from shared.render.lighting import Light
+from shared.gl.target import OffscreenTarget
 
 SIZE = (200, 150)
 FAR = 400.0  # near, middle and far tiles; no horizon bakes, to keep the test short
@@ -62,7 +62,7 @@ def test_client_draws_streamed_tiles_along_a_path(client, gl_ctx):
 
 def test_lod_colours_where_the_selection_put_them(client, gl_ctx):
     world = client.scene.world
-    from shared.terrain import height
+    from shared.world.terrain import height
     pos = np.array([0.0, 0.0, -100.0])
     pos[1] = float(height(world, pos[0], pos[2])) + 25.0
     target = np.array([0.0, float(height(world, 0.0, 60.0)), 60.0])

@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 
 from server.bake.cloud_baker import build_cloud
-from shared.camera import Camera
-from shared.crossfade import THRESHOLDS, alpha_threshold, band_state, fade_ranks, keep_fraction
-from shared.generator import generate
-from shared.lighting import Light
-from shared.passes.target import OffscreenTarget
+from shared.render.camera import Camera
+from shared.render.crossfade import THRESHOLDS, alpha_threshold, band_state, fade_ranks, keep_fraction
+from shared.plant.generator import generate
+from shared.render.lighting import Light
+from shared.gl.target import OffscreenTarget
 from client.renderer import ForestRenderer, RenderOptions
 from client.scene import Frame
 
@@ -66,7 +66,7 @@ def test_crossfade_steps_read_back(gl_ctx, renderer):
 def ellipsoid():
     """Smooth normals with a clear left and right, unlike foliage."""
     import trimesh
-    from shared.model import BARK, Material, PlantModel
+    from shared.plant.model import BARK, Material, PlantModel
     s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
     s.apply_scale([1.0, 0.85, 0.7])
     s.apply_translation([0, 1.5, 0])

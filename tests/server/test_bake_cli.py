@@ -4,7 +4,7 @@ import numpy as np
 from PIL import Image
 
 from server.bake_cli import main
-from shared.model import PlantModel
+from shared.plant.model import PlantModel
 
 
 def test_plant_command_writes_model_views_and_counts(tmp_path, capsys):

@@ -6,16 +6,16 @@ import pytest
 import trimesh
 
 from server.bake.cloud_baker import build_cloud, build_params
-from shared.billboards import billboards_for_box, plan_billboards
-from shared.boxes import OrientedBox
-from shared.camera import Camera
-from shared.cloud import BillboardCloud, cloud_id
-from shared.generator import generate
-from shared.lighting import Light
-from shared.model import BARK, LEAF, Material, PlantModel
-from shared.passes.billboards import BillboardPass
-from shared.passes.target import OffscreenTarget
-from shared.reference import render_model
+from shared.cloud.billboards import billboards_for_box, plan_billboards
+from shared.cloud.boxes import OrientedBox
+from shared.render.camera import Camera
+from shared.cloud.asset import BillboardCloud, cloud_id
+from shared.plant.generator import generate
+from shared.render.lighting import Light
+from shared.plant.model import BARK, LEAF, Material, PlantModel
+from shared.render.passes.billboards import BillboardPass
+from shared.gl.target import OffscreenTarget
+from shared.render.reference import render_model
 
 
 def leaf_card(tex_alpha) -> PlantModel:

@@ -18,10 +18,10 @@ from server import recipes
 from server.cache import AssetCache
 from server.cli import main as cli_main
 from server.prebake import prebake
-from shared.cloud import BillboardCloud
-from shared.far_tile import FarTile
-from shared.model import PlantModel
-from shared.world import load_world
+from shared.cloud.asset import BillboardCloud
+from shared.world.far_tile import FarTile
+from shared.plant.model import PlantModel
+from shared.world.spec import load_world
 
 ROOT = Path(__file__).resolve().parents[2]
 REGION = (-50.0, -50.0, 0.0, 0.0)   # exactly the base tile 0/-1/-1 (tiles are 50 m)

@@ -9,9 +9,9 @@ import httpx
 import numpy as np
 import pytest
 
-from shared.cloud import BillboardCloud
-from shared.placement import decode_instances
-from shared.world import load_world
+from shared.cloud.asset import BillboardCloud
+from shared.world.placement import decode_instances
+from shared.world.spec import load_world
 
 
 def species(server):
@@ -33,7 +33,7 @@ def test_instance_tile_matches_local_generation(server):
     r = httpx.get(server.url + "/api/worlds/mixed-300/tiles/0/1/-2")
     assert r.status_code == 200
     plants = decode_instances(w, 1, -2, r.content)
-    from shared.placement import plants_in_tile
+    from shared.world.placement import plants_in_tile
     local = plants_in_tile(w, 1, -2)
     assert len(plants) == len(local) > 0
     assert np.allclose(plants.positions, local.positions, atol=0.05)
@@ -131,7 +131,7 @@ def test_instance_tiles_are_served_from_memory_the_second_time():
     from server.bakery import Bakery
     from server.cache import AssetCache
     from server.forest import Forest
-    from shared.tiles import TileKey
+    from shared.world.tiles import TileKey
     import tempfile
     w = load_world("mixed-300")
     f = Forest(w, AssetCache(tempfile.mkdtemp()), Bakery(1))

@@ -7,7 +7,7 @@ import pytest
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from shared import protocol as P
+from shared.wire import protocol as P
 
 # Within 140 m only near and middle (instance) tiles are selected: no bakes needed.
 NEAR_FAR = 140.0

@@ -1,0 +1,1 @@
+"""Billboard clouds: vertex clustering, minimum-volume boxes, billboard planning, the asset."""

@@ -1,0 +1,224 @@
+"""From clusters to billboards: which quads represent which triangles (pure numpy).
+
+A billboard is a quad (4, 3) with corners in the order of uv (0,0), (1,0),
+(1,1), (0,1), its front normal, and the triangles whose rendering becomes its
+texture. Methods:
+
+- cluster-based (kmeans / isodata / hierarchy): a minimum-volume box per
+  cluster; a flat box gives one billboard in its mid-plane, a chunky one three
+  mutually perpendicular crossed billboards through its centre (paper, 2.1);
+- ``crossed2``: two crossed vertical planes for the whole plant (Fig. 1b);
+- ``decoret``: greedy plane-space selection after Decoret et al. 2003.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+CLUSTER_METHODS = ("kmeans", "isodata", "hierarchy")
+PLANE_METHODS = ("crossed2", "decoret")
+METHODS = CLUSTER_METHODS + PLANE_METHODS
+
+
+@dataclass
+class BillboardPlan:
+    corners: np.ndarray    # (4, 3)
+    normal: np.ndarray     # (3,)
+    cluster: int
+    triangles: np.ndarray  # (k,) triangle indices baked into this billboard
+    depth: float           # half thickness of the slab the texture is baked from
+
+
+def quad(center, u_axis, v_axis, hu: float, hv: float) -> np.ndarray:
+    """(4, 3) corners of the rectangle centre +- hu * u +- hv * v, uv-ordered."""
+    c, u, v = (np.asarray(a, np.float64) for a in (center, u_axis, v_axis))
+    return np.stack([c - hu * u - hv * v, c + hu * u - hv * v, c + hu * u + hv * v, c - hu * u + hv * v])
+
+
+def _tri_centroids(model) -> np.ndarray:
+    return model.positions[model.triangles].mean(axis=1)
+
+
+def billboards_for_box(box, cluster: int, triangles: np.ndarray, centroids: np.ndarray,
+                       flat_threshold: float = 0.25, crossed_triangles: str = "all") -> list[BillboardPlan]:
+    """One billboard for a flat box, three crossed ones otherwise.
+
+    box : shared.cloud.boxes.OrientedBox, axes sorted by decreasing half extent.
+    triangles : (k,) indices of the cluster's triangles; centroids : (T, 3) of all triangles.
+    crossed_triangles : "all" bakes the whole cluster into each crossed plane,
+        "nearest" only the triangles nearest to that plane.
+    """
+    if not 0.0 <= flat_threshold <= 1.0:
+        raise ValueError(f"flat_threshold {flat_threshold!r} must be in [0, 1]")
+    if crossed_triangles not in ("all", "nearest"):
+        raise ValueError(f"crossed_triangles {crossed_triangles!r} must be 'all' or 'nearest'")
+    a, h = box.axes, np.maximum(box.half_extents, 1e-4)
+    # Keep normals right-handed with the quad's uv winding: n = u x v.
+    if box.flatness < flat_threshold:
+        n = np.cross(a[0], a[1])
+        return [BillboardPlan(quad(box.center, a[0], a[1], h[0], h[1]), n, cluster, triangles, float(h[2]))]
+    planes = [(0, 1, 2), (0, 2, 1), (1, 2, 0)]  # (u, v, normal axis)
+    plans = []
+    if crossed_triangles == "nearest" and len(triangles):
+        local = np.abs((centroids[triangles] - box.center) @ a.T)  # distance to the plane normal to axis k
+        nearest = np.argmin(local[:, [p[2] for p in planes]] / h[[p[2] for p in planes]], axis=1)
+    for i, (iu, iv, ino) in enumerate(planes):
+        n = np.cross(a[iu], a[iv])
+        tris = triangles if crossed_triangles == "all" else triangles[nearest == i]
+        if len(tris) == 0:
+            continue
+        plans.append(BillboardPlan(quad(box.center, a[iu], a[iv], h[iu], h[iv]), n, cluster, tris, float(h[ino])))
+    return plans
+
+
+def crossed_planes(model) -> list[BillboardPlan]:
+    """The whole plant as two vertical planes crossed at its centre (paper, Fig. 1b)."""
+    lo, hi = model.bounds()
+    c = 0.5 * (lo + hi)
+    half = 0.5 * (hi - lo)
+    tris = np.arange(model.n_triangles)
+    y = np.array([0.0, 1.0, 0.0])
+    x = np.array([1.0, 0.0, 0.0])
+    z = np.array([0.0, 0.0, 1.0])
+    return [
+        BillboardPlan(quad(c, x, y, half[0], half[1]), np.cross(x, y), 0, tris, float(half[2])),
+        BillboardPlan(quad(c, -z, y, half[2], half[1]), np.cross(-z, y), 0, tris, float(half[0])),
+    ]
+
+
+def _fibonacci_directions(n: int) -> np.ndarray:
+    """(n, 3) unit vectors spread over a hemisphere (a plane and its flip are the same plane)."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - i / n
+    r = np.sqrt(1.0 - z * z)
+    phi = i * np.pi * (3.0 - np.sqrt(5.0))
+    return np.stack([r * np.cos(phi), z, r * np.sin(phi)], 1)
+
+
+def _plane_rect(points: np.ndarray, n: np.ndarray, offset: float):
+    """Tight rectangle of ``points`` projected on the plane n.x = offset, axes from 2D PCA."""
+    u = np.cross(n, [0.0, 1.0, 0.0] if abs(n[1]) < 0.9 else [1.0, 0.0, 0.0])
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    uv = np.stack([points @ u, points @ v], 1)
+    cov = np.cov(uv.T) if len(uv) > 2 else np.eye(2)
+    w, vec = np.linalg.eigh(cov)
+    e0 = vec[:, 1]
+    ua = e0[0] * u + e0[1] * v
+    va = np.cross(n, ua)
+    pu, pv = points @ ua, points @ va
+    cu, cv = 0.5 * (pu.max() + pu.min()), 0.5 * (pv.max() + pv.min())
+    center = n * offset + cu * ua + cv * va
+    return center, ua, va, max(0.5 * (pu.max() - pu.min()), 1e-3), max(0.5 * (pv.max() - pv.min()), 1e-3)
+
+
+def decoret_planes(model, n_billboards: int, epsilon: float | None = None, n_directions: int = 192,
+                   random_state=None) -> list[BillboardPlan]:
+    """Greedy plane selection in plane space (Decoret et al. 2003, simplified).
+
+    Candidate planes are (direction, offset) pairs: directions on a hemisphere,
+    offsets binned at ``epsilon``. A triangle is *valid* for a plane when all
+    its vertices lie within ``epsilon``; each round takes the plane whose valid
+    triangles have the largest total area, then removes them. Triangles left
+    when the budget is spent go to the plane nearest to their centroid.
+    """
+    if n_billboards < 1:
+        raise ValueError(f"n_billboards {n_billboards!r} must be >= 1")
+    tri = model.positions[model.triangles].astype(np.float64)  # (T, 3, 3)
+    diag = float(np.linalg.norm(np.ptp(model.positions, axis=0)))
+    # Default slab: thin enough that the budget's planes cannot swallow the whole
+    # plant (n planes x 2 eps ~ 1.2 diameters), within 0.5%..10% of its size.
+    eps = epsilon if epsilon is not None else float(np.clip(0.6 * diag / n_billboards, 0.005 * diag, 0.1 * diag))
+    if eps <= 0:
+        raise ValueError(f"epsilon {epsilon!r} must be > 0")
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    rng = np.random.default_rng(random_state)
+    # Sub-sample triangles for the search; all of them are assigned at the end.
+    sample = np.arange(len(tri)) if len(tri) <= 20000 else rng.choice(len(tri), 20000, replace=False)
+    dirs = _fibonacci_directions(n_directions)
+    d = np.einsum("tkc,dc->dtk", tri[sample], dirs)          # (D, S, 3) vertex offsets
+    lo, hi = d.min(axis=2), d.max(axis=2)
+    mid = 0.5 * (lo + hi)
+    ok = (hi - lo) <= 2 * eps                                   # triangle fits in some slab
+    nbins = int(np.ceil(2 * diag / eps)) + 2
+    bins = np.clip(np.floor((mid + diag) / eps).astype(np.int64), 0, nbins - 1)
+    flat_bins = (np.arange(len(dirs))[:, None] * nbins + bins).ravel()
+    alive = np.ones(len(sample), bool)
+    planes = []
+    for _ in range(n_billboards):
+        w = np.where(ok & alive[None], area[sample][None], 0.0)
+        if w.sum() <= 0:
+            break
+        score = np.bincount(flat_bins, weights=w.ravel(), minlength=len(dirs) * nbins).reshape(len(dirs), nbins)
+        # A slab of width 2 eps spans two bins: score neighbouring pairs.
+        pair = score[:, :-1] + score[:, 1:]
+        di, bi = np.unravel_index(np.argmax(pair), pair.shape)
+        covered = alive & ok[di] & ((bins[di] == bi) | (bins[di] == bi + 1))
+        offset = float(np.median(mid[di][covered])) if covered.any() else (bi + 1) * eps - diag
+        planes.append((dirs[di], offset))
+        alive &= ~covered
+    # Each triangle goes to the first selected plane it is valid for (the greedy
+    # order), the rest to the nearest plane. Nearest alone would hand later,
+    # smaller planes' triangles to the big early planes passing near them.
+    cent = tri.mean(axis=1)
+    normals = np.array([p[0] for p in planes])
+    offsets = np.array([p[1] for p in planes])
+    vd = np.abs(np.einsum("tkc,pc->ptk", tri, normals) - offsets[:, None, None]).max(axis=2)  # (P, T)
+    valid = vd <= eps
+    dist = np.abs(cent @ normals.T - offsets[None])
+    owner = np.where(valid.any(axis=0), np.argmax(valid, axis=0), np.argmin(dist, axis=1))
+    plans = []
+    for i, (n, off) in enumerate(planes):
+        tris = np.flatnonzero(owner == i)
+        if len(tris) == 0:
+            continue
+        pts = tri[tris].reshape(-1, 3)
+        center, ua, va, hu, hv = _plane_rect(pts, n, off)
+        plans.append(BillboardPlan(quad(center, ua, va, hu, hv), np.cross(ua, va), i, tris,
+                                   float(max(dist[tris, i].max(), eps))))
+    return plans
+
+
+def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_threshold: float = 0.25,
+                    crossed_triangles: str = "all", box_method: str = "jitter") -> tuple[list[BillboardPlan], dict]:
+    """Billboards for ``model`` within a budget of ``n_billboards``; returns (plans, info)."""
+    if method not in METHODS:
+        raise ValueError(f"method {method!r} must be one of {METHODS}")
+    if not isinstance(n_billboards, (int, np.integer)) or n_billboards < 1:
+        raise ValueError(f"n_billboards {n_billboards!r} must be a positive int")
+    if model.n_triangles == 0:
+        raise ValueError("model has no triangles")
+    if method == "crossed2":
+        return crossed_planes(model), {"n_clusters": 1}
+    if method == "decoret":
+        plans = decoret_planes(model, n_billboards, random_state=random_state)
+        return plans, {"n_clusters": len(plans)}
+
+    from shared.cloud.boxes import fit_boxes
+    from shared.cloud.clustering import make_clusterer
+
+    centroids = _tri_centroids(model)
+    k = n_billboards
+    best = None
+    for _ in range(6):
+        est = make_clusterer(method, n_clusters=max(1, k), random_state=random_state).fit(model)
+        labels = est.labels_
+        # One point set per cluster: the vertices of its triangles.
+        tri_v = model.triangles.reshape(-1)
+        boxes = fit_boxes(model.positions[tri_v], np.repeat(labels, 3), method=box_method)
+        plans = []
+        for c, box in enumerate(boxes):
+            tris = np.flatnonzero(labels == c)
+            plans += billboards_for_box(box, c, tris, centroids, flat_threshold, crossed_triangles)
+        if len(plans) <= n_billboards:
+            if best is None or len(plans) > len(best[0]):
+                best = (plans, {"n_clusters": int(est.n_clusters_), **({"level": int(est.level_)} if hasattr(est, "level_") else {})})
+            if len(plans) >= 0.85 * n_billboards or k >= n_billboards:
+                break
+            k = int(k * min(2.0, n_billboards / max(len(plans), 1)) + 1)
+        else:
+            k = max(1, int(k * n_billboards / len(plans)))
+    if best is None:  # even one cluster per group overshoots; keep the smallest
+        best = (plans, {"n_clusters": int(est.n_clusters_)})
+    return best

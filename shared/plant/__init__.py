@@ -1,0 +1,1 @@
+"""Plants: the model, species presets, the procedural generator, the importer, textures."""

@@ -1,0 +1,1 @@
+"""Rendering: cameras, lights, the crossfade rule, draw passes and the reference renderer."""

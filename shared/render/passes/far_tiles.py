@@ -1,0 +1,103 @@
+"""Draw merged far tiles: one draw call per tile, species atlases in a texture array."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from shared.render.camera import Camera
+from shared.cloud.asset import BillboardCloud
+from shared.world.far_tile import VERTEX_FORMAT, FarTile
+from shared.gl.context import is_software
+from shared.render.lighting import Light
+from shared.gl.shaders import load_program
+from shared.gl.upload import set_uniforms
+
+
+@dataclass
+class GpuFarTile:
+    vao: moderngl.VertexArray
+    vbo: moderngl.Buffer
+    ibo: moderngl.Buffer
+    n_indices: int
+    bounds: np.ndarray
+
+
+class FarTilePass:
+    """Owns the species texture arrays and the uploaded tiles."""
+
+    def __init__(self, ctx: moderngl.Context, clouds: list[BillboardCloud]):
+        if not clouds:
+            raise ValueError("a far-tile pass needs at least one species cloud")
+        sizes = {c.atlas_size for c in clouds}
+        if len(sizes) != 1:
+            raise ValueError(f"species clouds for far tiles must share one atlas size, got {sorted(sizes)}")
+        self.ctx = ctx
+        self.prog = load_program(ctx, "far_tile.vert", "far_tile.frag")
+        w, h = sizes.pop()
+        self.layers = [c.id for c in clouds]
+        self.textures = []
+        for key in ("color", "normal"):
+            # Array layers from image rows (top first) to GL rows (bottom first), like 2D textures.
+            data = np.stack([getattr(c, key)[::-1] for c in clouds])
+            tex = ctx.texture_array((w, h, len(clouds)), 4, np.ascontiguousarray(data).tobytes())
+            tex.repeat_x = tex.repeat_y = False
+            tex.build_mipmaps()
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            if not is_software(ctx):
+                tex.anisotropy = min(8.0, ctx.max_anisotropy)
+            self.textures.append(tex)
+        mats = clouds[0].meta.get("materials", {})
+        self.leaf = mats.get("leaf", {"specular": 0.08, "shininess": 24.0, "translucency": 0.5})
+        self.bark = mats.get("bark", {"specular": 0.15, "shininess": 12.0})
+        self._tiles: list[GpuFarTile] = []
+
+    def upload(self, tile: FarTile) -> GpuFarTile:
+        if tile.layers != self.layers:
+            raise ValueError("tile was merged against a different species set")
+        vbo = self.ctx.buffer(tile.vertices.tobytes())
+        ibo = self.ctx.buffer(tile.indices.astype("u4").tobytes())
+        vao = self.ctx.vertex_array(self.prog, [(vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
+                                                 "in_layer", "in_rotation")], ibo, skip_errors=True)
+        gpu = GpuFarTile(vao, vbo, ibo, len(tile.indices), tile.bounds.astype(np.float64))
+        self._tiles.append(gpu)
+        return gpu
+
+    def begin(self, camera: Camera, light: Light, aspect: float, mode: str = "normal",
+              alpha_cutoff: float = 0.5, fog: tuple | None = None, debug_color=(0.0, 0.0, 0.0, 0.0)) -> None:
+        """Per-frame state shared by every tile drawn after it; ``fog`` is (colour, density)."""
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)
+        for i, t in enumerate(self.textures):
+            t.use(i)
+        set_uniforms(self.prog, {
+            "m_proj": camera.projection(aspect), "m_view": camera.view(), "camera_pos": camera.position,
+            "texture0": 0, "texture1": 1, "alpha_cutoff": float(alpha_cutoff),
+            "lighting_mode": 0 if mode == "normal" else 2,
+            "leaf_material": (self.leaf["specular"], self.leaf["shininess"], self.leaf["translucency"]),
+            "bark_material": (self.bark["specular"], self.bark["shininess"], 0.0),
+            "fog_color": fog[0] if fog else (0.0, 0.0, 0.0), "fog_density": float(fog[1]) if fog else 0.0,
+            "fog_origin": camera.position, "debug_color": tuple(debug_color),
+            **light.uniforms(),
+        })
+
+    def draw(self, gpu: GpuFarTile) -> int:
+        """One draw call for the whole tile."""
+        lo, hi = gpu.bounds
+        set_uniforms(self.prog, {"tile_min": lo, "tile_size": hi - lo})
+        gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        return 1
+
+    def release(self, gpu: GpuFarTile) -> None:
+        for obj in (gpu.vao, gpu.vbo, gpu.ibo):
+            obj.release()
+        if gpu in self._tiles:
+            self._tiles.remove(gpu)
+
+    def release_all(self) -> None:
+        for gpu in list(self._tiles):
+            self.release(gpu)
+        for t in self.textures:
+            t.release()
+        self.textures = []

@@ -1,0 +1,678 @@
+"""Implicit forest: plant instances of a tile recomputed from integer hashes.
+
+Nothing is stored and no stateful RNG is used: every plant is a pure function
+of (world seed, species index, cell ix, cell iz), so any tile can be generated
+alone, in any order, in any process, and neighbouring tiles agree on their
+common border.
+
+Placement rule, per species rule s (radius r = min_distance, density D):
+
+1. Candidates. A square grid of cell size c = r / rho, anchored at the world
+   origin, holds one candidate per cell, jittered uniformly inside it (24-bit
+   fractions of the cell hash), with a 32-bit hash priority. rho is the
+   smallest of a table (0.25 .. 0.9) at which step 3 keeps at most 85 %
+   (rules near the packing limit keep more); rho < 1, so only the 8
+   neighbouring cells can hold a candidate closer than r.
+2. Priority dart throwing (Matern type II). A candidate survives if no
+   candidate of the same rule closer than r has a priority >= its own. The
+   decision reads only hashes of the 3 x 3 cells around it, so it is the same
+   whichever tile asks, and no two survivors are closer than r.
+3. Thinning to the density. A survivor is kept with probability
+   q = D * c**2 / S(rho), S = survival probability of step 2 (calibrated,
+   :data:`_SURVIVAL`), so the expected density is exactly D where nothing else
+   removes plants. ``density`` is therefore the density *before* the filters of
+   step 4, which only remove plants (never move or add them).
+4. Filters, all pure functions of the position: the world extent, the rule's
+   noise mask, its elevation range and max slope (terrain of
+   :mod:`shared.world.terrain`), and precedence between rules: rules are ranked by
+   min_distance (larger first, ties by rule order; trees before shrubs before
+   ferns), and a plant of rule a is removed when a final plant of a
+   higher-ranked rule b stands closer than R(a, b) = sqrt(r_a * r_b) (the
+   geometric mean: r for the same rule, a trunk's clearance of about 1 m
+   for a fern by a tree). Higher ranks are generated first, over the tile grown by a
+   halo big enough for every lower rank's checks, so this too agrees across
+   tiles.
+
+Output order: by species index, then by cell (row-major: z, then x).
+
+Coordinates: tiles must lie within +-:data:`shared.world.spec.MAX_ABS_COORD` metres.
+All placement maths is float64; the returned positions are float32 world
+coordinates, whose resolution is coarse far from the origin (about 1 cm at
+100 km, 4 m at 5e7 m); :func:`encode_instances` stores tile-relative values.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+import struct
+import zlib
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Callable, Iterator
+
+import numpy as np
+from scipy.special import ndtr
+
+from shared.world.terrain import _mix, derive_key, fbm, hash_ints, height, height_and_gradient
+from shared.world.spec import MAX_ABS_COORD, WorldSpec
+
+__all__ = [
+    "TilePlants",
+    "plants_in_tile",
+    "plants_in_region",
+    "count_plants",
+    "tiles_in_region",
+    "encode_instances",
+    "decode_instances",
+    "cross_distance",
+    "precedence",
+    "mask_value",
+    "HEADER_SIZE",
+    "BYTES_PER_PLANT",
+]
+
+# Survival probability S(rho) of a jittered-grid candidate under step 2 for
+# rho = r / c; Monte-Carlo estimates with 2e7 samples each (standard error
+# < 7e-5), re-checked by tests/shared/world/test_placement.py.
+_RHO = np.round(np.arange(0.25, 0.9001, 0.05), 2)
+_SURVIVAL = np.array([0.98029, 0.96643, 0.94752, 0.92320, 0.89309, 0.85714, 0.81541,
+                      0.76860, 0.71752, 0.66346, 0.60798, 0.55270, 0.49916, 0.44825])
+_PACKING = _SURVIVAL * _RHO ** 2        # plants per r**2 reachable at each rho with q = 1
+_KEEP_TARGET = 0.85                     # aim thinning at <= 85 % so the grid never shows
+_OFFSETS = [(dx, dz) for dz in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dz) != (0, 0)]
+
+# Salts of the per-candidate hash streams (derived from the cell hash).
+_SALT_PRIORITY = np.uint64(0x5851F42D4C957F2D)  # high 32 bits priority, low 32 thinning
+_SALT_LOOK = np.uint64(0x2545F4914F6CDD1D)
+_LOW32 = np.uint64(0xFFFFFFFF)
+_LOW24 = np.uint64(0xFFFFFF)
+_S16, _S32, _S40 = np.uint64(16), np.uint64(32), np.uint64(40)
+_INV24 = np.float32(1.0 / 16777216.0)
+_BELOW_TWO_PI = np.nextafter(np.float32(2 * np.pi), np.float32(0))  # float32(2 pi) > 2 pi
+_MASK_OCTAVES = 3
+_MASK_STEPS = 16                        # mask lattice nodes per scale_m
+_CHUNK = 64                             # mask lattice cells per cached chunk side
+_MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is ~uniform
+
+HEADER = struct.Struct("<4sIiI")        # magic, count, base height (cm), tile key
+HEADER_SIZE = HEADER.size               # 16
+BYTES_PER_PLANT = 8
+_MAGIC = b"CFI1"
+
+
+@dataclass(frozen=True, eq=False)
+class TilePlants:
+    """Plant instances of one tile (N plants).
+
+    positions (N, 3) float32  world x, y (terrain height), z in metres
+    rotation  (N,)   float32  radians about +Y, in [0, 2 pi)
+    scale     (N,)   float32  size multiplier, within the rule's scale range
+    species   (N,)   uint8    index into ``world.species``
+    """
+
+    positions: np.ndarray
+    rotation: np.ndarray
+    scale: np.ndarray
+    species: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.species.shape[0])
+
+    @staticmethod
+    def empty() -> "TilePlants":
+        return TilePlants(np.zeros((0, 3), np.float32), np.zeros(0, np.float32),
+                          np.zeros(0, np.float32), np.zeros(0, np.uint8))
+
+
+@dataclass(frozen=True)
+class _Plan:
+    index: int
+    r: float
+    cell: float
+    rho2: np.float32   # (r / cell) ** 2, distances are compared in cell units
+    keep32: int        # thinning: keep when the low 32 hash bits are below this
+    key: int
+    halo: float
+    checks: tuple  # ((higher rule index, R), ...)
+
+
+def cross_distance(world: WorldSpec, a: int, b: int) -> float:
+    """Closest distance (m) allowed between plants of rules a and b."""
+    return math.sqrt(world.species[a].min_distance * world.species[b].min_distance)
+
+
+def precedence(world: WorldSpec) -> list[int]:
+    """Rule indices from highest to lowest precedence (larger min_distance first)."""
+    return sorted(range(len(world.species)), key=lambda i: (-world.species[i].min_distance, i))
+
+
+def _choose_rho(packing: float) -> int:
+    """Index into _RHO: the smallest rho whose thinning keeps <= _KEEP_TARGET."""
+    ok = np.nonzero(_PACKING * _KEEP_TARGET >= packing)[0]
+    return int(ok[0]) if ok.size else len(_RHO) - 1
+
+
+@lru_cache(maxsize=64)
+def _plans(world: WorldSpec) -> tuple[_Plan, ...]:
+    """Per-rule constants, in precedence order."""
+    order = precedence(world)
+    halo = {i: 0.0 for i in order}
+    for pos in range(len(order) - 1, -1, -1):
+        j = order[pos]
+        for m in order[pos + 1:]:
+            halo[j] = max(halo[j], halo[m] + cross_distance(world, m, j))
+    plans = []
+    for pos, i in enumerate(order):
+        rule = world.species[i]
+        r = rule.min_distance
+        packing = rule.density / 1e4 * r * r
+        k = _choose_rho(packing)
+        cell = r / float(_RHO[k])
+        q = rule.density / 1e4 * cell * cell / float(_SURVIVAL[k])
+        checks = tuple((j, cross_distance(world, i, j)) for j in order[:pos])
+        plans.append(_Plan(i, r, cell, np.float32(_RHO[k] ** 2 * (1 + 1e-6)), min(round(q * 2.0**32), 2**32),
+                           derive_key(world.seed, "plants", i), halo[i], checks))
+    return tuple(plans)
+
+
+@lru_cache(maxsize=256)  # float32 chunks of 16 KiB: at most 4 MiB
+def _mask_chunk(key: int, scale_m: float, cx: int, cz: int) -> np.ndarray:
+    """Mask node values of one chunk: (C + 1)**2 nodes from node (cx*C, cz*C), flat.
+
+    A pure function of its arguments, cached because neighbouring tiles (and
+    rules sharing a mask) read the same chunks; whatever is cached, values are
+    the same as evaluated directly.
+    """
+    i = np.arange(cx * _CHUNK, (cx + 1) * _CHUNK + 1, dtype=np.int64)
+    k = np.arange(cz * _CHUNK, (cz + 1) * _CHUNK + 1, dtype=np.int64)
+    v = _mask_nodes(key, scale_m, i[None, :], k[:, None]).ravel()
+    v.flags.writeable = False
+    return v
+
+
+def _mask_nodes(key: int, scale_m: float, i, k) -> np.ndarray:
+    """Mask values (float32: plenty for a threshold) at integer lattice nodes."""
+    step = scale_m / _MASK_STEPS
+    return ndtr(fbm(key, i * step, k * step, scale_m, _MASK_OCTAVES) / _MASK_SIGMA).astype(np.float32)
+
+
+def mask_value(world: WorldSpec, scale_m: float, x, z) -> np.ndarray:
+    """Mask noise in [0, 1] (about uniform) at x, z (broadcast shape); seed and scale_m only.
+
+    Defined as the bilinear interpolation of Phi(fbm / sigma) sampled on a
+    world-anchored lattice of spacing scale_m / 16: its smallest octave has a
+    wavelength of scale_m / 4, so the interpolation is invisible, and the
+    lattice values are computed once per chunk of 64 x 64 cells, not per plant.
+    """
+    x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
+    shape = x.shape
+    x, z = x.ravel(), z.ravel()
+    if x.size == 0:
+        return np.zeros(shape)
+    if isinstance(scale_m, bool) or not isinstance(scale_m, numbers.Real) or not 0 < scale_m < math.inf:
+        raise ValueError(f"mask_value: scale_m must be a positive finite number, got {scale_m!r}")
+    scale_m = float(scale_m)
+    key = derive_key(world.seed, "mask", scale_m)
+    step = scale_m / _MASK_STEPS
+    gx, gz = x / step, z / step
+    fx0, fz0 = np.floor(gx), np.floor(gz)
+    fx, fz = gx - fx0, gz - fz0
+    ix, iz = fx0.astype(np.int64), fz0.astype(np.int64)
+    cx0, cz0 = int(ix.min()) // _CHUNK, int(iz.min()) // _CHUNK
+    ncx, ncz = int(ix.max()) // _CHUNK - cx0 + 1, int(iz.max()) // _CHUNK - cz0 + 1
+    if ncx * ncz <= 64:
+        # Stitch the cached chunks covering the points (they share edge nodes).
+        w, hgt = ncx * _CHUNK + 1, ncz * _CHUNK + 1
+        grid = np.empty((hgt, w))  # float64: the interpolation below stays float64
+        for a in range(ncz):
+            for b in range(ncx):
+                chunk = _mask_chunk(key, scale_m, cx0 + b, cz0 + a).reshape(_CHUNK + 1, _CHUNK + 1)
+                grid[a * _CHUNK:(a + 1) * _CHUNK + 1, b * _CHUNK:(b + 1) * _CHUNK + 1] = chunk
+        grid = grid.ravel()
+        f = (iz - cz0 * _CHUNK) * w + (ix - cx0 * _CHUNK)
+        v00, v10, v01, v11 = (np.take(grid, f + o) for o in (0, 1, w, w + 1))
+    else:  # scattered points: evaluate their corner nodes directly (same values)
+        v00, v10, v01, v11 = (_mask_nodes(key, scale_m, ix + a, iz + b).astype(np.float64)
+                              for a, b in ((0, 0), (1, 0), (0, 1), (1, 1)))
+    a = v00 + fx * (v10 - v00)
+    b = v01 + fx * (v11 - v01)
+    return (a + fz * (b - a)).reshape(shape)
+
+
+def _check_tile(world: WorldSpec, tx, tz):
+    if not isinstance(world, WorldSpec):
+        raise ValueError(f"world must be a WorldSpec, got {type(world).__name__}")
+    for name, v in (("tx", tx), ("tz", tz)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
+            raise ValueError(f"{name} must be an integer, got {v!r}")
+    lim = MAX_ABS_COORD / world.tile_size
+    if max(abs(int(tx)), abs(int(tx) + 1), abs(int(tz)), abs(int(tz) + 1)) > lim:
+        raise ValueError(f"tile ({tx}, {tz}) lies beyond +-{MAX_ABS_COORD:g} m "
+                         f"(|tile index| + 1 <= {int(lim)} for tile_size {world.tile_size:g})")
+    return int(tx), int(tz)
+
+
+def _candidates(plan: _Plan, box):
+    """Steps 1-3 for one rule inside box = (x0, z0, x1, z1) (half-open).
+
+    Returns (x, z, h, grid): float64 positions and uint64 cell hashes of the
+    M survivors, in cell order (row-major z, x); grid = (ix_first, iz_first,
+    width, height, core cell of each survivor) places them in the padded cell
+    grid, which the precedence check uses as a ready-made spatial index.
+    """
+    x0, z0, x1, z1 = box
+    c = plan.cell
+    ix0, ix1 = math.floor(x0 / c), math.floor(x1 / c)
+    iz0, iz1 = math.floor(z0 / c), math.floor(z1 / c)
+    nx, nz = ix1 - ix0 + 1, iz1 - iz0 + 1
+    # One ring of extra cells: the neighbours that the dart throwing reads.
+    ix = np.arange(ix0 - 1, ix1 + 2, dtype=np.int64)
+    iz = np.arange(iz0 - 1, iz1 + 2, dtype=np.int64)
+    h = hash_ints(plan.key, ix[None, :], iz[:, None])          # (nz + 2, nx + 2)
+    # Jitter as 24-bit fractions of the cell: exact in float32, so distances
+    # can be taken in cell units in float32 and stay exactly symmetric.
+    ux = (h >> _S40).astype(np.float32) * _INV24
+    uz = ((h >> _S16) & _LOW24).astype(np.float32) * _INV24
+    g = _mix(h ^ _SALT_PRIORITY)
+    prio = (g >> _S32).astype(np.uint32)
+    core = (slice(1, nz + 1), slice(1, nx + 1))
+    cux, cuz, cp = ux[core], uz[core], prio[core]
+    dead = (g[core] & _LOW32) >= np.uint64(plan.keep32)
+    t = np.empty(cux.shape, np.float32)
+    s = np.empty(cux.shape, np.float32)
+    close = np.empty(cux.shape, bool)
+    ge = np.empty(cux.shape, bool)
+    for dx, dz in _OFFSETS:
+        nb = (slice(1 + dz, nz + 1 + dz), slice(1 + dx, nx + 1 + dx))
+        # (d + (u_b - u_a)) is exactly the negative of (-d + (u_a - u_b)).
+        np.subtract(ux[nb], cux, out=t)
+        t += np.float32(dx)
+        np.multiply(t, t, out=t)
+        np.subtract(uz[nb], cuz, out=s)
+        s += np.float32(dz)
+        np.multiply(s, s, out=s)
+        t += s
+        np.less(t, plan.rho2, out=close)
+        # >= : equal priorities remove both, which keeps the rule symmetric.
+        np.greater_equal(prio[nb], cp, out=ge)
+        close &= ge
+        dead |= close
+    sel = np.flatnonzero(~dead)
+    row, col = np.divmod(sel, nx)
+    x = (ix[col + 1] + cux.ravel()[sel].astype(np.float64)) * c
+    z = (iz[row + 1] + cuz.ravel()[sel].astype(np.float64)) * c
+    inside = (x >= x0) & (x < x1) & (z >= z0) & (z < z1)
+    sel = sel[inside]
+    return x[inside], z[inside], h[core].ravel()[sel], (ix0 - 1, iz0 - 1, nx + 2, nz + 2, sel)
+
+
+def _clip(box, extent):
+    if extent is None:
+        return box
+    b = (max(box[0], extent[0]), max(box[1], extent[1]), min(box[2], extent[2]), min(box[3], extent[3]))
+    return b if b[0] < b[2] and b[1] < b[3] else None
+
+
+def _tile_box(world: WorldSpec, tx: int, tz: int, n: int = 1):
+    """Box of the n x n base tiles from (tx, tz), from integer tile bounds so
+    that neighbouring tiles and blocks share their border values bit for bit."""
+    ts = world.tile_size
+    return (tx * ts, tz * ts, (tx + n) * ts, (tz + n) * ts)
+
+
+def _region_arrays(world: WorldSpec, tile):
+    """Per rule index: (x, z, y, h) of the final plants in box ``tile`` =
+    (x0, z0, x1, z1), half-open (float64, uint64). The plants of a box are
+    exactly the union of those of the tiles it is made of."""
+    if tile[0] >= tile[2] or tile[1] >= tile[3] or _clip(tile, world.extent) is None:
+        return {}
+    plans = [p for p in _plans(world) if world.species[p.index].density > 0.0]
+    targets = {j for p in plans for j, _ in p.checks}
+    final, out = {}, {}
+    # Highest rank first: a rule's precedence check needs the final plants of
+    # the ranks above it. Cheap filters run first, the terrain (the dearest)
+    # only on what is left.
+    for plan in plans:
+        i = plan.index
+        rule = world.species[i]
+        g = plan.halo
+        box = _clip((tile[0] - g, tile[1] - g, tile[2] + g, tile[3] + g), world.extent)
+        if box is None:
+            continue
+        x, z, hh, grid = _candidates(plan, box)
+        cells = grid[4]
+        if rule.mask is not None and x.size:
+            scale_m, threshold, invert = rule.mask
+            m = mask_value(world, scale_m, x, z)
+            ok = (m < threshold) if invert else (m >= threshold)
+            x, z, hh, cells = x[ok], z[ok], hh[ok], cells[ok]
+        if plan.checks and x.size:
+            taken = np.zeros(x.shape[0], bool)
+            own = None
+            for j, rad in plan.checks:
+                if j not in final:
+                    continue
+                grid_j, bx, bz = final[j]
+                # Search from whichever side has fewer cells to visit; both
+                # evaluate the same distances, so the result is the same.
+                k = math.ceil(rad / plan.cell)
+                if 3 * bx.shape[0] * (2 * k + 1) ** 2 < x.shape[0] * 9:  # ~3x dearer per cell
+                    if own is None:
+                        own = _index_grid(grid, cells)
+                    taken |= _taken_by(own, plan.cell, x, z, bx, bz, rad, k)
+                else:
+                    taken |= _near(grid_j, x, z, rad)
+            free = ~taken
+            x, z, hh, cells = x[free], z[free], hh[free], cells[free]
+        lo, hi = rule.elevation
+        amp = world.terrain.amplitude * 1.001  # |height| <= amplitude, float32 rounding aside
+        if rule.max_slope < 90.0 or lo > -amp or hi < amp:
+            if rule.max_slope < 90.0:
+                y, gx, gz = height_and_gradient(world, x, z)
+                ok = (y >= lo) & (y <= hi) & (gx * gx + gz * gz <= math.tan(math.radians(rule.max_slope)) ** 2)
+            else:
+                y = height(world, x, z)
+                ok = (y >= lo) & (y <= hi)
+            if not ok.all():
+                x, z, y, hh, cells = x[ok], z[ok], y[ok], hh[ok], cells[ok]
+        else:
+            y = None  # the terrain cannot remove any: heights later, for the tile only
+        if i in targets:
+            final[i] = (_grid_of(grid, plan.cell, cells, x, z), x, z)
+        if g > 0.0:
+            inside = (x >= tile[0]) & (x < tile[2]) & (z >= tile[1]) & (z < tile[3])
+            x, z, hh = x[inside], z[inside], hh[inside]
+            y = None if y is None else y[inside]
+        out[i] = (x, z, y, hh)
+    later = [i for i in out if out[i][2] is None]
+    if later:
+        ys = height(world, np.concatenate([out[i][0] for i in later]), np.concatenate([out[i][1] for i in later]))
+        start = 0
+        for i in later:
+            x, z, _, hh = out[i]
+            out[i] = (x, z, ys[start:start + x.shape[0]], hh)
+            start += x.shape[0]
+    return out
+
+
+def _grid_of(grid, cell, cells, x, z):
+    """Dense (height, width) arrays of a rule's final plants (inf where none)."""
+    ix_first, iz_first, w, hgt, _ = grid
+    gx = np.full(w * hgt, np.inf)
+    gz = np.full(w * hgt, np.inf)
+    # Core cell (row, col) of a (w - 2)-wide core -> padded flat index.
+    row, col = np.divmod(cells, w - 2)
+    flat = (row + 1) * w + col + 1
+    gx[flat] = x
+    gz[flat] = z
+    return gx, gz, ix_first, iz_first, w, cell
+
+
+def _index_grid(grid, cells):
+    """Padded flat grid of a rule's plant indices (-1 where none)."""
+    ix_first, iz_first, w, hgt, _ = grid
+    idx = np.full(w * hgt, -1, np.int64)
+    row, col = np.divmod(cells, w - 2)
+    idx[(row + 1) * w + col + 1] = np.arange(cells.shape[0])
+    return idx, ix_first, iz_first, w, hgt
+
+
+def _taken_by(own, cell, x, z, bx, bz, rad, k):
+    """Whether one of the points (bx, bz) is closer than rad to each (x, z),
+    found by visiting the (2k + 1)**2 cells of the (x, z) rule's own grid
+    around every b; k * cell >= rad, so no candidate closer than rad is missed."""
+    idx_grid, ix_first, iz_first, w, hgt = own
+    bi = np.floor(bx / cell).astype(np.int64) - ix_first
+    bk = np.floor(bz / cell).astype(np.int64) - iz_first
+    d = np.arange(-k, k + 1)
+    di, dk = (a.ravel() for a in np.meshgrid(d, d))
+    ci = bi[:, None] + di
+    ck = bk[:, None] + dk
+    valid = (ci >= 0) & (ci < w) & (ck >= 0) & (ck < hgt)
+    idx = np.where(valid, np.take(idx_grid, np.where(valid, ck * w + ci, 0)), -1)
+    hit = idx >= 0
+    a = idx[hit]
+    b = np.nonzero(hit)[0]
+    d2 = (x[a] - bx[b]) ** 2 + (z[a] - bz[b]) ** 2
+    taken = np.zeros(x.shape[0], bool)
+    taken[a[d2 < rad * rad]] = True
+    return taken
+
+
+def _near(grid, x, z, rad):
+    """Whether a plant of the gridded rule is closer than rad to each (x, z).
+
+    rad <= the gridded rule's min_distance < its cell size (rho <= 0.9), so
+    the 3 x 3 cells around the point hold every candidate closer than rad.
+    """
+    gx, gz, ix_first, iz_first, w, cell = grid
+    flat = (np.floor(z / cell).astype(np.int64) - iz_first) * w + (np.floor(x / cell).astype(np.int64) - ix_first)
+    offsets = (-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1)
+    r2 = rad * rad
+    if x.shape[0] <= 4096:  # small: one (M, 9) pass beats nine calls' overhead
+        f = flat[:, None] + np.array(offsets)
+        d2 = (np.take(gx, f) - x[:, None]) ** 2 + (np.take(gz, f) - z[:, None]) ** 2
+        return (d2 < r2).any(axis=1)
+    near = np.zeros(x.shape[0], bool)
+    for off in offsets:
+        f = flat + off
+        d2 = (np.take(gx, f) - x) ** 2 + (np.take(gz, f) - z) ** 2
+        near |= d2 < r2
+    return near
+
+
+def _looks(world: WorldSpec, index: int, h: np.ndarray):
+    """Rotation and scale (float32) of plants from their cell hashes."""
+    g = _mix(h ^ _SALT_LOOK)
+    rot = ((g >> _S32).astype(np.float64) * (2 * np.pi / 4294967296.0)).astype(np.float32)
+    np.minimum(rot, _BELOW_TWO_PI, out=rot)
+    lo, hi = world.species[index].scale
+    sc = (lo + (g & _LOW32).astype(np.float64) * ((hi - lo) / 4294967295.0)).astype(np.float32)
+    return rot, sc
+
+
+def _to_plants(world: WorldSpec, arrays: dict) -> TilePlants:
+    if not arrays:
+        return TilePlants.empty()
+    pos, rot, sc, sp = [], [], [], []
+    for i in sorted(arrays):
+        x, z, y, h = arrays[i]
+        pos.append(np.stack([x, y, z], axis=1).astype(np.float32))
+        r, s = _looks(world, i, h)
+        rot.append(r)
+        sc.append(s)
+        sp.append(np.full(x.shape[0], i, np.uint8))
+    return TilePlants(np.concatenate(pos), np.concatenate(rot), np.concatenate(sc), np.concatenate(sp))
+
+
+def plants_in_tile(world: WorldSpec, tx: int, tz: int) -> TilePlants:
+    """All plants of base tile (tx, tz): x in [tx*S, (tx+1)*S), z likewise, S = tile_size.
+
+    Raises ValueError for non-integer tiles or tiles beyond MAX_ABS_COORD.
+    """
+    tx, tz = _check_tile(world, tx, tz)
+    return _to_plants(world, _region_arrays(world, _tile_box(world, tx, tz)))
+
+
+def plants_in_region(world: WorldSpec, region) -> TilePlants:
+    """All plants in the half-open box region (x0, z0, x1, z1), generated at once.
+
+    The same plants as the tiles covering it, cropped to it, but ordered by
+    species, then cell over the whole region. Handy for blocks of tiles (a
+    far tile of 2**L x 2**L base tiles); memory grows with the region.
+    """
+    r = _check_region(world, region)
+    return _to_plants(world, _region_arrays(world, r))
+
+
+def _check_region(world: WorldSpec, region):
+    if region is None:
+        if world.extent is None:
+            raise ValueError(f"world {world.name!r} is unbounded: pass a region (x0, z0, x1, z1)")
+        return tuple(world.extent)
+    if isinstance(region, (str, bytes)) or not hasattr(region, "__len__") or len(region) != 4:
+        raise ValueError(f"region must be (x0, z0, x1, z1), got {region!r}")
+    if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in region):
+        raise ValueError(f"region {region!r} must hold four numbers")
+    r = tuple(float(v) for v in region)
+    if not all(math.isfinite(v) and abs(v) <= MAX_ABS_COORD for v in r):
+        raise ValueError(f"region {region!r} must be finite and within +-{MAX_ABS_COORD:g} m")
+    if not (r[0] < r[2] and r[1] < r[3]):
+        raise ValueError(f"region {region!r} is inverted or empty: need x0 < x1 and z0 < z1")
+    return r
+
+
+def _tile_range(world: WorldSpec, r):
+    """Inclusive (tx0, tz0, tx1, tz1) of the tiles meeting region r, or None."""
+    if world.extent is not None:
+        r = _clip(r, world.extent)
+        if r is None:
+            return None
+    ts = world.tile_size
+    return (math.floor(r[0] / ts), math.floor(r[1] / ts), math.ceil(r[2] / ts) - 1, math.ceil(r[3] / ts) - 1)
+
+
+def tiles_in_region(world: WorldSpec, region=None) -> Iterator[tuple[int, int]]:
+    """Base tiles (tx, tz) meeting the half-open region [x0, x1) x [z0, z1), rows of z.
+
+    region: (x0, z0, x1, z1) metres, or None for the world's extent (an error for
+    an unbounded world). Tiles outside a bounded world's extent are skipped.
+    """
+    tr = _tile_range(world, _check_region(world, region))
+    if tr is None:
+        return iter(())
+    tx0, tz0, tx1, tz1 = tr
+    return ((tx, tz) for tz in range(tz0, tz1 + 1) for tx in range(tx0, tx1 + 1))
+
+
+def _block_side(world: WorldSpec) -> int:
+    """Tiles per side of the blocks count_plants generates at once: up to
+    about 1e5 candidate cells each, so per-call overhead is amortised while
+    the peak memory stays a few MiB whatever the region."""
+    cells = sum((world.tile_size / p.cell) ** 2 for p in _plans(world)
+                if world.species[p.index].density > 0.0)
+    return max(1, min(16, int(math.sqrt(1e5 / max(cells, 1.0)))))
+
+
+def count_plants(world: WorldSpec, region=None,
+                 progress: Callable[[int, int], None] | None = None) -> dict[str, int]:
+    """Plants per species name in region (x0, z0, x1, z1) or the whole extent.
+
+    Generates block by block (a few tiles at a time; the same plants as tile by
+    tile) and keeps only the counts, so memory stays flat. ``progress(done,
+    total)`` is called after each block with the number of tiles done. Rules
+    sharing a species name are summed.
+    """
+    r = _check_region(world, region)
+    counts = np.zeros(len(world.species), np.int64)
+    tr = _tile_range(world, r)
+    if tr is not None:
+        tx0, tz0, tx1, tz1 = tr
+        total = (tx1 - tx0 + 1) * (tz1 - tz0 + 1)
+        n = _block_side(world)
+        done = 0
+        for bz in range(tz0, tz1 + 1, n):
+            for bx in range(tx0, tx1 + 1, n):
+                b = _tile_box(world, bx, bz, n)
+                box = (max(b[0], r[0]), max(b[1], r[1]), min(b[2], r[2]), min(b[3], r[3]))
+                for i, (x, _, _, _) in _region_arrays(world, box).items():
+                    counts[i] += x.shape[0]
+                done += (min(bx + n, tx1 + 1) - bx) * (min(bz + n, tz1 + 1) - bz)
+                if progress is not None:
+                    progress(done, total)
+    out: dict[str, int] = {}
+    for rule, c in zip(world.species, counts):
+        out[rule.species] = out.get(rule.species, 0) + int(c)
+    return out
+
+
+def _tile_key(world: WorldSpec, tx: int, tz: int) -> int:
+    return zlib.crc32(f"{world.id}:{tx}:{tz}".encode("ascii"))
+
+
+def encode_instances(world: WorldSpec, tx: int, tz: int, plants: TilePlants) -> bytes:
+    """Compact bytes of a tile's plants: a 16-byte header + 8 bytes per plant.
+
+    Layout, little-endian:
+
+    header  magic ``b"CFI1"`` | uint32 count N | int32 base height in cm
+            (the lowest plant's y, rounded) | uint32 crc32 of
+            ``f"{world.id}:{tx}:{tz}"`` (catches decoding against the wrong
+            world or tile)
+    plant   4 x uint16: x, y, z, packed, where
+            x = round((x - tx*S) / S * 65535), S = tile_size, z likewise
+            (error <= S / 131070, 0.38 mm for 50 m tiles);
+            y = round(y * 100) - base, centimetres (error <= 5 mm; the
+            tile's plants must span < 655.35 m of height);
+            packed bits 0-3 species index, 4-9 rotation in steps of
+            2 pi / 64 (error <= pi / 64 rad, wrapping), 10-15 scale in 63
+            steps over the rule's (min, max) (error <= (max - min) / 126).
+    """
+    tx, tz = _check_tile(world, tx, tz)
+    n = len(plants)
+    sp = np.asarray(plants.species)
+    pos = np.asarray(plants.positions, dtype=np.float64).reshape(n, 3)
+    if sp.shape != (n,) or np.asarray(plants.rotation).shape != (n,) or np.asarray(plants.scale).shape != (n,):
+        raise ValueError("plants: positions, rotation, scale and species must have matching lengths")
+    if n and int(sp.max()) >= len(world.species):
+        raise ValueError(f"plants.species holds index {int(sp.max())} but the world has "
+                         f"{len(world.species)} rules")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("plants.positions must be finite")
+    ts = world.tile_size
+    qx = np.rint((pos[:, 0] - tx * ts) / ts * 65535.0)
+    qz = np.rint((pos[:, 2] - tz * ts) / ts * 65535.0)
+    # float32 positions of far tiles may round past the border by one ulp.
+    far = (max(abs(tx), abs(tz)) + 1) * ts
+    slack = 1.0 + float(np.spacing(np.float32(far))) / ts * 65535.0
+    if n and (qx.min() < -slack or qx.max() > 65535 + slack or qz.min() < -slack or qz.max() > 65535 + slack):
+        raise ValueError(f"plants lie outside tile ({tx}, {tz})")
+    np.clip(qx, 0, 65535, out=qx)
+    np.clip(qz, 0, 65535, out=qz)
+    ycm = np.rint(pos[:, 1] * 100.0)
+    base = int(ycm.min()) if n else 0
+    qy = ycm - base
+    if n and qy.max() > 65535:
+        raise ValueError(f"plants of tile ({tx}, {tz}) span {qy.max() / 100:.2f} m of height (max 655.35)")
+    lo = np.array([r.scale[0] for r in world.species])[sp.astype(np.intp)] if n else np.zeros(0)
+    hi = np.array([r.scale[1] for r in world.species])[sp.astype(np.intp)] if n else np.zeros(0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    qs = np.clip(np.rint((np.asarray(plants.scale, np.float64) - lo) / span * 63.0), 0, 63)
+    qr = np.rint(np.asarray(plants.rotation, np.float64) * (64.0 / (2 * np.pi))) % 64
+    packed = sp.astype(np.uint16) | (qr.astype(np.uint16) << 4) | (qs.astype(np.uint16) << 10)
+    rec = np.empty((n, 4), "<u2")
+    rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3] = qx, qy, qz, packed
+    return HEADER.pack(_MAGIC, n, base, _tile_key(world, tx, tz)) + rec.tobytes()
+
+
+def decode_instances(world: WorldSpec, tx: int, tz: int, data: bytes) -> TilePlants:
+    """Inverse of :func:`encode_instances`; ValueError for malformed data."""
+    tx, tz = _check_tile(world, tx, tz)
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise ValueError(f"data must be bytes, got {type(data).__name__}")
+    data = bytes(data)
+    if len(data) < HEADER_SIZE:
+        raise ValueError(f"instance data too short: {len(data)} bytes, header is {HEADER_SIZE}")
+    magic, n, base, key = HEADER.unpack_from(data)
+    if magic != _MAGIC:
+        raise ValueError(f"bad instance header: magic {magic!r}, expected {_MAGIC!r}")
+    if key != _tile_key(world, tx, tz):
+        raise ValueError(f"bad instance header: data is not for tile ({tx}, {tz}) of world {world.id}")
+    if len(data) != HEADER_SIZE + BYTES_PER_PLANT * n:
+        raise ValueError(f"instance data length {len(data)} does not match header count {n} "
+                         f"(expected {HEADER_SIZE + BYTES_PER_PLANT * n})")
+    rec = np.frombuffer(data, "<u2", offset=HEADER_SIZE).reshape(n, 4).astype(np.int64)
+    packed = rec[:, 3]
+    sp = packed & 15
+    if n and int(sp.max()) >= len(world.species):
+        raise ValueError(f"instance data holds species index {int(sp.max())}, world has {len(world.species)}")
+    ts = world.tile_size
+    pos = np.empty((n, 3), np.float64)
+    pos[:, 0] = tx * ts + rec[:, 0] * (ts / 65535.0)
+    pos[:, 1] = (rec[:, 1] + base) / 100.0
+    pos[:, 2] = tz * ts + rec[:, 2] * (ts / 65535.0)
+    rot = ((packed >> 4) & 63) * (2 * np.pi / 64.0)
+    lo = np.array([r.scale[0] for r in world.species] or [0.0])[sp]
+    hi = np.array([r.scale[1] for r in world.species] or [0.0])[sp]
+    sc = lo + ((packed >> 10) & 63) / 63.0 * (hi - lo)
+    return TilePlants(pos.astype(np.float32), rot.astype(np.float32), sc.astype(np.float32), sp.astype(np.uint8))

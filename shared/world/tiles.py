@@ -1,0 +1,379 @@
+"""Which ground tiles to draw, at which level of detail, for one camera.
+
+The paper's LOD section crossfades each plant from full geometry (close up) to its
+billboard cloud (far off) by lowering the billboards' alpha-test value in tenth steps.
+A landscape needs two more steps beyond that: tiles whose plants are merged into one
+draw call (FAR) and tiles baked into slices (HORIZON). This module only picks tiles and
+their classes; the per-plant crossfade inside the NEAR band happens on the client.
+
+Ground plane (x, z) in metres, Y up. A level-L tile ``TileKey(L, x, z)`` covers
+2**L x 2**L base tiles: x in [x * tile_size * 2**L, (x + 1) * tile_size * 2**L), z alike.
+
+Distances are 3D distances from the eye to a tile's box: its footprint clipped to the
+world extent, times ``LodConfig.height_range`` in y (a conservative range for terrain and
+plants). The screen-space error follows the 3D Tiles spec: a tile of geometric error e
+(metres) at distance d covers ``e * viewport_h / (2 d tan(fov_y / 2))`` pixels; a tile is
+refined into its 4 children while that exceeds ``sse_threshold``.
+"""
+from __future__ import annotations
+
+import math
+import operator
+from collections import namedtuple
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Iterator
+
+import numpy as np
+
+MAX_LEVEL = 16
+INDEX_LIMIT = 2**31  # a level-L index lies in [-(2**31 >> L), 2**31 >> L), so a key packs into 64 bits
+MAX_COORD = 1e7  # metres; a camera further out is a bug upstream, not a place
+MAX_CANDIDATES = 1_000_000  # tiles examined per quadtree level before we call the settings absurd
+
+
+class Lod(IntEnum):
+    """LOD classes, ordered by distance: NEAR < MIDDLE < FAR < HORIZON."""
+
+    NEAR = 0  # full geometry (crossfading to billboards inside the band)
+    MIDDLE = 1  # per-plant billboard clouds
+    FAR = 2  # one merged draw call of all plants' coarse clouds per tile
+    HORIZON = 3  # per-tile baked slices
+
+
+NEAR, MIDDLE, FAR, HORIZON = Lod
+_LODS = tuple(Lod)
+
+
+def _int(name: str, v) -> int:
+    try:
+        if isinstance(v, (bool, np.bool_)):  # True is an int to Python, never a tile index
+            raise TypeError
+        return operator.index(v)
+    except TypeError:
+        raise ValueError(f"{name} must be an integer, got {v!r}") from None
+
+
+def _positive(name: str, v, upper: float = math.inf) -> float:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {v!r}") from None
+    if not (math.isfinite(f) and 0 < f <= upper):
+        raise ValueError(f"{name} must be finite and in (0, {upper:g}], got {v!r}")
+    return f
+
+
+class TileKey(namedtuple("_TileKey", "level x z")):
+    """Quadtree key (level, x, z): hashable, ordered as a tuple (level first).
+
+    Valid keys have 0 <= level <= MAX_LEVEL and x, z in [-(2**31 >> level), 2**31 >> level).
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, level, x, z):
+        level, x, z = _int("level", level), _int("x", x), _int("z", z)
+        if not 0 <= level <= MAX_LEVEL:
+            raise ValueError(f"level {level} outside [0, {MAX_LEVEL}]")
+        lim = INDEX_LIMIT >> level
+        for name, v in (("x", x), ("z", z)):
+            if not -lim <= v < lim:
+                raise ValueError(f"{name} = {v} outside [{-lim}, {lim}) at level {level}")
+        return super().__new__(cls, level, x, z)
+
+    def parent(self) -> TileKey:
+        if self.level == MAX_LEVEL:
+            raise ValueError(f"level {self.level} is MAX_LEVEL: no parent")
+        return TileKey._make((self.level + 1, self.x >> 1, self.z >> 1))  # floor halving, also < 0
+
+    def children(self) -> list[TileKey]:
+        """The 4 level-1 sub-tiles, x fastest."""
+        if self.level == 0:
+            raise ValueError("level 0 tiles have no children")
+        l, x, z = self.level - 1, 2 * self.x, 2 * self.z
+        return [TileKey._make((l, x + i, z + j)) for j in (0, 1) for i in (0, 1)]
+
+    def bounds(self, tile_size: float) -> tuple[float, float, float, float]:
+        """(x0, z0, x1, z1) in metres, half-open [x0, x1) x [z0, z1)."""
+        s = _positive("tile_size", tile_size) * 2.0**self.level
+        return (self.x * s, self.z * s, (self.x + 1) * s, (self.z + 1) * s)
+
+    def contains(self, other: TileKey) -> bool:
+        """True if ``other`` is this tile or one of its descendants."""
+        shift = self.level - other.level
+        return shift >= 0 and other.x >> shift == self.x and other.z >> shift == self.z
+
+    def base_tiles(self) -> Iterator[TileKey]:
+        """The 4**level level-0 tiles inside, row by row (lazily: that can be many)."""
+        n = 1 << self.level
+        return (TileKey._make((0, self.x * n + i, self.z * n + j)) for j in range(n) for i in range(n))
+
+
+@dataclass(frozen=True)
+class LodConfig:
+    """LOD thresholds. Distances in metres, errors in metres, threshold in pixels.
+
+    Geometric errors: NEAR 0 (the geometry itself); MIDDLE ``middle_error`` (billboard
+    clouds, ~0.05 x a 5 m plant); FAR ``far_error * 2**level`` (merged coarse clouds; a
+    coarser tile holds 4x the plants in one draw call, so its clouds are coarser in
+    proportion to its side); HORIZON ``horizon_error_ratio * side`` (slices baked at a
+    fixed resolution per tile), never below FAR's at the same level.
+
+    Distance caps make the transition explicit: level-0 tiles whose closest point is
+    within ``near_distance + band`` are NEAR (plants crossfade inside the band), other
+    level-0 tiles within ``middle_distance`` MIDDLE, then FAR to ``far_distance`` and
+    HORIZON to ``horizon_distance`` (or the camera's far plane). A tile keeps its previous
+    class until its distance passes a boundary b by more than ``hysteresis * b``.
+    """
+
+    sse_threshold: float = 2.0
+    middle_error: float = 0.25
+    far_error: float = 0.5
+    horizon_error_ratio: float = 0.01
+    near_distance: float = 30.0
+    band: float = 15.0
+    middle_distance: float = 150.0
+    far_distance: float = 600.0
+    horizon_distance: float = 3000.0
+    hysteresis: float = 0.1
+    height_range: tuple[float, float] = (-100.0, 200.0)
+    frustum_cull: bool = True
+
+    def __post_init__(self):
+        for name in ("sse_threshold", "middle_error", "far_error", "horizon_error_ratio",
+                     "near_distance", "middle_distance", "far_distance", "horizon_distance"):
+            _positive(name, getattr(self, name))
+        if not (math.isfinite(self.band) and self.band >= 0):
+            raise ValueError(f"band must be finite and >= 0, got {self.band!r}")
+        if not (self.near_distance + self.band <= self.middle_distance <= self.far_distance
+                <= self.horizon_distance):
+            raise ValueError(f"need near_distance + band <= middle_distance <= far_distance <= horizon_distance, "
+                             f"got {self.near_distance} + {self.band}, {self.middle_distance}, {self.far_distance}, "
+                             f"{self.horizon_distance}")
+        if not 0 <= self.hysteresis < 0.5:
+            raise ValueError(f"hysteresis {self.hysteresis!r} must be in [0, 0.5)")
+        lo, hi = self.height_range
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"height_range {self.height_range!r} must be finite (lo, hi), lo < hi")
+
+    @property
+    def boundaries(self) -> tuple[float, float, float]:
+        """Distances between NEAR|MIDDLE, MIDDLE|FAR and FAR|HORIZON."""
+        return (self.near_distance + self.band, self.middle_distance, self.far_distance)
+
+    def geometric_error(self, lod, level, tile_size: float):
+        """Geometric error in metres of class(es) ``lod`` at ``level``; broadcasts like numpy."""
+        far = self.far_error * 2.0 ** np.asarray(level, dtype=np.float64)
+        horizon = np.maximum(far, self.horizon_error_ratio * tile_size * 2.0 ** np.asarray(level))
+        e = np.choose(np.asarray(lod, dtype=np.int64), [0.0 * far, self.middle_error + 0.0 * far, far, horizon])
+        return float(e) if e.ndim == 0 else e
+
+
+def _vec3(name: str, v) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
+    if np.any(np.abs(a) > MAX_COORD):
+        raise ValueError(f"{name} {v!r} has a coordinate beyond {MAX_COORD:g} m")
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class CameraView:
+    """What tile selection needs of a camera. No roll: up is +Y, as in shared.render.camera.look_at.
+
+    position (3,) metres, direction (3,) (normalised here), fov_y degrees in (0, 180),
+    viewport (w, h) pixels, far plane in metres.
+    """
+
+    position: np.ndarray
+    direction: np.ndarray
+    fov_y: float = 60.0
+    viewport: tuple[int, int] = (1920, 1080)
+    far: float = 3000.0
+
+    def __post_init__(self):
+        p, d = _vec3("position", self.position), _vec3("direction", self.direction)
+        n = np.linalg.norm(d)
+        if n < 1e-9:
+            raise ValueError(f"direction {self.direction!r} has zero length")
+        fov = _positive("fov_y", self.fov_y, 180.0)
+        if fov >= 180.0:
+            raise ValueError(f"fov_y {self.fov_y!r} must be below 180")
+        vp = tuple(_int("viewport", v) for v in self.viewport) if np.ndim(self.viewport) == 1 else ()
+        if len(vp) != 2 or not all(1 <= v <= 65536 for v in vp):
+            raise ValueError(f"viewport {self.viewport!r} must be (w, h) in [1, 65536] pixels")
+        for k, v in (("position", p), ("direction", d / n), ("fov_y", fov), ("viewport", vp),
+                     ("far", _positive("far", self.far, MAX_COORD))):
+            object.__setattr__(self, k, v)
+
+    @property
+    def focal_px(self) -> float:
+        """viewport_h / (2 tan(fov_y / 2)): pixels per metre at distance 1 m."""
+        return self.viewport[1] / (2.0 * math.tan(math.radians(self.fov_y) / 2.0))
+
+    def frustum_planes(self) -> np.ndarray:
+        """(4, 3) inward normals of the side planes through the eye (right, left, top, bottom)."""
+        f = self.direction
+        s = np.cross(f, [0.0, 1.0, 0.0])
+        if np.linalg.norm(s) < 1e-9:  # straight up/down: same fallback up as look_at
+            s = np.cross(f, [0.0, 0.0, -1.0])
+        s /= np.linalg.norm(s)
+        u = np.cross(s, f)
+        ty = math.tan(math.radians(self.fov_y) / 2.0)
+        tx = ty * self.viewport[0] / self.viewport[1]
+        return np.stack([tx * f - s, tx * f + s, ty * f - u, ty * f + u])
+
+
+def screen_space_error(geometric_error, distance, camera: CameraView):
+    """Pixels covered by ``geometric_error`` metres at ``distance`` metres (arrays broadcast)."""
+    return np.asarray(geometric_error) * camera.focal_px / np.maximum(distance, 1e-6)
+
+
+@dataclass(frozen=True, eq=False)
+class Selection:
+    """``tiles``: [(TileKey, Lod, distance m)] nearest first; ``classes``: {TileKey: Lod}.
+
+    Pass it back as ``previous`` next frame: it also remembers which tiles were refined.
+    """
+
+    tiles: list
+    classes: dict
+    tile_size: float
+    _leaves: dict = field(default_factory=dict, repr=False)  # level -> (sorted codes (N,), classes (N,))
+    _refined: dict = field(default_factory=dict, repr=False)  # level -> sorted codes (M,)
+
+    def counts(self) -> dict[Lod, int]:
+        return {lod: n for lod, n in zip(Lod, np.bincount(list(self.classes.values()), minlength=4).tolist())}
+
+
+def _codes(x: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """(N,) uint64 packing of int64 indices, valid by the INDEX_LIMIT bound."""
+    return ((x + INDEX_LIMIT).astype(np.uint64) << np.uint64(32)) | (z + INDEX_LIMIT).astype(np.uint64)
+
+
+def _member(codes: np.ndarray, table) -> np.ndarray:
+    """(N,) whether each code is in the sorted (M,) table (searchsorted: tables are sorted anyway)."""
+    if table is None or not len(table):
+        return np.zeros(codes.shape, bool)
+    return table[np.minimum(np.searchsorted(table, codes), len(table) - 1)] == codes
+
+
+def _classify(d: np.ndarray, level, bounds, h: float, prev: np.ndarray | None = None) -> np.ndarray:
+    """(N,) classes of tiles at distances d (N,); prev (N,) previous classes or -1 (unknown)."""
+    b = np.broadcast_to(np.asarray(bounds, dtype=np.float64), (d.size, 3))
+    if prev is not None:
+        # the boundary moves away from the previous class: leaving it takes an extra h * b
+        inner = prev[:, None] <= np.arange(3)[None, :]
+        b = np.where(prev[:, None] < 0, b, np.where(inner, b * (1 + h), b * (1 - h)))
+    cls = (d[:, None] > b).sum(axis=1)
+    return np.where(np.asarray(level) > 0, np.maximum(cls, FAR), cls)  # only base tiles hold plants
+
+
+def _cover(lo: float, hi: float, side: float) -> np.ndarray:
+    """(N,) indices of the half-open tiles of ``side`` metres meeting [lo, hi)."""
+    return np.arange(math.floor(lo / side), math.ceil(hi / side), dtype=np.int64) if lo < hi else np.zeros(0, int)
+
+
+def _extent(extent):
+    if extent is None:
+        return None
+    e = np.asarray(extent, dtype=np.float64)
+    if e.shape != (4,) or not np.all(np.isfinite(e)) or not (e[0] < e[2] and e[1] < e[3]):
+        raise ValueError(f"extent {extent!r} must be finite (x0, z0, x1, z1) with x0 < x1, z0 < z1")
+    return e
+
+
+def _measure(X, Z, side, ext, camera, config, radius, planes):
+    """(N,) distances of the level tiles X, Z (N,) and (N,) whether to keep them."""
+    (y0, y1), eye = config.height_range, camera.position
+    box = np.stack([X * side, Z * side, (X + 1) * side, (Z + 1) * side], axis=1)  # (N, 4) x0 z0 x1 z1
+    if ext is not None:  # measure only the part of a tile that is in the world
+        box = np.clip(box, ext[[0, 1, 0, 1]], ext[[2, 3, 2, 3]])
+    dx = np.maximum(np.maximum(box[:, 0] - eye[0], eye[0] - box[:, 2]), 0.0)
+    dz = np.maximum(np.maximum(box[:, 1] - eye[2], eye[2] - box[:, 3]), 0.0)
+    d = np.hypot(np.hypot(dx, dz), max(y0 - eye[1], eye[1] - y1, 0.0))
+    keep = (d <= radius) & (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])
+    if planes is not None:  # a box is out when all of it is behind one side plane
+        n = len(d)
+        centre = np.stack([box[:, 0] + box[:, 2], np.full(n, y0 + y1), box[:, 1] + box[:, 3]], 1) / 2
+        half = np.stack([box[:, 2] - box[:, 0], np.full(n, y1 - y0), box[:, 3] - box[:, 1]], 1) / 2
+        reach = (centre - eye) @ planes.T + half @ np.abs(planes).T  # (N, 4) max over the box's corners
+        keep &= (d <= config.near_distance) | ~np.any(reach < 0, axis=1)
+    return d, keep
+
+
+def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodConfig = LodConfig(),
+                 previous: Selection | None = None) -> Selection:
+    """Tiles covering the visible ground without gaps or overlaps, each with its LOD class.
+
+    Covered: every ground point of the extent (all of the plane if ``extent`` is None)
+    whose column (x, z) x height_range lies within min(horizon_distance, camera.far) of
+    the eye, except where the tile's box is entirely outside the view frustum. Tiles within
+    ``near_distance`` are never culled: their plants cast shadows into view and must be
+    resident when the camera turns. Level 0 is forced within middle_distance *
+    (1 + hysteresis) so that a MIDDLE tile held by hysteresis is still a base tile. With
+    ``previous``, a tile it kept whole splits only above sse_threshold * (1 + hysteresis)
+    and one it split merges only below sse_threshold / (1 + hysteresis), so keys and
+    classes hold while the camera jitters. The work is local to the camera (the far ring
+    uses coarse levels): cost and tile count do not depend on where the camera is.
+    """
+    if not isinstance(camera, CameraView):
+        raise ValueError(f"camera must be a CameraView, got {type(camera).__name__}")
+    if not isinstance(config, LodConfig):
+        raise ValueError(f"config must be a LodConfig, got {type(config).__name__}")
+    ts = _positive("tile_size", tile_size, 1e6)
+    if ts * INDEX_LIMIT < 4 * MAX_COORD:  # indices anywhere the camera can see must fit INDEX_LIMIT
+        raise ValueError(f"tile_size {tile_size!r} too small: below {4 * MAX_COORD / INDEX_LIMIT:.3g} m")
+    ext, h = _extent(extent), config.hysteresis
+    if previous is not None and (not isinstance(previous, Selection) or previous.tile_size != ts):
+        raise ValueError(f"previous must be a Selection made with tile_size {ts}, got {previous!r}")
+    forced = config.middle_distance * (1 + h)
+    if math.pi * (forced + 1.5 * ts) ** 2 / ts**2 > MAX_CANDIDATES:
+        raise ValueError(f"tile_size {tile_size!r} too small for middle_distance {config.middle_distance}")
+    eye, radius = camera.position, min(config.horizon_distance, camera.far)
+    planes = camera.frustum_planes() if config.frustum_cull else None
+    top = min(MAX_LEVEL, max(0, math.ceil(math.log2(2 * radius / ts))))  # at most 2 x 2 roots span the disc
+    lo, hi = eye[[0, 2]] - radius, eye[[0, 2]] + radius
+    if ext is not None:
+        lo, hi = np.maximum(lo, ext[:2]), np.minimum(hi, ext[2:])
+    gx, gz = np.meshgrid(*(_cover(lo[i], hi[i], ts * 2.0**top) for i in (0, 1)))
+    X, Z, found, refined = gx.ravel(), gz.ravel(), [], {}
+    for level in range(top, -1, -1):  # breadth first: one numpy pass per level
+        if X.size > MAX_CANDIDATES:
+            raise ValueError(f"config {config!r} asks for over {MAX_CANDIDATES} tiles at level {level}")
+        d, keep = _measure(X, Z, ts * 2.0**level, ext, camera, config, radius, planes)
+        X, Z, d = X[keep], Z[keep], d[keep]
+        if level == 0:
+            found.append((0, X, Z, d))
+            break
+        error = config.geometric_error(_classify(d, level, config.boundaries, h), level, ts)
+        threshold = np.full(len(d), config.sse_threshold)
+        if previous is not None:
+            codes = _codes(X, Z)
+            threshold[_member(codes, previous._refined.get(level))] /= 1 + h
+            threshold[_member(codes, previous._leaves.get(level, (None,))[0])] *= 1 + h
+        split = (d < forced) | (screen_space_error(error, d, camera) > threshold)
+        found.append((level, X[~split], Z[~split], d[~split]))
+        refined[level] = np.sort(_codes(X[split], Z[split]))
+        X = (2 * X[split, None] + np.array([0, 1, 0, 1])).ravel()
+        Z = (2 * Z[split, None] + np.array([0, 0, 1, 1])).ravel()
+    L = np.concatenate([np.full(len(f[1]), f[0], np.int64) for f in found])
+    X, Z, D = (np.concatenate([f[i] for f in found]) for i in (1, 2, 3))
+    prev = None
+    if previous is not None:  # previous class of the same key, -1 for keys new this frame
+        prev, codes = np.full(len(D), -1, np.int64), _codes(X, Z)
+        for lv, (table, cls) in previous._leaves.items():
+            m = (L == lv) & _member(codes, table)
+            prev[m] = cls[np.searchsorted(table, codes[m])]
+    C = _classify(D, L, config.boundaries, h, prev)
+    order = np.lexsort((Z, X, L, D))  # nearest first; ties by key so the order is deterministic
+    L, X, Z, D, C = L[order], X[order], Z[order], D[order], C[order]
+    keys = [TileKey._make(k) for k in zip(L.tolist(), X.tolist(), Z.tolist())]
+    lods = [_LODS[c] for c in C.tolist()]
+    codes, leaves = _codes(X, Z), {}
+    for lv in np.unique(L).tolist():  # sorted codes per level: next frame's lookups are searchsorted
+        o = np.flatnonzero(L == lv)[np.argsort(codes[L == lv])]
+        leaves[lv] = (codes[o], C[o])
+    return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, leaves, refined)

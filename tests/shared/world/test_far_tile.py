@@ -1,0 +1,104 @@
+"""A merged far tile: one draw call, and it looks like drawing each plant's cloud."""
+import numpy as np
+import pytest
+
+from server.bake.cloud_baker import build_cloud
+from shared.render.camera import Camera
+from shared.world.far_tile import VERTEX_DTYPE, FarTile, merge_far_tile, yaw_matrices
+from shared.plant.generator import generate
+from shared.render.lighting import Light
+from shared.render.passes.billboards import BillboardPass
+from shared.render.passes.far_tiles import FarTilePass
+from shared.gl.target import OffscreenTarget
+
+
+@pytest.fixture(scope="module")
+def coarse_clouds(gl_ctx):
+    return [build_cloud(generate(name, detail=0.3), ctx=gl_ctx, n_billboards=6, atlas_size=256)
+            for name in ("oak", "spruce")]
+
+
+def plants(n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    pos = np.column_stack([rng.uniform(0, 50, n), np.zeros(n), rng.uniform(0, 50, n)])
+    return pos, rng.uniform(0, 2 * np.pi, n), rng.uniform(0.7, 1.2, n), rng.integers(0, 2, n)
+
+
+def test_merge_layout_and_round_trip(coarse_clouds):
+    pos, rot, scale, sp = plants()
+    tile = merge_far_tile(coarse_clouds, pos, rot, scale, sp)
+    quads = sum(coarse_clouds[s].n_billboards for s in sp)
+    assert len(tile.vertices) == 4 * quads and len(tile.indices) == 6 * quads
+    assert VERTEX_DTYPE.itemsize == 16
+    # dequantised corners match the float transform within the quantisation step
+    c = coarse_clouds[sp[0]]
+    want = (yaw_matrices(rot[:1])[0] @ c.corners.reshape(-1, 3).T).T * scale[0] + pos[0]
+    step = (tile.bounds[1] - tile.bounds[0]) / 65535
+    assert np.all(np.abs(tile.positions()[: len(want)] - want) <= step + 1e-4)
+    back = FarTile.from_bytes(tile.to_bytes())
+    assert back.vertices.tobytes() == tile.vertices.tobytes() and back.layers == tile.layers
+    with pytest.raises(ValueError, match="far-tile"):
+        FarTile.from_bytes(b"garbage")
+    with pytest.raises(ValueError, match="species slots"):
+        merge_far_tile(coarse_clouds, pos, rot, scale, sp + 5)
+
+
+def test_merged_tile_is_one_draw_and_matches_per_plant(gl_ctx, coarse_clouds):
+    pos, rot, scale, sp = plants()
+    tile = merge_far_tile(coarse_clouds, pos, rot, scale, sp)
+    cam = Camera(position=(25, 40, -60), target=(25, 5, 25), fov=45, near=1, far=500)
+    light = Light()
+    size = (256, 192)
+    with OffscreenTarget(gl_ctx, size) as t:
+        fp = FarTilePass(gl_ctx, coarse_clouds)
+        gpu = fp.upload(tile)
+        t.use()
+        fp.begin(cam, light, size[0] / size[1])
+        calls = fp.draw(gpu)
+        merged = t.read()
+        fp.release_all()
+        bp = BillboardPass(gl_ctx)
+        gpus = [bp.upload(c) for c in coarse_clouds]
+        t.use()
+        per_plant_calls = 0
+        for p, r, s, k in zip(pos, rot, scale, sp):
+            m = np.eye(4)
+            m[:3, :3] = yaw_matrices(np.array([r]))[0] * s
+            m[:3, 3] = p
+            per_plant_calls += bp.draw(gpus[k], cam, light, size[0] / size[1], model_matrix=m)
+        single = t.read()
+        bp.release_all()
+    assert calls == 1 and per_plant_calls == len(pos)
+    a, b = merged[..., 3] > 127, single[..., 3] > 127
+    assert a.mean() > 0.05, "far tile drew (almost) nothing"
+    iou = (a & b).sum() / (a | b).sum()
+    diff = np.abs(merged[..., :3].astype(float) - single[..., :3].astype(float))[a & b].mean()
+    print(f"far tile vs per-plant: IoU {iou:.3f}, mean colour difference {diff:.1f}/255")
+    assert iou > 0.85 and diff < 12
+
+
+def test_horizon_slices_look_like_the_far_tile(gl_ctx, coarse_clouds):
+    from server.bake.horizon import bake_horizon_tile
+    pos, rot, scale, sp = plants(120, seed=3)
+    tile = merge_far_tile(coarse_clouds, pos, rot, scale, sp)
+    fp = FarTilePass(gl_ctx, coarse_clouds)
+    horizon = bake_horizon_tile(gl_ctx, fp, tile, level=2, k=3, texels=256)
+    assert horizon.n_billboards == 6 and horizon.meta["kind"] == "horizon"
+    cam = Camera(position=(25, 60, -250), target=(25, 5, 25), fov=30, near=10, far=1000)
+    light = Light()
+    size = (192, 128)
+    with OffscreenTarget(gl_ctx, size) as t:
+        t.use()
+        fp.begin(cam, light, size[0] / size[1])
+        fp.draw(fp.upload(tile))
+        far = t.read()
+        bp = BillboardPass(gl_ctx)
+        t.use()
+        bp.draw(bp.upload(horizon), cam, light, size[0] / size[1])
+        hor = t.read()
+        bp.release_all()
+    fp.release_all()
+    a, b = far[..., 3] > 127, hor[..., 3] > 127
+    iou = (a & b).sum() / (a | b).sum()
+    print(f"horizon vs far tile: IoU {iou:.3f}, coverage {a.mean():.3f} / {b.mean():.3f}")
+    assert a.mean() > 0.02 and iou > 0.6

@@ -1,0 +1,478 @@
+"""Implicit forest placement: determinism, seams, spacing, densities, encoding."""
+import dataclasses
+import hashlib
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial import cKDTree
+
+from shared.world import placement as P
+from shared.world.placement import (
+    BYTES_PER_PLANT,
+    HEADER_SIZE,
+    TilePlants,
+    count_plants,
+    cross_distance,
+    decode_instances,
+    encode_instances,
+    mask_value,
+    plants_in_region,
+    plants_in_tile,
+    precedence,
+    tiles_in_region,
+)
+from shared.world.terrain import height, slope_deg
+from shared.world.spec import BUILTIN_WORLDS, MAX_ABS_COORD, SpeciesRule, TerrainSpec, WorldSpec
+
+ROOT = Path(__file__).resolve().parents[3]
+MIXED = BUILTIN_WORLDS["mixed-300"]
+FOREST = BUILTIN_WORLDS["forest-1000"]
+SMALL = BUILTIN_WORLDS["small-forest-300"]
+ENDLESS = BUILTIN_WORLDS["endless"]
+TREES = {"spruce", "oak", "birch"}
+BLOCK = [(tx, tz) for tz in (-1, 0, 1) for tx in (-1, 0, 1)]
+
+
+def digest(p: TilePlants) -> str:
+    h = hashlib.sha256()
+    for a in (p.positions, p.rotation, p.scale, p.species):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def block(world, tiles=BLOCK) -> TilePlants:
+    ps = [plants_in_tile(world, tx, tz) for tx, tz in tiles]
+    return TilePlants(*(np.concatenate([getattr(p, f) for p in ps])
+                        for f in ("positions", "rotation", "scale", "species")))
+
+
+@pytest.fixture(scope="module")
+def blocks():
+    return {w.name: block(w) for w in (MIXED, FOREST, SMALL)}
+
+
+@pytest.fixture(scope="module")
+def counts():
+    return {w.name: count_plants(w) for w in (MIXED, FOREST, SMALL)}
+
+
+# ---------------------------------------------------------------- basics
+
+
+def test_tile_arrays_and_bounds():
+    p = plants_in_tile(MIXED, 1, -2)
+    n = len(p)
+    assert n > 1000
+    assert p.positions.shape == (n, 3) and p.positions.dtype == np.float32
+    assert p.rotation.shape == (n,) and p.rotation.dtype == np.float32
+    assert p.scale.dtype == np.float32 and p.species.dtype == np.uint8
+    ts = MIXED.tile_size
+    x, z = p.positions[:, 0], p.positions[:, 2]
+    assert np.all((x >= 1 * ts) & (x <= 2 * ts) & (z >= -2 * ts) & (z <= -1 * ts))
+    assert np.all((p.rotation >= 0) & (p.rotation < 2 * np.pi))
+    assert p.rotation.std() > 1.5  # spread over the full turn
+    for i, rule in enumerate(MIXED.species):
+        s = p.scale[p.species == i]
+        assert np.all((s >= np.float32(rule.scale[0])) & (s <= np.float32(rule.scale[1])))
+    # sorted by species, then cell (rows of z)
+    assert np.all(np.diff(p.species.astype(int)) >= 0)
+    ferns = p.positions[p.species == 4]
+    cell = P._plans(MIXED)[-1].cell
+    row = np.floor(ferns[:, 2].astype(np.float64) / cell)
+    assert np.all(np.diff(row) >= 0)
+
+
+def test_plants_stand_on_the_terrain(blocks):
+    for name, p in blocks.items():
+        w = BUILTIN_WORLDS[name]
+        y = height(w, p.positions[:, 0].astype(np.float64), p.positions[:, 2].astype(np.float64))
+        assert np.max(np.abs(y - p.positions[:, 1])) < 1e-3, name
+
+
+def test_no_global_rng_is_used():
+    np.random.seed(0)
+    state = np.random.get_state()[1].copy()
+    a = plants_in_tile(MIXED, 0, 0)
+    assert np.array_equal(np.random.get_state()[1], state)
+    np.random.seed(99)
+    assert digest(plants_in_tile(MIXED, 0, 0)) == digest(a)
+
+
+# ---------------------------------------------------------------- determinism
+
+
+def test_deterministic_and_order_independent():
+    ref = {t: digest(plants_in_tile(FOREST, *t)) for t in BLOCK}
+    P._plans.cache_clear()
+    for t in reversed(BLOCK):
+        assert digest(plants_in_tile(FOREST, *t)) == ref[t]
+    P._plans.cache_clear()
+    # a tile alone, after generating far-away tiles first
+    plants_in_tile(FOREST, 7, -9)
+    assert digest(plants_in_tile(FOREST, 0, 1)) == ref[(0, 1)]
+    # an equal spec built separately (no shared caches) gives the same plants
+    clone = WorldSpec.from_json(FOREST.to_json())
+    assert digest(plants_in_tile(clone, 1, 1)) == ref[(1, 1)]
+
+
+def test_region_is_the_union_of_its_tiles():
+    tiles = block(MIXED, [(0, 0), (1, 0), (0, 1), (1, 1)])
+    region = plants_in_region(MIXED, (0, 0, 100, 100))
+    key_t = np.lexsort(tiles.positions.T)
+    key_r = np.lexsort(region.positions.T)
+    np.testing.assert_array_equal(tiles.positions[key_t], region.positions[key_r])
+    np.testing.assert_array_equal(tiles.species[key_t], region.species[key_r])
+    np.testing.assert_array_equal(tiles.rotation[key_t], region.rotation[key_r])
+
+
+_CHILD = """
+import hashlib, numpy as np
+from shared.world.spec import BUILTIN_WORLDS
+from shared.world.placement import plants_in_tile, encode_instances
+for name, tx, tz in (("mixed-300", 1, -1), ("endless", 123456, -654321), ("forest-1000", -3, 2)):
+    w = BUILTIN_WORLDS[name]
+    p = plants_in_tile(w, tx, tz)
+    h = hashlib.sha256()
+    for a in (p.positions, p.rotation, p.scale, p.species):
+        h.update(np.ascontiguousarray(a).tobytes())
+    print(h.hexdigest(), hashlib.sha256(encode_instances(w, tx, tz, p)).hexdigest())
+"""
+
+
+def test_deterministic_across_processes():
+    out = subprocess.run([sys.executable, "-c", _CHILD], cwd=ROOT, capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split()
+    mine = []
+    for name, tx, tz in (("mixed-300", 1, -1), ("endless", 123456, -654321), ("forest-1000", -3, 2)):
+        w = BUILTIN_WORLDS[name]
+        p = plants_in_tile(w, tx, tz)
+        mine += [digest(p), hashlib.sha256(encode_instances(w, tx, tz, p)).hexdigest()]
+    assert out == mine
+
+
+# ---------------------------------------------------------------- spacing
+
+
+@pytest.mark.parametrize("name", ["mixed-300", "forest-1000", "small-forest-300"])
+def test_min_distance_within_species_across_borders(blocks, name):
+    w = BUILTIN_WORLDS[name]
+    p = blocks[name]
+    ts = w.tile_size
+    across_borders = 0
+    for i, rule in enumerate(w.species):
+        xz = p.positions[p.species == i][:, [0, 2]].astype(np.float64)
+        if len(xz) < 2:
+            continue
+        tree = cKDTree(xz)
+        r = rule.min_distance
+        # float32 positions: allow their rounding (~1e-5 m here)
+        assert len(tree.query_pairs(r - 1e-4, output_type="ndarray")) == 0, rule.species
+        pairs = tree.query_pairs(1.5 * r, output_type="ndarray")
+        tile = np.floor(xz / ts)
+        across_borders += int(np.any(tile[pairs[:, 0]] != tile[pairs[:, 1]], axis=1).sum())
+    # the block really holds close neighbours on both sides of tile borders
+    assert across_borders > 20
+
+
+def test_no_seams_at_tile_borders():
+    """As many plants (and as close) next to tile borders as anywhere else."""
+    w = WorldSpec("seams", 3, terrain=TerrainSpec(amplitude=0.0),
+                  species=(SpeciesRule("fern", 30000, 0.3), SpeciesRule("hazel", 2000, 1.2)))
+    p = block(w, [(tx, tz) for tz in range(-2, 2) for tx in range(-2, 2)])
+    xz = p.positions[p.species == 0][:, [0, 2]].astype(np.float64)
+    off = np.mod(xz, w.tile_size)
+    edge = np.minimum(off, w.tile_size - off).min(axis=1)   # to the nearest border line
+    band = 0.3
+    expected = len(xz) * (1 - (1 - 2 * band / w.tile_size) ** 2)
+    assert abs(np.sum(edge < band) - expected) < 0.1 * expected
+    # nearest-neighbour distances of plants at borders look like those inside
+    d, _ = cKDTree(xz).query(xz, k=2)
+    nn = d[:, 1]
+    inner = (edge > 2) & (np.abs(xz) < 95).all(axis=1)
+    at = (edge < band) & (np.abs(xz) < 95).all(axis=1)
+    assert abs(np.median(nn[at]) - np.median(nn[inner])) < 0.03
+
+
+@pytest.mark.parametrize("name", ["mixed-300", "forest-1000", "small-forest-300"])
+def test_precedence_between_species(blocks, name):
+    """Lower-ranked plants keep sqrt(r_a * r_b) from higher-ranked ones."""
+    w = BUILTIN_WORLDS[name]
+    p = blocks[name]
+    order = precedence(w)
+    for pos, a in enumerate(order):
+        pa = p.positions[p.species == a][:, [0, 2]]
+        for b in order[:pos]:
+            pb = p.positions[p.species == b][:, [0, 2]]
+            if len(pa) == 0 or len(pb) == 0:
+                continue
+            d, _ = cKDTree(pb).query(pa, k=1)
+            assert d.min() >= cross_distance(w, a, b) - 1e-4, (w.species[a].species, w.species[b].species)
+
+
+@pytest.mark.parametrize("name", ["mixed-300", "forest-1000"])
+def test_trees_never_stand_inside_each_other(blocks, name):
+    """Trees of different species: at least the smallest tree-tree cross distance apart."""
+    w = BUILTIN_WORLDS[name]
+    p = blocks[name]
+    idx = [i for i, r in enumerate(w.species) if r.species in TREES]
+    limit = min(cross_distance(w, a, b) for a in idx for b in idx if a != b)
+    assert limit >= 1.0
+    sel = np.isin(p.species, idx)
+    xz, sp = p.positions[sel][:, [0, 2]], p.species[sel]
+    pairs = cKDTree(xz).query_pairs(limit - 1e-4, output_type="ndarray")
+    assert len(pairs) > 0  # closer pairs exist, but only within a species
+    assert np.all(sp[pairs[:, 0]] == sp[pairs[:, 1]])
+    # shrubs and ferns keep their (smaller) distance from every tree too
+    for a, r in enumerate(w.species):
+        if r.species in TREES:
+            continue
+        d, _ = cKDTree(xz).query(p.positions[p.species == a][:, [0, 2]], k=1)
+        assert d.min() >= min(cross_distance(w, a, t) for t in idx) - 1e-4
+
+
+# ---------------------------------------------------------------- densities
+
+
+def flat_world(rules, extent, seed=5):
+    return WorldSpec("flat", seed, extent=extent, terrain=TerrainSpec(amplitude=0.0), species=tuple(rules))
+
+
+@pytest.mark.parametrize("density, r, side", [
+    (30000.0, 0.3, 100.0),     # dense ground cover, near the packing limit
+    (1200.0, 1.7, 200.0),      # rho = 0.9, thinning keeps ~95 %
+    (400.0, 2.0, 400.0),       # mid-range rho
+    (20.0, 3.0, 1000.0),       # sparse: rho = 0.25, almost a thinned jittered grid
+])
+def test_density_matches_the_spec(density, r, side):
+    w = flat_world([SpeciesRule("oak", density, r)], (-side / 2, -side / 2, side / 2, side / 2))
+    expected = density * side * side / 1e4
+    got = count_plants(w)["oak"]
+    tol = max(0.02 * expected, 4 * math.sqrt(expected))
+    assert abs(got - expected) <= tol, (got, expected)
+
+
+def test_density_of_the_top_rank_is_unaffected_by_others():
+    rules = [SpeciesRule("spruce", 220, 4.0), SpeciesRule("fern", 20000, 0.3), SpeciesRule("hazel", 2000, 1.2)]
+    w = flat_world(rules, (-150, -150, 150, 150))
+    c = count_plants(w)
+    assert abs(c["spruce"] - 220 * 9) <= 0.05 * 220 * 9
+    alone = count_plants(flat_world(rules[1:2], w.extent))["fern"]
+    assert c["fern"] < 0.95 * alone  # precedence removed ferns near trees and shrubs
+
+
+def test_filters_hold_and_bind():
+    hilly = TerrainSpec(amplitude=30.0, wavelength=150.0, octaves=4)
+    free = SpeciesRule("hazel", 2000, 1.0)
+    rule = dataclasses.replace(free, elevation=(-8.0, 12.0), max_slope=14.0, mask=(40.0, 0.4, False))
+    inv = dataclasses.replace(rule, mask=(40.0, 0.4, True))
+    ext = (-200, -200, 200, 200)
+    mk = lambda r: WorldSpec("hilly", 9, extent=ext, terrain=hilly, species=(r,))
+    w = mk(rule)
+    n_free, n_rule, n_inv = (count_plants(mk(r))["hazel"] for r in (free, rule, inv))
+    assert n_rule < 0.8 * n_free and n_inv < 0.8 * n_free
+    p = plants_in_region(w, ext)
+    x, y, z = (p.positions[:, k].astype(np.float64) for k in range(3))
+    assert np.all((y >= -8.0 - 1e-3) & (y <= 12.0 + 1e-3))
+    assert np.all(slope_deg(w, x, z) <= 14.0 + 0.05)
+    assert np.all(mask_value(w, 40.0, x, z) >= 0.4 - 1e-4)
+    # the mask is about uniform: a threshold of t keeps about 1 - t of the ground
+    m = mask_value(w, 40.0, *np.random.default_rng(0).uniform(-2000, 2000, (2, 20000)))
+    assert np.all((m >= 0) & (m <= 1))
+    assert abs(np.mean(m >= 0.4) - 0.6) < 0.08
+    mask_only = count_plants(mk(dataclasses.replace(free, mask=(40.0, 0.4, False))))["hazel"]
+    mask_inv = count_plants(mk(dataclasses.replace(free, mask=(40.0, 0.4, True))))["hazel"]
+    assert mask_only + mask_inv == n_free  # inverted masks are exact complements
+
+
+def test_plants_only_inside_the_extent():
+    ext = (-70.0, -30.0, 80.0, 45.0)
+    w = flat_world([SpeciesRule("fern", 10000, 0.4), SpeciesRule("oak", 200, 4.0)], ext)
+    n = 0
+    for tx, tz in tiles_in_region(w):
+        p = plants_in_tile(w, tx, tz)
+        x, z = p.positions[:, 0], p.positions[:, 2]
+        assert np.all((x >= ext[0]) & (x < ext[2]) & (z >= ext[1]) & (z < ext[3]))
+        n += len(p)
+    assert n == sum(count_plants(w).values()) > 0
+    assert len(plants_in_tile(w, 5, 5)) == 0 and len(plants_in_tile(w, -3, 0)) == 0
+
+
+# ---------------------------------------------------------------- built-in worlds
+
+
+def test_forest_1000_has_390k_positions(counts):
+    total = sum(counts["forest-1000"].values())
+    assert abs(total - 390_000) <= 0.05 * 390_000, counts["forest-1000"]
+    trees = sum(v for k, v in counts["forest-1000"].items() if k in TREES)
+    assert trees > total / 2  # mostly trees
+
+
+def test_mixed_300_range(counts):
+    c = counts["mixed-300"]
+    total = sum(c.values())
+    assert 300_000 <= total <= 400_000, c
+    trees = sum(v for k, v in c.items() if k in TREES)
+    assert 2000 <= trees <= 10_000           # a few thousand trees
+    assert c["fern"] + c["hazel"] > 0.9 * total   # mostly ground plants and shrubs
+    assert all(v > 0 for v in c.values())
+
+
+def test_small_forest_is_smaller(counts):
+    s, m = counts["small-forest-300"], counts["mixed-300"]
+    assert sum(v for k, v in s.items() if k in TREES) < sum(v for k, v in m.items() if k in TREES)
+    assert sum(s.values()) < sum(m.values())
+
+
+# ---------------------------------------------------------------- counting and regions
+
+
+def test_count_plants_agrees_with_tiles_and_reports_progress():
+    region = (-100.0, -50.0, 50.0, 100.0)  # tile-aligned: 3 x 3 tiles
+    tiles = list(tiles_in_region(MIXED, region))
+    assert len(tiles) == 9
+    by_tile = np.bincount(np.concatenate([plants_in_tile(MIXED, *t).species for t in tiles]),
+                          minlength=len(MIXED.species))
+    calls = []
+    c = count_plants(MIXED, region, progress=lambda done, total: calls.append((done, total)))
+    assert c == {r.species: int(n) for r, n in zip(MIXED.species, by_tile)}
+    assert calls[-1] == (9, 9) and all(a[0] <= b[0] for a, b in zip(calls, calls[1:]))
+    odd = (-61.3, -17.9, 33.3, 12.1)
+    p = plants_in_region(MIXED, odd)
+    assert count_plants(MIXED, odd) == {r.species: int(np.sum(p.species == i))
+                                        for i, r in enumerate(MIXED.species)}
+
+
+def test_tiles_in_region():
+    assert list(tiles_in_region(MIXED, (0, 0, 50, 50))) == [(0, 0)]
+    assert list(tiles_in_region(MIXED, (0, 0, 50.5, 50))) == [(0, 0), (1, 0)]
+    assert len(list(tiles_in_region(MIXED))) == 36
+    # clipped to the extent
+    assert list(tiles_in_region(MIXED, (100, 100, 1000, 1000))) == [(2, 2)]
+    assert list(tiles_in_region(MIXED, (500, 500, 600, 600))) == []
+    assert len(list(tiles_in_region(ENDLESS, (-1e6, 0, -1e6 + 100, 50)))) == 2
+
+
+def test_count_and_region_errors():
+    with pytest.raises(ValueError, match="unbounded"):
+        count_plants(ENDLESS)
+    with pytest.raises(ValueError, match="unbounded"):
+        list(tiles_in_region(ENDLESS))
+    for bad in ((0, 0, -1, 1), (0, 0, 1), (0, 0, float("nan"), 1), (0, 0, 1, 2 * MAX_ABS_COORD)):
+        with pytest.raises(ValueError, match="region"):
+            count_plants(MIXED, bad)
+    c = count_plants(ENDLESS, (1000, 1000, 1100, 1050))
+    assert sum(c.values()) > 0
+
+
+# ---------------------------------------------------------------- encoding
+
+
+@pytest.mark.parametrize("world, tile", [(MIXED, (0, 0)), (FOREST, (-4, 3)), (SMALL, (2, -3))])
+def test_encode_decode_round_trip(world, tile):
+    p = plants_in_tile(world, *tile)
+    data = encode_instances(world, *tile, p)
+    assert len(data) == HEADER_SIZE + BYTES_PER_PLANT * len(p) and BYTES_PER_PLANT <= 8
+    assert HEADER_SIZE <= 16
+    q = decode_instances(world, *tile, data)
+    assert len(q) == len(p)
+    np.testing.assert_array_equal(q.species, p.species)
+    ts = world.tile_size
+    dx = np.abs(q.positions[:, [0, 2]].astype(np.float64) - p.positions[:, [0, 2]])
+    assert dx.max() <= ts / 131070 + 1e-5
+    assert np.abs(q.positions[:, 1].astype(np.float64) - p.positions[:, 1]).max() <= 0.005 + 1e-5
+    dr = np.abs((q.rotation.astype(np.float64) - p.rotation + np.pi) % (2 * np.pi) - np.pi)
+    assert dr.max() <= np.pi / 64 + 1e-6
+    span = np.array([r.scale[1] - r.scale[0] for r in world.species])[p.species]
+    assert np.all(np.abs(q.scale.astype(np.float64) - p.scale) <= span / 126 + 1e-6)
+    assert encode_instances(world, *tile, q) == encode_instances(world, *tile, decode_instances(world, *tile, data))
+
+
+def test_encode_empty_tile():
+    data = encode_instances(MIXED, 10, 10, plants_in_tile(MIXED, 10, 10))
+    assert len(data) == HEADER_SIZE
+    assert len(decode_instances(MIXED, 10, 10, data)) == 0
+
+
+def test_decode_rejects_malformed():
+    p = plants_in_tile(FOREST, 0, 0)
+    data = encode_instances(FOREST, 0, 0, p)
+    bad = [
+        data[:-1],                      # truncated
+        data + b"\0",                   # trailing byte
+        data[:10],                      # shorter than the header
+        b"XXXX" + data[4:],             # magic
+        data[:4] + (len(p) + 1).to_bytes(4, "little") + data[8:],  # count
+    ]
+    for d in bad:
+        with pytest.raises(ValueError):
+            decode_instances(FOREST, 0, 0, d)
+    with pytest.raises(ValueError, match="tile"):
+        decode_instances(FOREST, 1, 0, data)          # another tile's data
+    with pytest.raises(ValueError, match="tile"):
+        decode_instances(MIXED, 0, 0, data)           # another world's data
+    corrupt = bytearray(data)
+    corrupt[HEADER_SIZE + 6] |= 0x0F                   # species bits -> 15
+    with pytest.raises(ValueError, match="species"):
+        decode_instances(FOREST, 0, 0, bytes(corrupt))
+    with pytest.raises(ValueError):
+        decode_instances(FOREST, 0, 0, "text")
+    with pytest.raises(ValueError, match="outside"):
+        encode_instances(FOREST, 1, 0, p)             # plants of another tile
+
+
+# ---------------------------------------------------------------- coordinates
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(-10**6, 10**6), st.integers(-10**6, 10**6))
+def test_far_tiles_work_and_are_deterministic(tx, tz):
+    a = plants_in_tile(ENDLESS, tx, tz)
+    b = plants_in_tile(ENDLESS, tx, tz)
+    assert digest(a) == digest(b)
+    assert len(a) > 1000
+    ts = ENDLESS.tile_size
+    x, z = a.positions[:, 0].astype(np.float64), a.positions[:, 2].astype(np.float64)
+    slack = 2 * np.spacing(np.float32((max(abs(tx), abs(tz)) + 1) * ts))  # float32 resolution out there
+    assert np.all((x >= tx * ts - slack) & (x <= (tx + 1) * ts + slack))
+    assert np.all((z >= tz * ts - slack) & (z <= (tz + 1) * ts + slack))
+    q = decode_instances(ENDLESS, tx, tz, encode_instances(ENDLESS, tx, tz, a))
+    np.testing.assert_array_equal(q.species, a.species)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(int(MAX_ABS_COORD / 50) + 1, 10**30), st.integers(-10**6, 10**6), st.booleans())
+def test_absurd_tiles_raise(big, other, swap):
+    t = (other, big) if swap else (big, other)
+    with pytest.raises(ValueError, match="beyond"):
+        plants_in_tile(ENDLESS, *t)
+    with pytest.raises(ValueError, match="beyond"):
+        plants_in_tile(ENDLESS, *(-v for v in t))
+
+
+def test_tile_coordinates_must_be_integers():
+    for bad in ((0.5, 0), ("1", 0), (True, 0), (0, None)):
+        with pytest.raises(ValueError, match="integer"):
+            plants_in_tile(ENDLESS, *bad)
+    assert len(plants_in_tile(ENDLESS, np.int64(3), np.int32(-2))) > 0
+
+
+# ---------------------------------------------------------------- calibration
+
+
+@pytest.mark.parametrize("k", [5, 13])  # rho = 0.5 and 0.9
+def test_survival_table(k):
+    """Monte-Carlo re-estimate of S(rho): one candidate among its 8 neighbours."""
+    rho = float(P._RHO[k])
+    rng = np.random.default_rng(k)
+    n = 400_000
+    c = rng.random((n, 2))
+    near = np.zeros(n)
+    for dx, dz in P._OFFSETS:
+        q = rng.random((n, 2)) + (dx, dz)
+        near += ((q - c) ** 2).sum(1) < rho * rho
+    assert abs(np.mean(1 / (1 + near)) - P._SURVIVAL[k]) < 0.002
