@@ -14,7 +14,9 @@ from shared.render.camera import Camera
 from shared.cloud.asset import BillboardCloud
 from shared.render.lighting import Light
 from shared.plant.model import PlantModel
+from shared.wire.messages import CameraView
 from shared.world.spec import WorldSpec
+from shared.world.tiles import LodConfig
 
 from .assets import AssetClient
 from .renderer import ForestRenderer, RenderOptions
@@ -23,6 +25,13 @@ from .stream import StreamClient
 
 
 class ForestClient:
+    """Stream, scene and renderer for one server: the whole client behind two calls a frame.
+
+    ``ctx`` is the caller's moderngl context (a window's or a standalone EGL one);
+    ``memory_bytes`` bounds the decoded tiles on hand, ``upload_budget`` the GPU bytes
+    uploaded per frame.
+    """
+
     def __init__(self, server_url: str, ctx, world: str | None = None, cache_dir=None,
                  memory_bytes: int = 512 << 20, upload_budget: int = 6 << 20):
         self.server_url = server_url.rstrip("/")
@@ -45,6 +54,7 @@ class ForestClient:
 
     # ---- setup -------------------------------------------------------------------------
     def wait_ready(self, timeout: float = 300.0) -> None:
+        """Wait for the welcome, then fetch and upload every species' model and clouds."""
         deadline = time.time() + timeout
         while self.welcome is None:
             if time.time() > deadline:
@@ -58,11 +68,11 @@ class ForestClient:
 
     # ---- per frame ----------------------------------------------------------------------
     def update(self, camera: Camera, viewport, far: float = 3000.0) -> None:
-        cam = (tuple(np.round(camera.position, 2)), tuple(np.round(camera.forward, 3)), camera.fov,
-               tuple(viewport), far)
-        if cam != self._last_cam:
-            self._last_cam = cam
-            self.camera_seq = self.stream.set_camera(camera.position, camera.forward, camera.fov, viewport, far)
+        """Send the camera when it moved, take in arrived tiles, upload some to the GPU."""
+        view = CameraView(camera.position, camera.forward, camera.fov, tuple(int(v) for v in viewport), far)
+        if not view.same_as(self._last_cam):
+            self._last_cam = view
+            self.camera_seq = self.stream.set_camera(view)
         self._drain()
         self._upload()
 
@@ -76,8 +86,9 @@ class ForestClient:
             if t == "welcome":
                 self.welcome = m
                 world = WorldSpec.from_dict(m["world"])
-                if self.scene is None or self.scene.world.id != world.id:
-                    self.scene = Scene(world, self.memory_bytes)
+                lod = LodConfig.from_dict(m["lod"]) if "lod" in m else LodConfig()
+                if self.scene is None or self.scene.world.id != world.id or self.scene.lod != lod:
+                    self.scene = Scene(world, lod, self.memory_bytes)
             elif t == "tileset" and self.scene is not None:
                 self.scene.set_tileset(m["tiles"])
                 self.tileset_seq = m["seq"]
@@ -88,9 +99,9 @@ class ForestClient:
                 self.errors.append(m)
         if self.scene is not None:
             evicted = self.scene.evict()
-            for key in evicted:
-                self.renderer.release(key[3], key)
-                self.renderer.release("terrain", key[:3])
+            for ref in evicted:
+                self.renderer.release(ref.kind, ref)
+                self.renderer.release("terrain", ref.key)
             self.stream.release(evicted)
 
     def _upload(self) -> None:
@@ -99,33 +110,34 @@ class ForestClient:
         if self.scene is None or self.renderer.far_pass is None:
             return
         budget = self.upload_budget
-        for key, lod, dist in self.scene.wanted:
+        for ref, lod, dist in self.scene.wanted:
             if budget <= 0:
                 break
-            kind = key[3]
-            if not self.renderer.has("terrain", key[:3]):
-                budget -= self.renderer.upload("terrain", key[:3], (self.scene.world, *key[:3]))
-            if kind in ("far", "horizon") and key in self.scene.tiles and not self.renderer.has(kind, key):
-                budget -= self.renderer.upload(kind, key, self.scene.tiles[key].payload)
+            if not self.renderer.has("terrain", ref.key):
+                budget -= self.renderer.upload("terrain", ref.key, (self.scene.world, *ref.key))
+            if ref.kind in ("far", "horizon") and ref in self.scene.tiles and not self.renderer.has(ref.kind, ref):
+                budget -= self.renderer.upload(ref.kind, ref, self.scene.tiles[ref].payload)
 
     def complete(self) -> bool:
         """Every tile of the current tile set (for the latest camera) is on hand and uploaded."""
         if self.scene is None or self.tileset_seq < self.camera_seq:
             return False
-        for key, _, _ in self.scene.wanted:
-            if key not in self.scene.tiles or not self.renderer.has("terrain", key[:3]):
+        for ref, _, _ in self.scene.wanted:
+            if ref not in self.scene.tiles or not self.renderer.has("terrain", ref.key):
                 return False
-            if key[3] in ("far", "horizon") and not self.renderer.has(key[3], key):
+            if ref.kind in ("far", "horizon") and not self.renderer.has(ref.kind, ref):
                 return False
         return True
 
     def render(self, camera: Camera, light: Light, aspect: float, options: RenderOptions, focal_px: float):
+        """Draw the current scene into the bound framebuffer; returns the renderer's FrameStats."""
         frame = self.scene.frame(camera.position, camera.projection(aspect) @ camera.view(), focal_px)
         stats = self.renderer.draw(frame, camera, light, aspect, options)
         stats.plants = frame.plants
         return stats
 
     def close(self) -> None:
+        """Stop the stream and release every GPU object."""
         self.stream.stop()
         self.renderer.close()
         self.assets.close()

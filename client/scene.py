@@ -14,17 +14,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from shared.cloud.asset import BillboardCloud
+from shared.wire.messages import TileRef
+from shared.world.tiles import LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, keep_fraction
 from shared.world.far_tile import FarTile
 from shared.world.placement import decode_instances
 from shared.plant.species import get_species
 
-KINDS = ("instances", "far", "horizon")
-
-
 @dataclass
 class Tile:
-    key: tuple            # (level, x, z, kind)
+    """One tile on hand: decoded payload, its size in bytes and its (2, 3) bounds for culling."""
+
+    key: TileRef
     lod: int
     payload: object       # arrays (instances), FarTile or BillboardCloud
     nbytes: int
@@ -33,6 +34,13 @@ class Tile:
 
 @dataclass
 class Frame:
+    """What one frame draws, per species and per tile; built by :meth:`Scene.frame`, no GL handles.
+
+    Per-species instance rows are (N, 7) float32: x, y, z, scale, cos yaw, sin yaw and
+    the crossfade value (keep fraction for geometry, alpha threshold for billboards).
+    ``far`` and ``horizon`` list :class:`TileRef` s, ``terrain`` (level, x, z) keys.
+    """
+
     geometry: list        # per species (N, 7) float32 or None
     billboards: list      # per species (M, 7) float32 or None: full clouds (band, inner middle ring)
     coarse: list = None   # per species (K, 7) float32 or None: coarse clouds (outer middle ring)
@@ -56,26 +64,34 @@ def boxes_visible(planes: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
 
 
 class Scene:
-    def __init__(self, world, memory_bytes: int = 512 << 20, near: float = 12.0, band_ratio: float = 0.5,
-                 coarse_after: float = 30.0, min_pixels: float = 10.0):
+    """The tiles on hand for one world, under a memory bound, and the per-frame LOD split.
+
+    ``lod`` is the server's :class:`LodConfig` (from its welcome): the per-plant rings
+    (``plant_near``, ``plant_band_ratio``, ``coarse_after``, ``min_pixels``) come from there.
+    """
+
+    def __init__(self, world, lod: LodConfig | None = None, memory_bytes: int = 512 << 20):
+        lod = lod or LodConfig()
         self.world = world
+        self.lod = lod
         self.memory_bytes = int(memory_bytes)
-        self.min_pixels = float(min_pixels)
-        self.tiles: "OrderedDict[tuple, Tile]" = OrderedDict()
+        self.min_pixels = float(lod.min_pixels)
+        self.tiles: "OrderedDict[TileRef, Tile]" = OrderedDict()
         self.wanted: list = []          # the current tile set, nearest first: (key, lod, distance)
         self.wanted_keys: set = set()
         self.heights = np.array([get_species(r.species).height for r in world.species])
         # Small plants switch to billboards early: their geometry is dense and their
         # parallax small (the paper's last open problem is exactly this cost).
-        self.near = np.clip(1.5 * self.heights, 4.0, near)
-        self.band = np.maximum(band_ratio * self.near, 3.0)
+        self.near = np.clip(1.5 * self.heights, 4.0, lod.plant_near)
+        self.band = np.maximum(lod.plant_band_ratio * self.near, 3.0)
         # Beyond this, the coarse cloud (a few quads) replaces the full one.
-        self.coarse_after = self.near + self.band + coarse_after * np.clip(self.heights / 16.0, 0.25, 1.0)
+        self.coarse_after = self.near + self.band + lod.coarse_after * np.clip(self.heights / 16.0, 0.25, 1.0)
         self.bytes = 0
 
     # ---- tiles ---------------------------------------------------------------------
     def add(self, level: int, x: int, z: int, kind: str, lod: int, data: bytes) -> Tile:
-        key = (level, x, z, kind)
+        """Decode and keep one streamed tile (ValueError for a bad payload or kind)."""
+        key = TileRef(level, x, z, kind)
         if kind == "instances":
             p = decode_instances(self.world, x, z, data)
             payload = {"pos": p.positions.astype(np.float32), "scale": p.scale.astype(np.float32),
@@ -105,16 +121,13 @@ class Scene:
 
     def set_tileset(self, tiles: list) -> None:
         """``tiles``: [(level, x, z, kind, lod, distance)] as the server's tileset message."""
-        self.wanted = [((t[0], t[1], t[2], t[3]), int(t[4]), float(t[5])) for t in tiles]
+        self.wanted = [(TileRef(*t[:4]), int(t[4]), float(t[5])) for t in tiles]
         self.wanted_keys = {w[0] for w in self.wanted}
         for key in self.wanted_keys:
             if key in self.tiles:
                 self.tiles.move_to_end(key)
 
-    def missing(self) -> list:
-        return [w for w in self.wanted if w[0] not in self.tiles]
-
-    def evict(self) -> list[tuple]:
+    def evict(self) -> list[TileRef]:
         """Drop least recently used tiles outside the tile set until under the bound."""
         removed = []
         for key in list(self.tiles):
@@ -127,11 +140,16 @@ class Scene:
             removed.append(key)
         return removed
 
-    def have(self) -> list[tuple]:
+    def have(self) -> list[TileRef]:
+        """Every tile on hand (the hello of a reconnect lists them)."""
         return list(self.tiles)
 
     # ---- per frame -------------------------------------------------------------------
     def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float) -> Frame:
+        """Split the tiles in view into per-species instance rows and tile lists.
+
+        camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m.
+        """
         planes = frustum_planes(view_proj)
         n_species = len(self.heights)
         geo_parts = [[] for _ in range(n_species)]
@@ -140,7 +158,7 @@ class Scene:
         out = Frame([None] * n_species, [None] * n_species, [None] * n_species)
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
-        inst = [(k, lod, d) for k, lod, d in self.wanted if k[3] == "instances" and k in self.tiles]
+        inst = [(k, lod, d) for k, lod, d in self.wanted if k.kind == "instances" and k in self.tiles]
         if inst:
             lo = np.array([self.tiles[k].bounds[0] for k, _, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _, _ in inst])
@@ -193,11 +211,11 @@ class Scene:
             out.billboards[j] = front_to_back(bb_parts[j])
             out.coarse[j] = front_to_back(coarse_parts[j])
         for kind, lst in (("far", out.far), ("horizon", out.horizon)):
-            keys = [k for k, _, _ in self.wanted if k[3] == kind and k in self.tiles]
+            keys = [k for k, _, _ in self.wanted if k.kind == kind and k in self.tiles]
             if keys:
                 lo = np.array([self.tiles[k].bounds[0] for k in keys])
                 hi = np.array([self.tiles[k].bounds[1] for k in keys])
                 lst.extend(k for k, v in zip(keys, boxes_visible(planes, lo, hi)) if v)
-        out.terrain = [k[:3] for k, _, _ in self.wanted]
+        out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts
         return out

@@ -16,15 +16,23 @@ import threading
 from websockets.asyncio.client import connect
 
 from shared.wire import protocol as P
+from shared.wire.messages import CameraView, TileRef
 
 log = logging.getLogger("cloudforest.client")
 
 
 class StreamClient:
+    """A websocket stream to one server, run on a daemon thread.
+
+    ``have`` is a callable returning the :class:`TileRef` s on hand; it is read
+    at each (re)connect for the hello, so nothing the client holds is sent again.
+    Received frames are decoded into dicts and queued for :meth:`poll`.
+    """
+
     def __init__(self, ws_url: str, world: str | None = None, have=lambda: ()):
         self.ws_url = ws_url
         self.world = world
-        self.have = have                   # callable -> tile keys on hand, for the hello
+        self.have = have
         self.inbox: "queue.Queue[dict]" = queue.Queue()
         self.bytes_received = 0
         self.frames_received = 0
@@ -40,23 +48,26 @@ class StreamClient:
 
     # ---- render-thread API ---------------------------------------------------------------
     def start(self) -> "StreamClient":
+        """Start the stream thread; returns self."""
         self._thread.start()
         return self
 
-    def set_camera(self, position, direction, fov, viewport, far) -> int:
+    def set_camera(self, view: CameraView) -> int:
+        """Queue ``view`` for the server (latest wins); returns its sequence number."""
         self._seq += 1
-        self._camera = (self._seq, tuple(map(float, position)), tuple(map(float, direction)), float(fov),
-                        (int(viewport[0]), int(viewport[1])), float(far))
+        self._camera = (self._seq, view)
         self._notify()
         return self._seq
 
-    def release(self, keys) -> None:
-        tiles = sorted({tuple(k[:3]) for k in keys})
+    def release(self, refs) -> None:
+        """Tell the server these :class:`TileRef` s were evicted (it may send them again)."""
+        tiles = sorted({TileRef(*r) for r in refs})
         if tiles:
-            self._outbox.append(P.pack({"type": "release", "tiles": [list(t) for t in tiles]}))
+            self._outbox.append(P.make_tiles("release", tiles))
             self._notify()
 
     def poll(self, limit: int = 10_000) -> list[dict]:
+        """Up to ``limit`` received frames, oldest first, without waiting."""
         out = []
         while len(out) < limit:
             try:
@@ -66,6 +77,7 @@ class StreamClient:
         return out
 
     def stop(self) -> None:
+        """Close the connection and join the thread."""
         self._stop = True
         self._notify()
         self._thread.join(timeout=5)
@@ -86,7 +98,7 @@ class StreamClient:
             try:
                 async with connect(self.ws_url, max_size=None, open_timeout=10, ping_interval=20) as ws:
                     self.connects += 1
-                    await ws.send(P.make_hello(self.world, have=[k[:3] for k in self.have()]))
+                    await ws.send(P.make_hello(self.world, have=list(self.have())))
                     backoff = 0.25
                     self.connected.set()
                     await self._session(ws)
@@ -112,13 +124,14 @@ class StreamClient:
         sent_seq = None
         try:
             while not self._stop and not recv.done():
+                # Cleared before the sends: a camera set while one is being sent wakes the next turn.
+                self._wake.clear()
                 cam = self._camera
                 if cam is not None and cam[0] != sent_seq:
                     sent_seq = cam[0]
                     await ws.send(P.make_camera(*cam))
                 while self._outbox:
                     await ws.send(self._outbox.pop(0))
-                self._wake.clear()
                 try:
                     await asyncio.wait_for(self._wake.wait(), timeout=0.5)
                 except asyncio.TimeoutError:
@@ -127,3 +140,7 @@ class StreamClient:
                 raise recv.exception()
         finally:
             recv.cancel()
+            try:
+                await recv
+            except (asyncio.CancelledError, Exception):
+                pass  # the reason, if any, was raised above

@@ -11,7 +11,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 from shared.world.placement import encode_instances, plants_in_tile
-from shared.world.tiles import MAX_LEVEL, TileKey
+from shared.world.tiles import MAX_LEVEL, LodConfig, TileKey
 from shared.world.spec import BUILTIN_WORLDS, WorldSpec, load_world
 
 from . import recipes
@@ -36,8 +36,9 @@ class SpeciesAssets:
 
 
 class Forest:
-    def __init__(self, world: WorldSpec, cache: AssetCache, bakery: Bakery):
+    def __init__(self, world: WorldSpec, cache: AssetCache, bakery: Bakery, lod: LodConfig | None = None):
         self.default = world
+        self.lod = lod or LodConfig()  # tile selection here, per-plant rings on the client (welcome)
         self.cache = cache
         self.bakery = bakery
         self.worlds: dict[str, WorldSpec] = {w.id: w for w in BUILTIN_WORLDS.values()}

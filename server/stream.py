@@ -14,7 +14,8 @@ import time
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from shared.wire import protocol as P
-from shared.world.tiles import Lod, CameraView, select_tiles
+from shared.wire.messages import TileRef
+from shared.world.tiles import Lod, select_tiles
 
 from .bakery import BakeError
 from .forest import Forest, NotFound
@@ -28,18 +29,21 @@ KIND_OF = {Lod.NEAR: "instances", Lod.MIDDLE: "instances", Lod.FAR: "far", Lod.H
 
 
 class Session:
+    """One client connection: validates its frames and streams the tiles its camera needs."""
+
     def __init__(self, ws: WebSocket, forest: Forest, stats: dict):
         self.ws = ws
         self.forest = forest
         self.stats = stats
         self.queue: asyncio.Queue[bytes] = asyncio.Queue(SEND_QUEUE)
-        self.have: set[tuple] = set()
+        self.have: set[TileRef] = set()
         self.world = None
         self.selection = None
         self.producer: asyncio.Task | None = None
         self.errors = 0
 
     async def error(self, code: str, message: str) -> None:
+        """Queue an error frame (dropped when the client is not reading)."""
         self.errors += 1
         self.stats["errors"] = self.stats.get("errors", 0) + 1
         try:
@@ -48,6 +52,7 @@ class Session:
             pass  # the client is not reading; it will see the close instead
 
     async def sender(self) -> None:
+        """Send queued frames in order, forever (cancelled when the session ends)."""
         while True:
             frame = await self.queue.get()
             await self.ws.send_bytes(frame)
@@ -55,6 +60,7 @@ class Session:
             self.stats["bytes_sent"] = self.stats.get("bytes_sent", 0) + len(frame)
 
     async def run(self) -> None:
+        """The whole session: hello, welcome, then frames until the client goes."""
         await self.ws.accept()
         try:
             hello = await asyncio.wait_for(self.receive(), HELLO_TIMEOUT)
@@ -73,12 +79,12 @@ class Session:
             await self.ws.send_bytes(P.make_error("unknown_world", str(err)))
             await self.close(P.CLOSE_UNKNOWN_WORLD)
             return
-        self.have = {tuple(t) for t in hello["have"]}
+        self.have = set(hello["have"])
         species = self.forest.species(self.world)
         await self.ws.send_bytes(P.pack({
             "type": "welcome", "version": P.PROTOCOL_VERSION, "world_id": self.world.id,
             "world": self.world.to_dict(), "species": [s.__dict__ for s in species],
-            "far_layers": [s.coarse for s in species]}))
+            "far_layers": [s.coarse for s in species], "lod": self.forest.lod.to_dict()}))
         sender = asyncio.create_task(self.sender())
         try:
             while True:
@@ -102,6 +108,7 @@ class Session:
                     task.cancel()
 
     async def receive(self) -> dict:
+        """The next client frame, validated (ProtocolError) and normalised."""
         message = await self.ws.receive()
         if message["type"] == "websocket.disconnect":
             raise WebSocketDisconnect(message.get("code", 1000))
@@ -111,6 +118,7 @@ class Session:
         return P.parse_client(data)
 
     async def handle(self, msg: dict) -> None:
+        """Act on one validated frame."""
         kind = msg["type"]
         if kind == "camera":
             if self.producer is not None:
@@ -119,21 +127,17 @@ class Session:
         elif kind == "have":
             self.have.update(msg["tiles"])
         elif kind == "release":
-            for t in msg["tiles"]:
-                for k in ("instances", "far", "horizon"):
-                    self.have.discard((*t, k))
-                self.have.discard(tuple(t))
+            self.have.difference_update(msg["tiles"])
         elif kind == "ping":
             await self.queue.put(P.pack({"type": "pong", "time": time.time()}))
         elif kind == "hello":
             await self.error("unexpected_hello", "hello was already received")
 
     async def produce(self, cam: dict) -> None:
+        """Send the tile set of one camera, then its tiles nearest first (cancelled by the next camera)."""
         try:
-            view = CameraView(position=cam["position"], direction=cam["direction"], fov_y=cam["fov"],
-                              viewport=tuple(cam["viewport"]), far=cam["far"])
-            sel = await asyncio.to_thread(select_tiles, view, self.world.tile_size, self.world.extent,
-                                          previous=self.selection)
+            sel = await asyncio.to_thread(select_tiles, cam["camera"], self.world.tile_size, self.world.extent,
+                                          config=self.forest.lod, previous=self.selection)
         except ValueError as err:
             await self.error("bad_camera", str(err))
             return
@@ -142,7 +146,7 @@ class Session:
             [k.level, k.x, k.z, KIND_OF[lod], int(lod), round(float(d), 2)] for k, lod, d in sel.tiles]}))
         for key, lod, dist in sel.tiles:  # nearest first
             kind = KIND_OF[lod]
-            tag = (key.level, key.x, key.z, kind)
+            tag = TileRef(key.level, key.x, key.z, kind)
             if tag in self.have:
                 continue
             try:
@@ -162,6 +166,7 @@ class Session:
             self.stats["tiles_sent"] = self.stats.get("tiles_sent", 0) + 1
 
     async def close(self, code: int) -> None:
+        """Close the socket with ``code``, ignoring a peer that is already gone."""
         try:
             await self.ws.close(code)
         except Exception:

@@ -10,9 +10,10 @@ import math
 
 import msgpack
 
+from shared.wire.messages import MAX_COORD, TILE_KINDS, CameraView, TileRef
+
 PROTOCOL_VERSION = 1
 MAX_CLIENT_FRAME = 64 * 1024        # bytes; larger frames close the socket (1009)
-MAX_COORD = 1e7                     # metres; beyond this a coordinate is absurd
 MAX_TILES_PER_MESSAGE = 4096
 
 # Close codes (RFC 6455 and the private range).
@@ -23,7 +24,6 @@ CLOSE_BAD_HELLO = 4000
 CLOSE_UNKNOWN_WORLD = 4004
 
 CLIENT_TYPES = ("hello", "camera", "have", "release", "ping")
-SERVER_TYPES = ("welcome", "tileset", "tile", "error", "pong")
 
 
 class ProtocolError(ValueError):
@@ -64,19 +64,23 @@ def _vec(msg: dict, key: str, n: int, bound: float) -> list[float]:
     return out
 
 
-def _tiles(msg: dict) -> list[tuple[int, int, int]]:
+def _tiles(msg: dict) -> list[TileRef]:
+    """Tile entries [level, x, z, kind], or [level, x, z] for every kind of that tile."""
     v = msg.get("tiles")
     if not isinstance(v, (list, tuple)) or len(v) > MAX_TILES_PER_MESSAGE:
-        raise ProtocolError("bad_field", f"'tiles' must be a list of at most {MAX_TILES_PER_MESSAGE} [level, x, z]")
+        raise ProtocolError("bad_field", f"'tiles' must be a list of at most {MAX_TILES_PER_MESSAGE} "
+                                         "[level, x, z, kind]")
     out = []
     for t in v:
-        if (not isinstance(t, (list, tuple)) or len(t) != 3
-                or not all(isinstance(c, int) and not isinstance(c, bool) for c in t)):
-            raise ProtocolError("bad_field", f"tile {t!r} must be [level, x, z] integers")
-        level, x, z = t
+        if (not isinstance(t, (list, tuple)) or len(t) not in (3, 4)
+                or not all(isinstance(c, int) and not isinstance(c, bool) for c in t[:3])):
+            raise ProtocolError("bad_field", f"tile {t!r} must be [level, x, z, kind] (integers and a kind)")
+        level, x, z = t[:3]
         if not 0 <= level <= 20 or abs(x) > 2**31 or abs(z) > 2**31:
             raise ProtocolError("bad_value", f"tile {t!r} is out of range")
-        out.append((level, x, z))
+        if len(t) == 4 and t[3] not in TILE_KINDS:
+            raise ProtocolError("bad_value", f"tile {t!r}: kind must be one of {TILE_KINDS}")
+        out.extend(TileRef(level, x, z, k) for k in ((t[3],) if len(t) == 4 else TILE_KINDS))
     return out
 
 
@@ -115,22 +119,32 @@ def parse_client(data) -> dict:
         vp = _vec(msg, "viewport", 2, 16384)
         if min(vp) < 1:
             raise ProtocolError("bad_value", "'viewport' must be at least 1x1")
-        return {"type": "camera", "seq": seq, "position": _vec(msg, "position", 3, MAX_COORD),
-                "direction": [x / norm for x in d], "fov": _number(msg, "fov", 1.0, 179.0),
-                "viewport": [int(vp[0]), int(vp[1])], "far": _number(msg, "far", 1.0, 1e6)}
+        fov = _number(msg, "fov", 1.0, 179.0)
+        position = _vec(msg, "position", 3, MAX_COORD)
+        far = _number(msg, "far", 1.0, 1e6)
+        try:
+            view = CameraView(position, d, fov_y=fov, viewport=(int(vp[0]), int(vp[1])), far=far)
+        except ValueError as err:
+            raise ProtocolError("bad_camera", str(err)) from None
+        return {"type": "camera", "seq": seq, "camera": view}
     if kind in ("have", "release"):
         return {"type": kind, "tiles": _tiles(msg)}
     return {"type": "ping"}
 
 
 def make_hello(world: str | None, have=()) -> bytes:
-    return pack({"type": "hello", "version": PROTOCOL_VERSION, "world": world, "have": [list(t) for t in have]})
+    """``have``: the :class:`TileRef` s the client still holds (sent again after a reconnect)."""
+    return pack({"type": "hello", "version": PROTOCOL_VERSION, "world": world,
+                 "have": [TileRef(*t).to_wire() for t in have]})
 
 
-def make_camera(seq: int, position, direction, fov: float, viewport, far: float) -> bytes:
-    return pack({"type": "camera", "seq": int(seq), "position": [float(x) for x in position],
-                 "direction": [float(x) for x in direction], "fov": float(fov),
-                 "viewport": [int(viewport[0]), int(viewport[1])], "far": float(far)})
+def make_camera(seq: int, camera: CameraView) -> bytes:
+    return pack({"type": "camera", "seq": int(seq), **camera.to_wire()})
+
+
+def make_tiles(kind: str, tiles) -> bytes:
+    """A ``have`` or ``release`` frame listing :class:`TileRef` s."""
+    return pack({"type": kind, "tiles": [TileRef(*t).to_wire() for t in tiles]})
 
 
 def make_error(code: str, message: str) -> bytes:

@@ -18,7 +18,6 @@ refined into its 4 children while that exceeds ``sse_threshold``.
 from __future__ import annotations
 
 import math
-import operator
 from collections import namedtuple
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -26,9 +25,10 @@ from typing import Iterator
 
 import numpy as np
 
+from shared.wire.messages import MAX_COORD, CameraView, as_index, as_positive
+
 MAX_LEVEL = 16
 INDEX_LIMIT = 2**31  # a level-L index lies in [-(2**31 >> L), 2**31 >> L), so a key packs into 64 bits
-MAX_COORD = 1e7  # metres; a camera further out is a bug upstream, not a place
 MAX_CANDIDATES = 1_000_000  # tiles examined per quadtree level before we call the settings absurd
 
 
@@ -45,25 +45,6 @@ NEAR, MIDDLE, FAR, HORIZON = Lod
 _LODS = tuple(Lod)
 
 
-def _int(name: str, v) -> int:
-    try:
-        if isinstance(v, (bool, np.bool_)):  # True is an int to Python, never a tile index
-            raise TypeError
-        return operator.index(v)
-    except TypeError:
-        raise ValueError(f"{name} must be an integer, got {v!r}") from None
-
-
-def _positive(name: str, v, upper: float = math.inf) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {v!r}") from None
-    if not (math.isfinite(f) and 0 < f <= upper):
-        raise ValueError(f"{name} must be finite and in (0, {upper:g}], got {v!r}")
-    return f
-
-
 class TileKey(namedtuple("_TileKey", "level x z")):
     """Quadtree key (level, x, z): hashable, ordered as a tuple (level first).
 
@@ -73,7 +54,7 @@ class TileKey(namedtuple("_TileKey", "level x z")):
     __slots__ = ()
 
     def __new__(cls, level, x, z):
-        level, x, z = _int("level", level), _int("x", x), _int("z", z)
+        level, x, z = as_index("level", level), as_index("x", x), as_index("z", z)
         if not 0 <= level <= MAX_LEVEL:
             raise ValueError(f"level {level} outside [0, {MAX_LEVEL}]")
         lim = INDEX_LIMIT >> level
@@ -96,7 +77,7 @@ class TileKey(namedtuple("_TileKey", "level x z")):
 
     def bounds(self, tile_size: float) -> tuple[float, float, float, float]:
         """(x0, z0, x1, z1) in metres, half-open [x0, x1) x [z0, z1)."""
-        s = _positive("tile_size", tile_size) * 2.0**self.level
+        s = as_positive("tile_size", tile_size) * 2.0**self.level
         return (self.x * s, self.z * s, (self.x + 1) * s, (self.z + 1) * s)
 
     def contains(self, other: TileKey) -> bool:
@@ -139,11 +120,24 @@ class LodConfig:
     hysteresis: float = 0.1
     height_range: tuple[float, float] = (-100.0, 200.0)
     frustum_cull: bool = True
+    # Per plant, inside NEAR tiles (the client's crossfade; the server sends these in its welcome):
+    # geometry up to ``plant_near`` metres (less for small plants), the band of
+    # ``plant_band_ratio * plant_near`` beyond it, the coarse cloud after ``coarse_after``
+    # more metres, and no plant drawn below ``min_pixels`` on screen.
+    plant_near: float = 12.0
+    plant_band_ratio: float = 0.5
+    coarse_after: float = 30.0
+    min_pixels: float = 10.0
 
     def __post_init__(self):
+        object.__setattr__(self, "height_range", tuple(float(h) for h in self.height_range))
         for name in ("sse_threshold", "middle_error", "far_error", "horizon_error_ratio",
-                     "near_distance", "middle_distance", "far_distance", "horizon_distance"):
-            _positive(name, getattr(self, name))
+                     "near_distance", "middle_distance", "far_distance", "horizon_distance",
+                     "plant_near", "plant_band_ratio", "coarse_after", "min_pixels"):
+            as_positive(name, getattr(self, name))
+        if self.plant_near * (1 + self.plant_band_ratio) > self.near_distance + self.band:
+            raise ValueError(f"plant_near {self.plant_near} with its band ({self.plant_band_ratio} x) must end "
+                             f"inside the NEAR tiles (near_distance + band = {self.near_distance + self.band})")
         if not (math.isfinite(self.band) and self.band >= 0):
             raise ValueError(f"band must be finite and >= 0, got {self.band!r}")
         if not (self.near_distance + self.band <= self.middle_distance <= self.far_distance
@@ -157,6 +151,20 @@ class LodConfig:
         if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
             raise ValueError(f"height_range {self.height_range!r} must be finite (lo, hi), lo < hi")
 
+    def to_dict(self) -> dict:
+        """Plain data for the welcome message (msgpack, JSON)."""
+        return {f: (list(v) if isinstance(v, tuple) else v) for f, v in self.__dict__.items()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LodConfig":
+        """Inverse of :meth:`to_dict`; unknown keys are a ValueError that names them."""
+        if not isinstance(d, dict):
+            raise ValueError(f"LOD config must be a mapping, got {type(d).__name__}")
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown LOD config fields: {sorted(unknown)}")
+        return cls(**d)
+
     @property
     def boundaries(self) -> tuple[float, float, float]:
         """Distances between NEAR|MIDDLE, MIDDLE|FAR and FAR|HORIZON."""
@@ -168,62 +176,6 @@ class LodConfig:
         horizon = np.maximum(far, self.horizon_error_ratio * tile_size * 2.0 ** np.asarray(level))
         e = np.choose(np.asarray(lod, dtype=np.int64), [0.0 * far, self.middle_error + 0.0 * far, far, horizon])
         return float(e) if e.ndim == 0 else e
-
-
-def _vec3(name: str, v) -> np.ndarray:
-    a = np.asarray(v, dtype=np.float64)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
-    if np.any(np.abs(a) > MAX_COORD):
-        raise ValueError(f"{name} {v!r} has a coordinate beyond {MAX_COORD:g} m")
-    return a
-
-
-@dataclass(frozen=True, eq=False)
-class CameraView:
-    """What tile selection needs of a camera. No roll: up is +Y, as in shared.render.camera.look_at.
-
-    position (3,) metres, direction (3,) (normalised here), fov_y degrees in (0, 180),
-    viewport (w, h) pixels, far plane in metres.
-    """
-
-    position: np.ndarray
-    direction: np.ndarray
-    fov_y: float = 60.0
-    viewport: tuple[int, int] = (1920, 1080)
-    far: float = 3000.0
-
-    def __post_init__(self):
-        p, d = _vec3("position", self.position), _vec3("direction", self.direction)
-        n = np.linalg.norm(d)
-        if n < 1e-9:
-            raise ValueError(f"direction {self.direction!r} has zero length")
-        fov = _positive("fov_y", self.fov_y, 180.0)
-        if fov >= 180.0:
-            raise ValueError(f"fov_y {self.fov_y!r} must be below 180")
-        vp = tuple(_int("viewport", v) for v in self.viewport) if np.ndim(self.viewport) == 1 else ()
-        if len(vp) != 2 or not all(1 <= v <= 65536 for v in vp):
-            raise ValueError(f"viewport {self.viewport!r} must be (w, h) in [1, 65536] pixels")
-        for k, v in (("position", p), ("direction", d / n), ("fov_y", fov), ("viewport", vp),
-                     ("far", _positive("far", self.far, MAX_COORD))):
-            object.__setattr__(self, k, v)
-
-    @property
-    def focal_px(self) -> float:
-        """viewport_h / (2 tan(fov_y / 2)): pixels per metre at distance 1 m."""
-        return self.viewport[1] / (2.0 * math.tan(math.radians(self.fov_y) / 2.0))
-
-    def frustum_planes(self) -> np.ndarray:
-        """(4, 3) inward normals of the side planes through the eye (right, left, top, bottom)."""
-        f = self.direction
-        s = np.cross(f, [0.0, 1.0, 0.0])
-        if np.linalg.norm(s) < 1e-9:  # straight up/down: same fallback up as look_at
-            s = np.cross(f, [0.0, 0.0, -1.0])
-        s /= np.linalg.norm(s)
-        u = np.cross(s, f)
-        ty = math.tan(math.radians(self.fov_y) / 2.0)
-        tx = ty * self.viewport[0] / self.viewport[1]
-        return np.stack([tx * f - s, tx * f + s, ty * f - u, ty * f + u])
 
 
 def screen_space_error(geometric_error, distance, camera: CameraView):
@@ -323,7 +275,7 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
         raise ValueError(f"camera must be a CameraView, got {type(camera).__name__}")
     if not isinstance(config, LodConfig):
         raise ValueError(f"config must be a LodConfig, got {type(config).__name__}")
-    ts = _positive("tile_size", tile_size, 1e6)
+    ts = as_positive("tile_size", tile_size, 1e6)
     if ts * INDEX_LIMIT < 4 * MAX_COORD:  # indices anywhere the camera can see must fit INDEX_LIMIT
         raise ValueError(f"tile_size {tile_size!r} too small: below {4 * MAX_COORD / INDEX_LIMIT:.3g} m")
     ext, h = _extent(extent), config.hysteresis

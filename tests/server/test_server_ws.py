@@ -8,6 +8,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
 from shared.wire import protocol as P
+from shared.wire.messages import CameraView, TileRef
 
 # Within 140 m only near and middle (instance) tiles are selected: no bakes needed.
 NEAR_FAR = 140.0
@@ -21,7 +22,7 @@ def hello(ws, world="mixed-300", have=()):
 
 
 def camera(ws, seq, pos, direction=(0.0, -0.2, 1.0), far=NEAR_FAR):
-    ws.send(P.make_camera(seq, pos, direction, 60.0, (640, 480), far))
+    ws.send(P.make_camera(seq, CameraView(pos, direction, 60.0, (640, 480), far)))
 
 
 def collect(ws, seq, timeout=60, have=frozenset()):
@@ -61,6 +62,23 @@ def test_stream_is_complete_nearest_first_without_duplicates(server):
         tileset2, tiles2, _ = collect(ws, 2, have=set(keys))
         sent_again = {(*m["key"], m["kind"]) for m in tiles2} & set(keys)
         assert not sent_again
+
+
+def test_reconnect_with_have_list_gets_none_of_it_again(server):
+    """The hello's ``have`` (typed [level, x, z, kind] refs) is honoured: nothing listed is resent."""
+    with connect(server.ws_url, max_size=None) as ws:
+        hello(ws)
+        camera(ws, 1, (30.0, 2.0, 30.0))
+        _, tiles, _ = collect(ws, 1)
+    held = [TileRef(*m["key"], m["kind"]) for m in tiles]
+    assert held
+    with connect(server.ws_url, max_size=None) as ws:
+        welcome = hello(ws, have=held)
+        assert welcome["lod"]["plant_near"] > 0  # the client's rings come from the server
+        camera(ws, 1, (30.0, 2.0, 30.0))
+        _, again, _ = collect(ws, 1, have=set(map(tuple, held)))
+        resent = {(*m["key"], m["kind"]) for m in again} & set(map(tuple, held))
+        assert not resent, f"{len(resent)} of {len(held)} listed tiles were sent again"
 
 
 def test_moved_camera_cancels_stale_tiles(server):
@@ -120,7 +138,7 @@ def test_oversize_frame_closes_1009(server):
 
 
 def mutations(rng):
-    good = [P.make_camera(1, (0, 2, 0), (0, 0, 1), 60, (64, 64), NEAR_FAR), P.make_hello("mixed-300"),
+    good = [P.make_camera(1, CameraView((0, 2, 0), (0, 0, 1), 60, (64, 64), NEAR_FAR)), P.make_hello("mixed-300"),
             P.pack({"type": "have", "tiles": [[0, 1, 2]]}), P.pack({"type": "ping"})]
     values = [None, True, -1, 2**64 - 1, -2**63, 1e308, float("nan"), float("inf"), "x" * 50, b"\x00" * 10, [], {}, [[1]],
               [1, 2, 3], {"a": 1}]

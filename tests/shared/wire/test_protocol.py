@@ -4,13 +4,24 @@ import msgpack
 import pytest
 
 from shared.wire import protocol as P
+from shared.wire.messages import CameraView, TileRef
 
 
 def test_round_trip_of_client_frames():
-    h = P.parse_client(P.make_hello("mixed-300", have=[(0, 1, 2)]))
-    assert h == {"type": "hello", "version": 1, "world": "mixed-300", "have": [(0, 1, 2)]}
-    c = P.parse_client(P.make_camera(3, (1, 2, 3), (0, 0, -2), 60, (1024, 768), 2000))
-    assert c["direction"] == [0.0, 0.0, -1.0] and c["seq"] == 3 and c["viewport"] == [1024, 768]
+    h = P.parse_client(P.make_hello("mixed-300", have=[TileRef(0, 1, 2, "far")]))
+    assert h == {"type": "hello", "version": 1, "world": "mixed-300", "have": [TileRef(0, 1, 2, "far")]}
+    c = P.parse_client(P.make_camera(3, CameraView((1, 2, 3), (0, 0, -2), 60, (1024, 768), 2000)))
+    assert isinstance(c["camera"], CameraView) and c["seq"] == 3
+    assert list(c["camera"].direction) == [0.0, 0.0, -1.0] and c["camera"].viewport == (1024, 768)
+
+
+def test_tile_entries_are_typed_refs_and_three_element_entries_mean_every_kind():
+    frame = P.make_tiles("release", [TileRef(1, -2, 3, "horizon")])
+    assert P.parse_client(frame)["tiles"] == [TileRef(1, -2, 3, "horizon")]
+    legacy = P.parse_client(P.pack({"type": "have", "tiles": [[0, 4, 5]]}))["tiles"]
+    assert legacy == [TileRef(0, 4, 5, k) for k in ("instances", "far", "horizon")]
+    with pytest.raises(P.ProtocolError, match="kind"):
+        P.parse_client(P.pack({"type": "have", "tiles": [[0, 4, 5, "meadow"]]}))
 
 
 @pytest.mark.parametrize("frame,code", [
