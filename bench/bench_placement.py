@@ -21,10 +21,10 @@ import tracemalloc
 
 import numpy as np
 
+from shared.wire.instances import encode_instances
 from shared.world.placement import (
     _mask_chunk,
     count_plants,
-    encode_instances,
     plants_in_tile,
     tiles_in_region,
 )

@@ -16,7 +16,7 @@ import numpy as np
 from shared.cloud.asset import BillboardCloud
 from shared.render.crossfade import alpha_threshold, band_state, keep_fraction
 from shared.world.far_tile import FarTile
-from shared.world.placement import decode_instances
+from shared.wire.instances import decode_instances
 from shared.plant.species import get_species
 
 KINDS = ("instances", "far", "horizon")

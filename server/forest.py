@@ -10,7 +10,8 @@ import asyncio
 from collections import OrderedDict
 from dataclasses import dataclass
 
-from shared.world.placement import encode_instances, plants_in_tile
+from shared.wire.instances import encode_instances
+from shared.world.placement import plants_in_tile
 from shared.world.tiles import MAX_LEVEL, TileKey
 from shared.world.spec import BUILTIN_WORLDS, WorldSpec, load_world
 

@@ -38,14 +38,13 @@ Output order: by species index, then by cell (row-major: z, then x).
 Coordinates: tiles must lie within +-:data:`shared.world.spec.MAX_ABS_COORD` metres.
 All placement maths is float64; the returned positions are float32 world
 coordinates, whose resolution is coarse far from the origin (about 1 cm at
-100 km, 4 m at 5e7 m); :func:`encode_instances` stores tile-relative values.
+100 km, 4 m at 5e7 m); :func:`shared.wire.instances.encode_instances` stores
+tile-relative values.
 """
 from __future__ import annotations
 
 import math
 import numbers
-import struct
-import zlib
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable, Iterator
@@ -53,22 +52,20 @@ from typing import Callable, Iterator
 import numpy as np
 from scipy.special import ndtr
 
-from shared.world.terrain import _mix, derive_key, fbm, hash_ints, height, height_and_gradient
+from shared.wire.instances import TilePlants, check_tile_index
+from shared.world.hashing import derive_key, hash_ints, mix64
+from shared.world.noise import fbm
 from shared.world.spec import MAX_ABS_COORD, WorldSpec
+from shared.world.terrain import height, height_and_gradient
 
 __all__ = [
-    "TilePlants",
     "plants_in_tile",
     "plants_in_region",
     "count_plants",
     "tiles_in_region",
-    "encode_instances",
-    "decode_instances",
     "cross_distance",
     "precedence",
     "mask_value",
-    "HEADER_SIZE",
-    "BYTES_PER_PLANT",
 ]
 
 # Survival probability S(rho) of a jittered-grid candidate under step 2 for
@@ -93,35 +90,6 @@ _MASK_OCTAVES = 3
 _MASK_STEPS = 16                        # mask lattice nodes per scale_m
 _CHUNK = 64                             # mask lattice cells per cached chunk side
 _MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is ~uniform
-
-HEADER = struct.Struct("<4sIiI")        # magic, count, base height (cm), tile key
-HEADER_SIZE = HEADER.size               # 16
-BYTES_PER_PLANT = 8
-_MAGIC = b"CFI1"
-
-
-@dataclass(frozen=True, eq=False)
-class TilePlants:
-    """Plant instances of one tile (N plants).
-
-    positions (N, 3) float32  world x, y (terrain height), z in metres
-    rotation  (N,)   float32  radians about +Y, in [0, 2 pi)
-    scale     (N,)   float32  size multiplier, within the rule's scale range
-    species   (N,)   uint8    index into ``world.species``
-    """
-
-    positions: np.ndarray
-    rotation: np.ndarray
-    scale: np.ndarray
-    species: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.species.shape[0])
-
-    @staticmethod
-    def empty() -> "TilePlants":
-        return TilePlants(np.zeros((0, 3), np.float32), np.zeros(0, np.float32),
-                          np.zeros(0, np.float32), np.zeros(0, np.uint8))
 
 
 @dataclass(frozen=True)
@@ -242,14 +210,7 @@ def mask_value(world: WorldSpec, scale_m: float, x, z) -> np.ndarray:
 def _check_tile(world: WorldSpec, tx, tz):
     if not isinstance(world, WorldSpec):
         raise ValueError(f"world must be a WorldSpec, got {type(world).__name__}")
-    for name, v in (("tx", tx), ("tz", tz)):
-        if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-            raise ValueError(f"{name} must be an integer, got {v!r}")
-    lim = MAX_ABS_COORD / world.tile_size
-    if max(abs(int(tx)), abs(int(tx) + 1), abs(int(tz)), abs(int(tz) + 1)) > lim:
-        raise ValueError(f"tile ({tx}, {tz}) lies beyond +-{MAX_ABS_COORD:g} m "
-                         f"(|tile index| + 1 <= {int(lim)} for tile_size {world.tile_size:g})")
-    return int(tx), int(tz)
+    return check_tile_index(world.tile_size, tx, tz)
 
 
 def _candidates(plan: _Plan, box):
@@ -273,7 +234,7 @@ def _candidates(plan: _Plan, box):
     # can be taken in cell units in float32 and stay exactly symmetric.
     ux = (h >> _S40).astype(np.float32) * _INV24
     uz = ((h >> _S16) & _LOW24).astype(np.float32) * _INV24
-    g = _mix(h ^ _SALT_PRIORITY)
+    g = mix64(h ^ _SALT_PRIORITY)
     prio = (g >> _S32).astype(np.uint32)
     core = (slice(1, nz + 1), slice(1, nx + 1))
     cux, cuz, cp = ux[core], uz[core], prio[core]
@@ -463,7 +424,7 @@ def _near(grid, x, z, rad):
 
 def _looks(world: WorldSpec, index: int, h: np.ndarray):
     """Rotation and scale (float32) of plants from their cell hashes."""
-    g = _mix(h ^ _SALT_LOOK)
+    g = mix64(h ^ _SALT_LOOK)
     rot = ((g >> _S32).astype(np.float64) * (2 * np.pi / 4294967296.0)).astype(np.float32)
     np.minimum(rot, _BELOW_TWO_PI, out=rot)
     lo, hi = world.species[index].scale
@@ -584,95 +545,3 @@ def count_plants(world: WorldSpec, region=None,
     for rule, c in zip(world.species, counts):
         out[rule.species] = out.get(rule.species, 0) + int(c)
     return out
-
-
-def _tile_key(world: WorldSpec, tx: int, tz: int) -> int:
-    return zlib.crc32(f"{world.id}:{tx}:{tz}".encode("ascii"))
-
-
-def encode_instances(world: WorldSpec, tx: int, tz: int, plants: TilePlants) -> bytes:
-    """Compact bytes of a tile's plants: a 16-byte header + 8 bytes per plant.
-
-    Layout, little-endian:
-
-    header  magic ``b"CFI1"`` | uint32 count N | int32 base height in cm
-            (the lowest plant's y, rounded) | uint32 crc32 of
-            ``f"{world.id}:{tx}:{tz}"`` (catches decoding against the wrong
-            world or tile)
-    plant   4 x uint16: x, y, z, packed, where
-            x = round((x - tx*S) / S * 65535), S = tile_size, z likewise
-            (error <= S / 131070, 0.38 mm for 50 m tiles);
-            y = round(y * 100) - base, centimetres (error <= 5 mm; the
-            tile's plants must span < 655.35 m of height);
-            packed bits 0-3 species index, 4-9 rotation in steps of
-            2 pi / 64 (error <= pi / 64 rad, wrapping), 10-15 scale in 63
-            steps over the rule's (min, max) (error <= (max - min) / 126).
-    """
-    tx, tz = _check_tile(world, tx, tz)
-    n = len(plants)
-    sp = np.asarray(plants.species)
-    pos = np.asarray(plants.positions, dtype=np.float64).reshape(n, 3)
-    if sp.shape != (n,) or np.asarray(plants.rotation).shape != (n,) or np.asarray(plants.scale).shape != (n,):
-        raise ValueError("plants: positions, rotation, scale and species must have matching lengths")
-    if n and int(sp.max()) >= len(world.species):
-        raise ValueError(f"plants.species holds index {int(sp.max())} but the world has "
-                         f"{len(world.species)} rules")
-    if not np.all(np.isfinite(pos)):
-        raise ValueError("plants.positions must be finite")
-    ts = world.tile_size
-    qx = np.rint((pos[:, 0] - tx * ts) / ts * 65535.0)
-    qz = np.rint((pos[:, 2] - tz * ts) / ts * 65535.0)
-    # float32 positions of far tiles may round past the border by one ulp.
-    far = (max(abs(tx), abs(tz)) + 1) * ts
-    slack = 1.0 + float(np.spacing(np.float32(far))) / ts * 65535.0
-    if n and (qx.min() < -slack or qx.max() > 65535 + slack or qz.min() < -slack or qz.max() > 65535 + slack):
-        raise ValueError(f"plants lie outside tile ({tx}, {tz})")
-    np.clip(qx, 0, 65535, out=qx)
-    np.clip(qz, 0, 65535, out=qz)
-    ycm = np.rint(pos[:, 1] * 100.0)
-    base = int(ycm.min()) if n else 0
-    qy = ycm - base
-    if n and qy.max() > 65535:
-        raise ValueError(f"plants of tile ({tx}, {tz}) span {qy.max() / 100:.2f} m of height (max 655.35)")
-    lo = np.array([r.scale[0] for r in world.species])[sp.astype(np.intp)] if n else np.zeros(0)
-    hi = np.array([r.scale[1] for r in world.species])[sp.astype(np.intp)] if n else np.zeros(0)
-    span = np.where(hi > lo, hi - lo, 1.0)
-    qs = np.clip(np.rint((np.asarray(plants.scale, np.float64) - lo) / span * 63.0), 0, 63)
-    qr = np.rint(np.asarray(plants.rotation, np.float64) * (64.0 / (2 * np.pi))) % 64
-    packed = sp.astype(np.uint16) | (qr.astype(np.uint16) << 4) | (qs.astype(np.uint16) << 10)
-    rec = np.empty((n, 4), "<u2")
-    rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3] = qx, qy, qz, packed
-    return HEADER.pack(_MAGIC, n, base, _tile_key(world, tx, tz)) + rec.tobytes()
-
-
-def decode_instances(world: WorldSpec, tx: int, tz: int, data: bytes) -> TilePlants:
-    """Inverse of :func:`encode_instances`; ValueError for malformed data."""
-    tx, tz = _check_tile(world, tx, tz)
-    if not isinstance(data, (bytes, bytearray, memoryview)):
-        raise ValueError(f"data must be bytes, got {type(data).__name__}")
-    data = bytes(data)
-    if len(data) < HEADER_SIZE:
-        raise ValueError(f"instance data too short: {len(data)} bytes, header is {HEADER_SIZE}")
-    magic, n, base, key = HEADER.unpack_from(data)
-    if magic != _MAGIC:
-        raise ValueError(f"bad instance header: magic {magic!r}, expected {_MAGIC!r}")
-    if key != _tile_key(world, tx, tz):
-        raise ValueError(f"bad instance header: data is not for tile ({tx}, {tz}) of world {world.id}")
-    if len(data) != HEADER_SIZE + BYTES_PER_PLANT * n:
-        raise ValueError(f"instance data length {len(data)} does not match header count {n} "
-                         f"(expected {HEADER_SIZE + BYTES_PER_PLANT * n})")
-    rec = np.frombuffer(data, "<u2", offset=HEADER_SIZE).reshape(n, 4).astype(np.int64)
-    packed = rec[:, 3]
-    sp = packed & 15
-    if n and int(sp.max()) >= len(world.species):
-        raise ValueError(f"instance data holds species index {int(sp.max())}, world has {len(world.species)}")
-    ts = world.tile_size
-    pos = np.empty((n, 3), np.float64)
-    pos[:, 0] = tx * ts + rec[:, 0] * (ts / 65535.0)
-    pos[:, 1] = (rec[:, 1] + base) / 100.0
-    pos[:, 2] = tz * ts + rec[:, 2] * (ts / 65535.0)
-    rot = ((packed >> 4) & 63) * (2 * np.pi / 64.0)
-    lo = np.array([r.scale[0] for r in world.species] or [0.0])[sp]
-    hi = np.array([r.scale[1] for r in world.species] or [0.0])[sp]
-    sc = lo + ((packed >> 10) & 63) / 63.0 * (hi - lo)
-    return TilePlants(pos.astype(np.float32), rot.astype(np.float32), sc.astype(np.float32), sp.astype(np.uint8))

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from shared.plant.species import PRESETS
+from shared.wire.instances import MAX_ABS_COORD  # re-exported: the world's coordinate bound
 
 __all__ = [
     "SpeciesRule",
@@ -50,9 +51,6 @@ __all__ = [
     "load_world",
 ]
 
-# Placement works in float64 world metres and hashes int64 cell indices; 1e9 m
-# keeps both exact to well below a millimetre. Tiles beyond raise ValueError.
-MAX_ABS_COORD = 1e9
 # Highest normalised density (plants per m^2 * min_distance^2) that the
 # priority dart throwing of shared.world.placement can reach (about 0.363).
 MAX_PACKING = 0.36
@@ -259,10 +257,6 @@ class WorldSpec:
         if len(sp) > MAX_SPECIES:
             raise _err(o, "species", f"{len(sp)} rules", f"at most {MAX_SPECIES} rules")
         _set(self, "species", sp)
-
-    @property
-    def bounded(self) -> bool:
-        return self.extent is not None
 
     @property
     def species_names(self) -> tuple[str, ...]:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from shared.cloud.asset import BillboardCloud
-from shared.world.placement import decode_instances
+from shared.wire.instances import decode_instances
 from shared.world.spec import load_world
 
 
