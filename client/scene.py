@@ -18,7 +18,7 @@ from shared.wire.messages import TileRef
 from shared.world.tiles import LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, keep_fraction
 from shared.world.far_tile import FarTile
-from shared.world.placement import decode_instances
+from shared.wire.instances import decode_instances
 from shared.plant.species import get_species
 
 @dataclass
