@@ -1,4 +1,9 @@
-"""Draw billboard clouds, lit from their normal textures, pre-lit, or colour only."""
+"""Draw billboard clouds, lit from their normal textures, pre-lit, or colour only.
+
+One cloud with a model matrix (the baker's checks, the evaluator, horizon tiles),
+or, instanced, every plant of a species that shows its cloud in one call, each
+with its own position, scale, yaw and alpha-test threshold (the crossfade).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -6,20 +11,27 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from shared.render.camera import Camera
 from shared.cloud.asset import LIGHTING_MODES, BillboardCloud
-from shared.render.lighting import Light
 from shared.gl.shaders import load_program
 from shared.gl.upload import set_uniforms, upload_texture
+from shared.render.camera import Camera
+from shared.render.lighting import Light
+from shared.render.materials import cloud_material_uniforms
+from shared.render.passes.instances import INSTANCE_LAYOUT, InstanceBuffer
+from shared.render.passes.view import NO_DEBUG, view_uniforms
 
 
 @dataclass
 class GpuCloud:
+    """GL resources of one uploaded cloud, owned by the :class:`BillboardPass`."""
+
     vao: moderngl.VertexArray
     buffers: list
     textures: list
     n_indices: int
     materials: dict
+    quads: int = 0
+    instances: InstanceBuffer | None = None
 
 
 def cloud_vertices(cloud: BillboardCloud) -> tuple[np.ndarray, np.ndarray]:
@@ -32,65 +44,86 @@ def cloud_vertices(cloud: BillboardCloud) -> tuple[np.ndarray, np.ndarray]:
     return np.hstack([pos, nrm, uv]).astype("f4"), tris.astype("u4")
 
 
+def lighting_uniforms(mode: str) -> dict:
+    """The billboard shader's lighting switch; ValueError for an unknown mode."""
+    if mode not in LIGHTING_MODES:
+        raise ValueError(f"lighting mode {mode!r} must be one of {LIGHTING_MODES}")
+    return {"lighting_mode": LIGHTING_MODES.index(mode), "texture0": 0, "texture1": 1, "texture2": 2}
+
+
 class BillboardPass:
     """Owns the GL resources of the clouds it uploads."""
 
-    def __init__(self, ctx: moderngl.Context):
+    def __init__(self, ctx: moderngl.Context, instanced: bool = False):
         self.ctx = ctx
-        self.prog = load_program(ctx, "billboard.vert", "billboard.frag")
+        self.instanced = bool(instanced)
+        self.prog = load_program(ctx, "billboard.vert", "billboard.frag", {"INSTANCED": 1} if instanced else None)
         self._uploaded: list[GpuCloud] = []
 
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
+        """Quads and the three atlases (colour, normal, pre-lit) of ``cloud``."""
         verts, tris = cloud_vertices(cloud)
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
-        vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")],
-                                    ibo, skip_errors=True)
+        inst = InstanceBuffer(self.ctx) if self.instanced else None
+        bindings = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")]
+        if inst is not None:
+            bindings.append((inst.buffer, INSTANCE_LAYOUT, "in_instance", "in_yaw_threshold"))
+        vao = self.ctx.vertex_array(self.prog, bindings, ibo, skip_errors=True)
+        # alpha_max 254: the dithered coverage never reaches 255, so threshold 1.0 shows nothing
         texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254),
                 upload_texture(self.ctx, cloud.normal, repeat=False),
                 upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254)]
-        gpu = GpuCloud(vao, [vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}))
+        gpu = GpuCloud(vao, [vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst)
         self._uploaded.append(gpu)
         return gpu
 
     def draw(self, gpu: GpuCloud, camera: Camera, light: Light, aspect: float,
              model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, mode: str = "normal",
-             fog: tuple | None = None, debug_color=(0.0, 0.0, 0.0, 0.0)) -> int:
-        """Draw one cloud. ``fog`` is (colour, density per metre); programs are shared,
-        so every draw sets all of its uniforms."""
-        if mode not in LIGHTING_MODES:
-            raise ValueError(f"lighting mode {mode!r} must be one of {LIGHTING_MODES}")
+             fog: tuple | None = None, debug_color=NO_DEBUG) -> int:
+        """Draw one cloud. ``fog`` is (colour, density per metre); returns the draw calls issued."""
+        if self.instanced:
+            raise ValueError("an instanced BillboardPass draws with draw_instances()")
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
-        leaf = gpu.materials.get("leaf", {"specular": 0.08, "shininess": 24.0, "translucency": 0.5})
-        bark = gpu.materials.get("bark", {"specular": 0.15, "shininess": 12.0, "translucency": 0.0})
-        self.ctx.enable(moderngl.DEPTH_TEST)
-        self.ctx.disable(moderngl.CULL_FACE)
-        for i, t in enumerate(gpu.textures):
-            t.use(i)
-        set_uniforms(self.prog, {
-            "m_proj": camera.projection(aspect), "m_view": camera.view(), "m_model": m,
-            "camera_pos": camera.position, "view_forward": camera.forward, "ortho": camera.is_ortho,
-            "texture0": 0, "texture1": 1, "texture2": 2,
-            "lighting_mode": LIGHTING_MODES.index(mode), "alpha_cutoff": float(alpha_cutoff),
-            "leaf_material": (leaf["specular"], leaf["shininess"], leaf["translucency"]),
-            "bark_material": (bark["specular"], bark["shininess"], 0.0),
-            "fog_color": fog[0] if fog else (0.0, 0.0, 0.0), "fog_density": float(fog[1]) if fog else 0.0,
-            "fog_origin": camera.position, "debug_color": tuple(debug_color),
-            **light.uniforms(),
-        })
+        self._begin(gpu, {**view_uniforms(camera, light, aspect, fog, debug_color, m), **lighting_uniforms(mode),
+                          "alpha_cutoff": float(alpha_cutoff)})
         if "m_model_normal" in self.prog:
             self.prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
         gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         return 1
 
+    def draw_instances(self, gpu: GpuCloud, instances: np.ndarray, frame_uniforms: dict, mode: str = "normal",
+                       debug_color=NO_DEBUG, band_color=(0.0, 0.0, 0.0)) -> int:
+        """Draw ``instances`` (N, 7) rows (x, y, z, scale, cos yaw, sin yaw, alpha threshold) of one cloud."""
+        if gpu.instances is None:
+            raise ValueError("this cloud was uploaded by a BillboardPass without instancing")
+        n = gpu.instances.fill(instances)
+        if n == 0:
+            return 0
+        self._begin(gpu, {**frame_uniforms, **lighting_uniforms(mode), "alpha_cutoff": 0.5,
+                          "debug_color": tuple(debug_color), "debug_band_color": tuple(band_color)})
+        gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices, instances=n)
+        return 1
+
+    def _begin(self, gpu: GpuCloud, uniforms: dict) -> None:
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.disable(moderngl.CULL_FACE)
+        for i, t in enumerate(gpu.textures):
+            t.use(i)
+        set_uniforms(self.prog, {**uniforms, **cloud_material_uniforms(gpu.materials)})
+
     def release(self, gpu: GpuCloud) -> None:
+        """Release one uploaded cloud's GL objects."""
         gpu.vao.release()
         for obj in gpu.buffers + gpu.textures:
             obj.release()
+        if gpu.instances is not None:
+            gpu.instances.release()
         if gpu in self._uploaded:
             self._uploaded.remove(gpu)
 
     def release_all(self) -> None:
+        """Release everything this pass uploaded."""
         for gpu in list(self._uploaded):
             self.release(gpu)

@@ -6,17 +6,20 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from shared.render.camera import Camera
 from shared.cloud.asset import BillboardCloud
-from shared.world.far_tile import VERTEX_FORMAT, FarTile
-from shared.gl.context import is_software
-from shared.render.lighting import Light
 from shared.gl.shaders import load_program
-from shared.gl.upload import set_uniforms
+from shared.gl.upload import default_anisotropy, set_uniforms
+from shared.render.camera import Camera
+from shared.render.lighting import Light
+from shared.render.materials import cloud_material_uniforms
+from shared.render.passes.view import NO_DEBUG, view_uniforms
+from shared.world.far_tile import VERTEX_FORMAT, FarTile
 
 
 @dataclass
 class GpuFarTile:
+    """GL resources of one merged far tile; ``bounds`` (2, 3) its box."""
+
     vao: moderngl.VertexArray
     vbo: moderngl.Buffer
     ibo: moderngl.Buffer
@@ -45,15 +48,13 @@ class FarTilePass:
             tex.repeat_x = tex.repeat_y = False
             tex.build_mipmaps()
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            if not is_software(ctx):
-                tex.anisotropy = min(8.0, ctx.max_anisotropy)
+            tex.anisotropy = default_anisotropy(ctx)
             self.textures.append(tex)
-        mats = clouds[0].meta.get("materials", {})
-        self.leaf = mats.get("leaf", {"specular": 0.08, "shininess": 24.0, "translucency": 0.5})
-        self.bark = mats.get("bark", {"specular": 0.15, "shininess": 12.0})
+        self.materials = cloud_material_uniforms(clouds[0].meta.get("materials"))
         self._tiles: list[GpuFarTile] = []
 
     def upload(self, tile: FarTile) -> GpuFarTile:
+        """One tile's merged quads (its layers must be this pass's species clouds)."""
         if tile.layers != self.layers:
             raise ValueError("tile was merged against a different species set")
         vbo = self.ctx.buffer(tile.vertices.tobytes())
@@ -65,21 +66,16 @@ class FarTilePass:
         return gpu
 
     def begin(self, camera: Camera, light: Light, aspect: float, mode: str = "normal",
-              alpha_cutoff: float = 0.5, fog: tuple | None = None, debug_color=(0.0, 0.0, 0.0, 0.0)) -> None:
+              alpha_cutoff: float = 0.5, fog: tuple | None = None, debug_color=NO_DEBUG) -> None:
         """Per-frame state shared by every tile drawn after it; ``fog`` is (colour, density)."""
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
         for i, t in enumerate(self.textures):
             t.use(i)
         set_uniforms(self.prog, {
-            "m_proj": camera.projection(aspect), "m_view": camera.view(), "camera_pos": camera.position,
+            **view_uniforms(camera, light, aspect, fog, debug_color), **self.materials,
             "texture0": 0, "texture1": 1, "alpha_cutoff": float(alpha_cutoff),
             "lighting_mode": 0 if mode == "normal" else 2,
-            "leaf_material": (self.leaf["specular"], self.leaf["shininess"], self.leaf["translucency"]),
-            "bark_material": (self.bark["specular"], self.bark["shininess"], 0.0),
-            "fog_color": fog[0] if fog else (0.0, 0.0, 0.0), "fog_density": float(fog[1]) if fog else 0.0,
-            "fog_origin": camera.position, "debug_color": tuple(debug_color),
-            **light.uniforms(),
         })
 
     def draw(self, gpu: GpuFarTile) -> int:
@@ -90,12 +86,14 @@ class FarTilePass:
         return 1
 
     def release(self, gpu: GpuFarTile) -> None:
+        """Release one uploaded tile."""
         for obj in (gpu.vao, gpu.vbo, gpu.ibo):
             obj.release()
         if gpu in self._tiles:
             self._tiles.remove(gpu)
 
     def release_all(self) -> None:
+        """Release every tile and the species texture arrays."""
         for gpu in list(self._tiles):
             self.release(gpu)
         for t in self.textures:

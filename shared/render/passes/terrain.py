@@ -1,0 +1,65 @@
+"""Draw terrain tiles: one height-field grid mesh per tile, one draw call each."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from shared.gl.shaders import load_program
+from shared.gl.upload import set_uniforms
+from shared.world.terrain import terrain_tile_mesh
+
+
+@dataclass
+class GpuTerrainTile:
+    """GL resources of one terrain tile, owned by the :class:`TerrainPass`."""
+
+    vao: moderngl.VertexArray
+    vbo: moderngl.Buffer
+    ibo: moderngl.Buffer
+    n_indices: int
+
+    @property
+    def nbytes(self) -> int:
+        return self.vbo.size + self.ibo.size
+
+
+class TerrainPass:
+    """Meshes terrain tiles of a world and draws them; owns what it uploads."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self.prog = load_program(ctx, "terrain.vert", "terrain.frag")
+        self._uploaded: list[GpuTerrainTile] = []
+
+    def upload(self, world, level: int, x: int, z: int) -> GpuTerrainTile:
+        """The mesh of pyramid tile (level, x, z); coarser grids for coarser (farther) tiles."""
+        pos, nrm, tris = terrain_tile_mesh(world, x, z, level=level, resolution=16 if level else 24)
+        vbo = self.ctx.buffer(np.hstack([pos, nrm]).astype("f4").tobytes())
+        ibo = self.ctx.buffer(tris.astype("u4").tobytes())
+        vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f", "in_position", "in_normal")], ibo)
+        gpu = GpuTerrainTile(vao, vbo, ibo, tris.size)
+        self._uploaded.append(gpu)
+        return gpu
+
+    def begin(self, frame_uniforms: dict) -> None:
+        """Set the view uniforms (:func:`shared.render.passes.view.view_uniforms`) for the tiles that follow."""
+        set_uniforms(self.prog, frame_uniforms)
+
+    def draw(self, gpu: GpuTerrainTile) -> int:
+        """One draw call for the tile."""
+        gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        return 1
+
+    def release(self, gpu: GpuTerrainTile) -> None:
+        """Release one tile's GL objects."""
+        for obj in (gpu.vao, gpu.vbo, gpu.ibo):
+            obj.release()
+        if gpu in self._uploaded:
+            self._uploaded.remove(gpu)
+
+    def release_all(self) -> None:
+        """Release every uploaded tile."""
+        for gpu in list(self._uploaded):
+            self.release(gpu)
