@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 
 from shared.render.camera import Camera
 from shared.cloud.asset import BillboardCloud

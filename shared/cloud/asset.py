@@ -82,10 +82,6 @@ class BillboardCloud:
     def id(self) -> str:
         return self.meta.get("id", "")
 
-    @property
-    def has_prelit(self) -> bool:
-        return self.prelit.shape == self.color.shape
-
     def atlas_bytes(self) -> int:
         """GPU memory of the atlases with full mip chains (x 4/3)."""
         return int((self.color.nbytes + self.normal.nbytes + self.prelit.nbytes) * 4 / 3)

@@ -5,7 +5,7 @@ Lengths are in metres, angles in degrees.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -64,9 +64,6 @@ class Species:
     leaves: Leaves
     bark: str = "oak"
     tags: tuple = field(default_factory=tuple)
-
-    def with_(self, **kw) -> "Species":
-        return replace(self, **kw)
 
 
 OAK = Species(
@@ -134,7 +131,6 @@ FERN = Species(
 )
 
 PRESETS: dict[str, Species] = {s.name: s for s in (OAK, SPRUCE, BIRCH, HAZEL, FERN)}
-DEFAULT_SPECIES = "oak"
 
 
 def get_species(name: str) -> Species:
