@@ -53,9 +53,7 @@ import os
 import platform
 import shlex
 import shutil
-import socket
 import statistics
-import subprocess
 import sys
 import tempfile
 import threading
@@ -71,7 +69,8 @@ sys.path.insert(0, str(ROOT))
 import websockets  # noqa: E402
 from websockets.asyncio.client import connect  # noqa: E402
 
-from shared import protocol as P  # noqa: E402
+from client.local_server import LocalServer  # noqa: E402
+from shared.wire import protocol as P  # noqa: E402
 
 WORLD = "mixed-300"
 VIEWPORT = (1024, 768)
@@ -80,49 +79,10 @@ MiB = 1 << 20
 
 
 # ---- the server ------------------------------------------------------------------------
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Server:
-    """A real server on a loopback port, as tests/server/conftest.py starts one."""
-
-    def __init__(self, cache_dir: Path, workers: int):
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        self.ws_url = f"ws://127.0.0.1:{self.port}/ws"
-        self.log_path = cache_dir.parent / "server.log"
-        self.log = open(self.log_path, "w")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--port", str(self.port), "--cache", str(cache_dir),
-             "--world", WORLD, "--log-level", "warning", "--workers", str(workers)],
-            stdout=self.log, stderr=subprocess.STDOUT, cwd=ROOT)
-        deadline = time.time() + 30
-        while time.time() < deadline:
-            if self.proc.poll() is not None:
-                break
-            try:
-                if httpx.get(self.url + "/api/health", timeout=1).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                time.sleep(0.2)
-        self.stop()
-        raise RuntimeError("server did not start: " + self.log_path.read_text())
-
-    def health(self) -> dict:
-        return httpx.get(self.url + "/api/health", timeout=10).json()
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        self.log.close()
+def start_server(cache_dir: Path, workers: int) -> LocalServer:
+    """A real server on a loopback port, as the tests start one, its log next to the cache."""
+    return LocalServer(cache_dir.parent / "server.log", world=WORLD, cache=cache_dir, workers=workers,
+                       start_timeout=30, stop_timeout=15, cwd=ROOT)
 
 
 # ---- memory ----------------------------------------------------------------------------
@@ -192,7 +152,7 @@ def timed_get(client: httpx.Client, url: str) -> tuple[float, bytes]:
     return dt, r.content
 
 
-def cold_bakes(server: Server, quick: bool) -> list[tuple]:
+def cold_bakes(server: LocalServer, quick: bool) -> list[tuple]:
     rows = []
     with httpx.Client(base_url=server.url, timeout=600) as c:
         species = c.get(f"/api/worlds/{WORLD}/species").json()
@@ -345,8 +305,8 @@ def main() -> int:
           f"{os.getloadavg()[0]:.1f}\n")
 
     tmp = Path(tempfile.mkdtemp(prefix="cf-bench-"))
-    server = Server(tmp / "cache", args.workers)
-    sampler = MemorySampler(server.proc.pid)
+    server = start_server(tmp / "cache", args.workers)
+    sampler = MemorySampler(server.pid)
     sampler.start()
     t_start = time.perf_counter()
     try:
@@ -389,10 +349,10 @@ def main() -> int:
         for name in scenarios:
             for n in clients:
                 bakes0 = server.health()["bakes"]
-                t0, cpu0 = time.perf_counter(), cpu_seconds(server.proc.pid)
+                t0, cpu0 = time.perf_counter(), cpu_seconds(server.pid)
                 stats, wall = asyncio.run(stream_run(server.ws_url, n, paths[name], args.far, budget,
                                                      args.update_timeout, compression))
-                cpu = (cpu_seconds(server.proc.pid) - cpu0) / (time.perf_counter() - t0)
+                cpu = (cpu_seconds(server.pid) - cpu0) / (time.perf_counter() - t0)
                 peak = sampler.peak(t0, time.perf_counter())
                 mem_rows.append((f"peak during {name}, {n} client{'s' if n > 1 else ''}", *peak))
                 bakes = server.health()["bakes"] - bakes0

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from client.app import ForestClient
-from client.cli import local_server
+from client.local_server import LocalServer
 from client.headless import rss_mb
 from client.renderer import RenderOptions
 from shared.render.camera import Camera
@@ -54,12 +54,10 @@ def measure_one(wfile: Path, label: str, frames: int, size, far: float) -> dict:
     from shared.world.spec import WorldSpec
     world = WorldSpec.from_json(wfile.read_text())
     ctx = create_context(window=False)
-    with local_server(str(wfile), None, wfile.with_suffix(".log")) as url:
-        import subprocess
-        client = ForestClient(url, ctx)
+    with LocalServer(wfile.with_suffix(".log"), world=str(wfile), workers=1) as server:
+        client = ForestClient(server.url, ctx)
         client.wait_ready(timeout=900)
-        server_pid = int(subprocess.run(["pgrep", "-f", "--", f"--world {wfile}"], capture_output=True,
-                                        text=True).stdout.split()[0])
+        server_pid = server.pid
         target = OffscreenTarget(ctx, size, samples=0)
         times, mem_c, mem_s = [], [], []
         for i in range(frames):

@@ -31,7 +31,7 @@ from skimage.metrics import structural_similarity
 
 from client.app import ForestClient
 from client.camera_path import CameraPath
-from client.cli import local_server
+from client.local_server import LocalServer
 from client.renderer import RenderOptions
 from shared.gl.context import create_context, describe
 from shared.render.lighting import Light
@@ -152,9 +152,9 @@ def main():
     machine = f"{platform.processor() or platform.machine()}, {describe(ctx)}"
     print(f"command: {' '.join(sys.argv)}\nmachine: {machine}\n", flush=True)
     results = {}
-    with local_server(None, args.cache, Path("/tmp/cloudforest-table1-server.log"), workers=1) as url:
+    with LocalServer(Path("/tmp/cloudforest-table1-server.log"), cache=args.cache, workers=1) as server:
         for name in args.worlds.split(","):
-            results[name] = run_world(ctx, url, name, args.frames, size, args.samples, args.far)
+            results[name] = run_world(ctx, server.url, name, args.frames, size, args.samples, args.far)
     print(f"\n| scene | mode | plant positions | displayed plants (near / band / middle) | handled vertices "
           f"| fps min / median / max | draw calls | MB streamed | machine |")
     print("|---|---|---:|---|---:|---|---:|---:|---|")

@@ -8,56 +8,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
-import subprocess
 import sys
-import time
-from contextlib import contextmanager
 from pathlib import Path
 
-import httpx
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@contextmanager
-def local_server(world: str | None, cache: str | None, log_path: Path, workers: int = 1):
-    port = free_port()
-    cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--log-level", "warning",
-           "--workers", str(workers)]
-    if world:
-        cmd += ["--world", world]
-    if cache:
-        cmd += ["--cache", cache]
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    log = open(log_path, "w")
-    proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.time() + 60
-        while True:
-            if proc.poll() is not None:
-                raise RuntimeError(f"the local server exited; see {log_path}")
-            try:
-                if httpx.get(url + "/api/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.time() > deadline:
-                raise RuntimeError(f"the local server did not start within 60 s; see {log_path}")
-            time.sleep(0.2)
-        yield url
-    finally:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        log.close()
+from .local_server import LocalServer
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -94,8 +48,8 @@ def main(argv=None) -> int:
     try:
         if args.server:
             return run(args, args.server.rstrip("/"), out)
-        with local_server(args.world, args.cache, out / "server.log") as url:
-            return run(args, url, out)
+        with LocalServer(out / "server.log", world=args.world, cache=args.cache, workers=1) as server:
+            return run(args, server.url, out)
     except (RuntimeError, ValueError, TimeoutError) as err:
         print(f"cloudforest-view: error: {err}", file=sys.stderr)
         return 2

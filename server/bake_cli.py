@@ -17,10 +17,11 @@ def _plant_args(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_plant(args) -> int:
+    """``plant``: a preset or model file as a model file, PNG views and triangle counts."""
     from PIL import Image
 
-    from shared.render.reference import composite, render_views
     from shared.plant.sources import load_plant
+    from shared.render.reference import composite, render_views
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -63,14 +64,15 @@ class _Progress:
 
 
 def cmd_cloud(args) -> int:
+    """``cloud``: bake a plant's billboard cloud; write the asset, GLB, atlas PNGs, previews and quality numbers."""
     import numpy as np
     from PIL import Image
 
     from server.bake.cloud_baker import build_cloud
     from server.evaluate import Evaluator
     from shared.gl.context import create_context
-    from shared.render.reference import composite
     from shared.plant.sources import load_plant
+    from shared.render.reference import composite
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -86,14 +88,14 @@ def cmd_cloud(args) -> int:
     glb.write_bytes(cloud.to_glb())
     Image.fromarray(cloud.color).save(out / f"{stem}_atlas_color.png")
     Image.fromarray(cloud.normal[..., :3]).save(out / f"{stem}_atlas_normal.png")
-    ev = Evaluator(ctx, model, n_views=args.views)
-    metrics = ev.evaluate(cloud)
-    # Preview: geometry | normal-mapped billboards | colour only, side and top.
-    rows = []
-    for view in (0, int(np.argmax([c.position[1] for c in ev.cameras]))):
-        ref, img = ev.render_pair(cloud, view)
-        _, flat = ev.render_pair(cloud, view, mode="color")
-        rows.append(np.hstack([composite(ref), composite(img), composite(flat)]))
+    with Evaluator(ctx, model, n_views=args.views) as ev:
+        metrics = ev.evaluate(cloud)
+        # Preview: geometry | normal-mapped billboards | colour only, side and top.
+        rows = []
+        for view in (0, int(np.argmax([c.position[1] for c in ev.cameras]))):
+            ref, img = ev.render_pair(cloud, view)
+            _, flat = ev.render_pair(cloud, view, mode="color")
+            rows.append(np.hstack([composite(ref), composite(img), composite(flat)]))
     Image.fromarray(np.vstack(rows)).save(out / f"{stem}_preview.png")
     (out / f"{stem}_metrics.json").write_text(json.dumps({"meta": cloud.meta, "metrics": metrics}, indent=2))
     print(f"{stem}: {cloud.n_billboards} billboards ({cloud.meta.get('n_clusters')} clusters, method {args.method}), "
@@ -106,8 +108,9 @@ def cmd_cloud(args) -> int:
 
 
 def cmd_world(args) -> int:
-    from server.world_report import report
+    """``world``: a world's plant counts per species, density map and shaded relief."""
     from server.cli_args import parse_region
+    from server.world_report import report
     region = parse_region(args.region)
     if region is not None and not (region[0] < region[2] and region[1] < region[3]):
         raise ValueError(f"--region {args.region!r} must be x0,z0,x1,z1 with x0 < x1 and z0 < z1")
@@ -124,11 +127,13 @@ def cmd_world(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    """``evaluate``: the quality report of :mod:`server.quality_report`."""
     from server.quality_report import run_report
     return run_report(args)
 
 
 def main(argv=None) -> int:
+    """Entry point of ``cloudforest-bake``; returns the exit status (2 on bad input)."""
     parser = argparse.ArgumentParser(prog="cloudforest-bake", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plant", help="write a plant's model file and PNG views, print its counts")

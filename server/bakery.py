@@ -23,22 +23,23 @@ class BakeError(RuntimeError):
 
 
 class Bakery:
+    """Runs :func:`server.jobs.run` on ``workers`` spawn-started processes, started on the first bake."""
+
     def __init__(self, workers: int = 1):
         if workers < 1:
             raise ValueError(f"workers {workers!r} must be >= 1")
         self.workers = workers
         self._pool: ProcessPoolExecutor | None = None
-        self.completed = 0
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
             self._pool = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
         return self._pool
 
-    def worker_pids(self) -> list[int]:
-        return list(self._pool._processes) if self._pool is not None and self._pool._processes else []
-
     async def bake(self, recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
+        """The payload ``recipe`` bakes to; ``inputs`` maps the asset ids it names to their payloads.
+
+        Raises :class:`BakeError` when the bake fails or its worker dies."""
         loop = asyncio.get_running_loop()
         try:
             data = await loop.run_in_executor(self._executor(), jobs.run, recipe, inputs)
@@ -48,7 +49,6 @@ class Bakery:
             raise BakeError(f"bake worker died while baking a {recipe.get('kind')} asset") from err
         except Exception as err:
             raise BakeError(f"baking a {recipe.get('kind')} asset failed: {err}") from err
-        self.completed += 1
         return data
 
     def _reset(self) -> None:
@@ -57,6 +57,7 @@ class Bakery:
             pool.shutdown(wait=False, cancel_futures=True)
 
     def close(self) -> None:
+        """Wait for running bakes, drop queued ones and stop the workers (a later bake starts new ones)."""
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None

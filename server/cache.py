@@ -7,13 +7,15 @@ import asyncio
 from pathlib import Path
 from typing import Awaitable, Callable
 
-from shared.wire.blobstore import ASSET_ID, BlobStore, InvalidId, check_id, default_cache_dir
+from shared.wire.blobstore import BlobStore, InvalidId, check_id
 
 InvalidAssetId = InvalidId
-__all__ = ["AssetCache", "InvalidAssetId", "check_id", "default_cache_dir", "ASSET_ID"]
+__all__ = ["AssetCache", "InvalidAssetId", "check_id"]
 
 
 class AssetCache(BlobStore):
+    """The disk store of baked assets by content id, bounded to ``max_bytes``, that bakes its misses once."""
+
     def __init__(self, root: str | Path | None = None, max_bytes: int = 2 << 30):
         super().__init__(root, max_bytes)
         self.bakes = 0  # bakes run through get_or_bake, for tests and stats

@@ -6,7 +6,6 @@ import json
 import logging
 import sys
 
-
 from .cli_args import glue_negative_values, parse_region
 
 
@@ -18,6 +17,7 @@ def _common(p):
 
 
 def main(argv=None) -> int:
+    """Entry point of ``cloudforest-server`` (``serve`` or ``prebake``); returns the exit status."""
     ap = argparse.ArgumentParser(prog="cloudforest-server", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
     s = sub.add_parser("serve", help="run the HTTP + websocket server")

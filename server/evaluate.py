@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 from skimage.metrics import structural_similarity
 
-from shared.render.camera import Camera
 from shared.cloud.asset import BillboardCloud
-from shared.render.lighting import Light, sun_direction
+from shared.gl.target import OffscreenTarget
 from shared.plant.model import PlantModel
+from shared.render.camera import Camera
+from shared.render.lighting import Light, sun_direction
 from shared.render.passes.billboards import BillboardPass
 from shared.render.passes.geometry import GeometryPass
-from shared.gl.target import OffscreenTarget
 
 BACKGROUND = np.array([0.5, 0.5, 0.5])
 
@@ -85,10 +85,15 @@ class Evaluator:
         self.lights = [Light(sun_dir=sun_direction(*s)) for s in suns]
         self.target = OffscreenTarget(ctx, (self.size, self.size), samples=4)
         geo = GeometryPass(ctx)
-        gpu = geo.upload(model)
-        self.reference = [[self._render(lambda cam, lt: geo.draw(gpu, cam, lt, 1.0), cam, lt)
-                           for cam in self.cameras] for lt in self.lights]
-        geo.release_all()
+        try:
+            gpu = geo.upload(model)
+            self.reference = [[self._render(lambda cam, lt: geo.draw(gpu, cam, lt, 1.0), cam, lt)
+                               for cam in self.cameras] for lt in self.lights]
+        except BaseException:
+            self.target.release()  # nobody gets an evaluator to release it with
+            raise
+        finally:
+            geo.release_all()
 
     def _render(self, draw, cam, light) -> np.ndarray:
         self.target.use(clear=(0, 0, 0, 0))
@@ -102,31 +107,44 @@ class Evaluator:
         modes) every ``len(views) // comparison_views``-th view, to save time.
         """
         bp = BillboardPass(self.ctx)
-        gpu = bp.upload(cloud)
-        out = {}
-        stride = max(1, len(self.cameras) // max(1, comparison_views))
-        for mi, mode in enumerate(modes):
-            rows = []
-            views = range(len(self.cameras)) if mi == 0 else range(0, len(self.cameras), stride)
-            for li, lt in enumerate(self.lights):
-                for ci in views:
-                    cam = self.cameras[ci]
-                    img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), cam, lt)
-                    rows.append(dict(compare(self.reference[li][ci], img), sub=ci % stride == 0))
-            keys = ("iou", "rmse", "ssim", "rmse_shading", "tone_error")
-            out[mode] = {k: float(np.mean([r[k] for r in rows])) for k in keys}
-            if mi == 0:  # the same mode on the comparison views, for like-for-like tables
-                sub = [r for r in rows if r["sub"]]
-                out[mode + "@sub"] = {k: float(np.mean([r[k] for r in sub])) for k in keys}
-        bp.release_all()
+        try:
+            gpu = bp.upload(cloud)
+            out = {}
+            stride = max(1, len(self.cameras) // max(1, comparison_views))
+            for mi, mode in enumerate(modes):
+                rows = []
+                views = range(len(self.cameras)) if mi == 0 else range(0, len(self.cameras), stride)
+                for li, lt in enumerate(self.lights):
+                    for ci in views:
+                        cam = self.cameras[ci]
+                        img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), cam, lt)
+                        rows.append(dict(compare(self.reference[li][ci], img), sub=ci % stride == 0))
+                keys = ("iou", "rmse", "ssim", "rmse_shading", "tone_error")
+                out[mode] = {k: float(np.mean([r[k] for r in rows])) for k in keys}
+                if mi == 0:  # the same mode on the comparison views, for like-for-like tables
+                    sub = [r for r in rows if r["sub"]]
+                    out[mode + "@sub"] = {k: float(np.mean([r[k] for r in sub])) for k in keys}
+        finally:
+            bp.release_all()
         return out
 
     def render_pair(self, cloud: BillboardCloud, view: int, light: int = 0, mode: str = "normal"):
+        """(reference, cloud) renders of one view and light, each (H, W, 4) uint8, for previews."""
         bp = BillboardPass(self.ctx)
-        gpu = bp.upload(cloud)
-        img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), self.cameras[view], self.lights[light])
-        bp.release_all()
+        try:
+            gpu = bp.upload(cloud)
+            img = self._render(lambda c, l: bp.draw(gpu, c, l, 1.0, mode=mode), self.cameras[view],
+                               self.lights[light])
+        finally:
+            bp.release_all()
         return self.reference[light][view], img
 
-    def release(self):
+    def release(self) -> None:
+        """Free the render target (the references are kept, as numpy arrays)."""
         self.target.release()
+
+    def __enter__(self) -> Evaluator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.release()

@@ -11,8 +11,8 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 from shared.world.placement import encode_instances, plants_in_tile
-from shared.world.tiles import MAX_LEVEL, TileKey
 from shared.world.spec import BUILTIN_WORLDS, WorldSpec, load_world
+from shared.world.tiles import MAX_LEVEL, TileKey
 
 from . import recipes
 from .bakery import Bakery
@@ -29,6 +29,8 @@ class BadRequest(ValueError):
 
 @dataclass(frozen=True)
 class SpeciesAssets:
+    """The asset ids of one species of a world: its model, full cloud and coarse cloud (for far tiles)."""
+
     name: str
     model: str
     cloud: str
@@ -36,6 +38,10 @@ class SpeciesAssets:
 
 
 class Forest:
+    """Worlds by id, the recipes of every asset id handed out, and a bounded memory of instance tiles.
+
+    ``world`` is the default world; the built-in worlds are served too."""
+
     def __init__(self, world: WorldSpec, cache: AssetCache, bakery: Bakery):
         self.default = world
         self.cache = cache
@@ -52,6 +58,7 @@ class Forest:
 
     # ---- worlds ------------------------------------------------------------------
     def world(self, ref: str | None) -> WorldSpec:
+        """The world ``ref`` names (an id or built-in name; None: the default); NotFound otherwise."""
         if ref is None:
             return self.default
         if ref in self.worlds:
@@ -62,6 +69,7 @@ class Forest:
             f"{w.name} ({i})" for i, w in self.worlds.items()))
 
     def species(self, world: WorldSpec) -> list[SpeciesAssets]:
+        """The assets of each of the world's species, their recipes recorded (so their ids can be baked)."""
         out = self._species.get(world.id)
         if out is None:
             out = []
@@ -79,6 +87,8 @@ class Forest:
 
     # ---- tiles -------------------------------------------------------------------
     def check_tile(self, world: WorldSpec, level: int, x: int, z: int) -> TileKey:
+        """The :class:`TileKey` of a tile in ``world``: BadRequest for a bad level or index,
+        NotFound for a tile outside a bounded world."""
         if not 0 <= level <= MAX_LEVEL:
             raise BadRequest(f"level {level} must be within 0..{MAX_LEVEL}")
         try:
@@ -94,6 +104,7 @@ class Forest:
         return key
 
     async def instances(self, world: WorldSpec, key: TileKey) -> bytes:
+        """The encoded plant instances of a level-0 tile (computed off the event loop, kept in a bounded LRU)."""
         if key.level != 0:
             raise BadRequest(f"instance tiles exist at level 0 only, got level {key.level}")
 
@@ -115,6 +126,7 @@ class Forest:
         return data
 
     def tile_asset_id(self, world: WorldSpec, key: TileKey, kind: str) -> str:
+        """The asset id of a tile's ``kind`` (``far`` or ``horizon``) asset, its recipe recorded."""
         coarse = [s.coarse for s in self.species(world)]
         make = recipes.far_recipe if kind == "far" else recipes.horizon_recipe
         recipe = make(world.to_dict(), tuple(key), coarse)
@@ -124,10 +136,14 @@ class Forest:
 
     # ---- assets ------------------------------------------------------------------
     def kind(self, asset_id: str) -> str | None:
+        """The recipe kind of an asset id handed out (model, cloud, far, horizon), or None when unknown."""
         r = self.recipes.get(asset_id)
         return r["kind"] if r else None
 
     async def asset(self, asset_id: str) -> bytes:
+        """An asset's payload: from the cache, or baked (its coarse-cloud inputs first) when its recipe is known.
+
+        NotFound for an id neither cached nor known."""
         check_id(asset_id)
         recipe = self.recipes.get(asset_id)
         if recipe is None:

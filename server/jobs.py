@@ -14,6 +14,7 @@ _ctx = None
 
 
 def gl():
+    """This process's headless GL context, made on first use (a worker keeps it for all its bakes)."""
     global _ctx
     if _ctx is None:
         from shared.gl.context import create_context
@@ -22,14 +23,18 @@ def gl():
 
 
 def far_species_mask(world, level: int) -> np.ndarray:
-    """Which species slots of ``world`` a far tile of ``level`` keeps."""
-    from shared.world.far_tile import far_species_mask as by_height
+    """(n_species,) bool: which species slots of ``world`` a far tile of ``level`` keeps."""
     from shared.plant.species import get_species
+    from shared.world.far_tile import far_species_mask as by_height
     return by_height([get_species(r.species).height for r in world.species], level)
 
 
 def tile_plants(world, key: tuple[int, int, int], keep: np.ndarray | None = None):
-    """All plants of the base tiles under pyramid tile ``key`` (level, x, z), concatenated."""
+    """All plants of the base tiles under pyramid tile ``key`` (level, x, z), concatenated.
+
+    ``keep`` (n_species,) bool drops the species it marks False. Returns positions (N, 3),
+    rotation (N,), scale (N,) and species (N,) int arrays.
+    """
     from shared.world.placement import plants_in_tile
     level, x, z = key
     n = 1 << level
@@ -52,8 +57,8 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
         from shared.plant.generator import generate
         return generate(recipe["species"], seed=recipe["seed"], detail=recipe["detail"]).to_bytes()
     if kind == "cloud":
-        from shared.plant.generator import generate
         from server.bake.cloud_baker import build_cloud
+        from shared.plant.generator import generate
         m = recipe["model"]
         model = generate(m["species"], seed=m["seed"], detail=m["detail"])
         return build_cloud(model, ctx=gl(), **recipe["params"]).to_bytes()

@@ -17,8 +17,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from shared.world.tiles import MAX_LEVEL, TileKey
 from shared.world.spec import WorldSpec
+from shared.world.tiles import MAX_LEVEL, TileKey
 
 from .bakery import Bakery
 from .cache import AssetCache
@@ -44,6 +44,9 @@ def plan(forest: Forest, world: WorldSpec, region, levels) -> list[tuple[str, di
 
 
 async def run_local(forest: Forest, items, progress) -> dict:
+    """Bake the ``items`` the cache lacks through the forest's bakery, species assets before tiles.
+
+    Returns {baked, skipped, failed}; a failure is counted and the run goes on."""
     done = skipped = failed = 0
     sem = asyncio.Semaphore(max(1, forest.bakery.workers))
 
@@ -69,6 +72,9 @@ async def run_local(forest: Forest, items, progress) -> dict:
 
 
 def run_dask(forest: Forest, items, scheduler: str, progress) -> dict:
+    """Bake the ``items`` the cache lacks on a Dask cluster at ``scheduler``, species before tiles.
+
+    Returns {baked, skipped, failed}, as :func:`run_local`."""
     from dask.distributed import Client  # optional dependency
 
     from . import jobs
@@ -97,6 +103,10 @@ def run_dask(forest: Forest, items, scheduler: str, progress) -> dict:
 
 def prebake(world: WorldSpec, cache: AssetCache, region=None, levels=(0, 1), workers: int = 1,
             dask: str | None = None, summary_path: str | Path | None = None) -> dict:
+    """Fill ``cache`` with the assets of ``region`` (x0, z0, x1, z1 metres; default the world's extent)
+    at pyramid ``levels``; returns the summary (also written to ``summary_path`` when given).
+
+    Raises ValueError for a bad region or levels, or more than 100,000 tiles."""
     if region is None:
         if world.extent is None:
             raise ValueError("an unbounded world needs --region x0,z0,x1,z1")

@@ -15,8 +15,8 @@ from PIL import Image
 from tqdm import tqdm
 
 from shared.gl.context import create_context, describe
-from shared.render.reference import composite
 from shared.plant.species import PRESETS
+from shared.render.reference import composite
 
 from .bake.cloud_baker import build_cloud
 from .evaluate import Evaluator
@@ -37,6 +37,8 @@ def _models(spec: str, ez_scale: float):
 
 
 def run_report(args) -> int:
+    """Build every model's cloud per method and budget, compare each with its geometry, and write
+    ``quality.csv``, ``quality.json``, a Markdown table and pictures to ``args.out``."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     methods = args.methods.split(",")
@@ -47,27 +49,27 @@ def run_report(args) -> int:
     jobs = [(n, m, meth, b) for n, m in models for meth in methods for b in (budgets if meth != "crossed2" else [2])]
     bar = tqdm(total=len(jobs), desc="clouds", unit="cloud")
     for name, model in models:
-        ev = Evaluator(ctx, model, n_views=args.views, span=args.span)
-        keep = {}
-        for method in methods:
-            for budget in budgets if method != "crossed2" else [2]:
-                t0 = time.perf_counter()
-                cloud = build_cloud(model, ctx=ctx, method=method, n_billboards=budget)
-                build_s = time.perf_counter() - t0
-                q = ev.evaluate(cloud)
-                rows.append({
-                    "model": name, "method": method, "budget": budget, "billboards": cloud.n_billboards,
-                    "clusters": cloud.meta.get("n_clusters", 0), "build_s": round(build_s, 2),
-                    "atlas_mb": round(cloud.atlas_bytes() / 2**20, 1),
-                    "iou": q["normal"]["iou"], "rmse": q["normal"]["rmse"], "ssim": q["normal"]["ssim"],
-                    "rmse_normal_sub": q["normal@sub"]["rmse"], "rmse_color": q["color"]["rmse"], "ssim_color": q["color"]["ssim"],
-                    "rmse_prelit": q["prelit"]["rmse"], "ssim_prelit": q["prelit"]["ssim"],
-                })
-                if budget in (2, 32):
-                    keep[method] = cloud
-                bar.update(1)
-        _pictures(ev, keep, out, name)
-        ev.release()
+        with Evaluator(ctx, model, n_views=args.views, span=args.span) as ev:
+            keep = {}
+            for method in methods:
+                for budget in budgets if method != "crossed2" else [2]:
+                    t0 = time.perf_counter()
+                    cloud = build_cloud(model, ctx=ctx, method=method, n_billboards=budget)
+                    build_s = time.perf_counter() - t0
+                    q = ev.evaluate(cloud)
+                    rows.append({
+                        "model": name, "method": method, "budget": budget, "billboards": cloud.n_billboards,
+                        "clusters": cloud.meta.get("n_clusters", 0), "build_s": round(build_s, 2),
+                        "atlas_mb": round(cloud.atlas_bytes() / 2**20, 1),
+                        "iou": q["normal"]["iou"], "rmse": q["normal"]["rmse"], "ssim": q["normal"]["ssim"],
+                        "rmse_normal_sub": q["normal@sub"]["rmse"], "rmse_color": q["color"]["rmse"],
+                        "ssim_color": q["color"]["ssim"],
+                        "rmse_prelit": q["prelit"]["rmse"], "ssim_prelit": q["prelit"]["ssim"],
+                    })
+                    if budget in (2, 32):
+                        keep[method] = cloud
+                    bar.update(1)
+            _pictures(ev, keep, out, name)
     bar.close()
     with open(out / "quality.csv", "w", newline="") as f:
         w = csv.DictWriter(f, FIELDS)
@@ -101,6 +103,7 @@ def _pictures(ev: Evaluator, clouds: dict, out: Path, name: str) -> None:
 
 
 def tables(rows: list[dict]) -> str:
+    """The report's Markdown table, one row per (model, method, budget)."""
     lines = ["| model | method | budget | billboards | IoU | RMSE | SSIM | RMSE normal tex. (8 views) | "
              "RMSE colour-only (8 views) | RMSE pre-lit (8 views) | build s | atlas MB |",
              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -112,6 +115,7 @@ def tables(rows: list[dict]) -> str:
 
 
 def plot(rows: list[dict], path: Path) -> None:
+    """IoU, SSIM and RMSE against billboard count per method (mean over models), saved to ``path``."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -9,8 +9,8 @@ from PIL import Image
 from tqdm import tqdm
 
 from shared.world.placement import plants_in_tile, tiles_in_region
-from shared.world.terrain import height, normal
 from shared.world.spec import load_world
+from shared.world.terrain import height, normal
 
 # One colour per species slot (trees dark, undergrowth light), for the density map.
 PALETTE = np.array([[30, 70, 45], [70, 110, 30], [150, 170, 60], [110, 150, 80], [170, 200, 120],
@@ -18,6 +18,10 @@ PALETTE = np.array([[30, 70, 45], [70, 110, 30], [150, 170, 60], [110, 150, 80],
 
 
 def report(ref: str, out: Path, region=None, pixel: float = 1.0) -> dict:
+    """Count ``ref``'s plants over ``region`` (default the extent; 1 km^2 for an unbounded world) tile
+    by tile, without keeping positions; save a density map and a shaded relief at ``pixel`` metres.
+
+    Returns the world, region, tile count, plants per species and in total, seconds and height range."""
     world = load_world(ref)
     if region is None:
         if world.extent is None:

@@ -10,16 +10,17 @@ import time
 import moderngl
 import numpy as np
 
-from shared.cloud.billboards import METHODS, plan_billboards
-from shared.render.camera import look_at, orthographic
 from shared.cloud.asset import BillboardCloud, cloud_id
+from shared.cloud.billboards import METHODS, plan_billboards
 from shared.gl.context import create_context
-from shared.render.lighting import Light, sun_direction
-from shared.plant.model import PlantModel
-from shared.gl.upload import set_uniforms, upload_texture
 from shared.gl.shaders import load_program
+from shared.gl.upload import set_uniforms, upload_texture
+from shared.plant.model import PlantModel
+from shared.render.camera import look_at, orthographic
+from shared.render.lighting import Light, sun_direction
 
 from .atlas import dilate, dither_alpha, layout, nearest_inside
+from .gl_objects import GLObjects
 
 DEFAULTS = {
     "method": "hierarchy",
@@ -47,24 +48,25 @@ def build_params(**overrides) -> dict:
     return p
 
 
-def _shadow_map(ctx, prog, vao_parts, model: PlantModel, sun: np.ndarray, size: int = 2048):
+def _shadow_map(ctx, gl: GLObjects, prog, vao_parts, model: PlantModel, sun: np.ndarray, size: int = 2048):
+    """Depth texture (owned by ``gl``) of ``model`` seen from the ``sun`` (3,), and its (4, 4) light matrix."""
     lo, hi = model.bounds()
     c = 0.5 * (lo + hi)
     r = 0.5 * float(np.linalg.norm(hi - lo)) + 1e-3
     m_light = orthographic(r, r, 0.0, 2 * r) @ look_at(c + sun * r, c)
-    depth = ctx.depth_texture((size, size))
+    depth = gl.own(ctx.depth_texture((size, size)))
     depth.compare_func = "<="
     depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
-    fbo = ctx.framebuffer(depth_attachment=depth)
-    fbo.use()
-    ctx.viewport = (0, 0, size, size)
-    fbo.clear(depth=1.0)
-    set_uniforms(prog, {"m_light": m_light, "texture0": 0})
-    for vao, tex, mat, first, count in vao_parts:
-        tex.use(0)
-        set_uniforms(prog, {"is_leaf": mat.is_leaf})
-        vao.render(moderngl.TRIANGLES, vertices=count, first=first)
-    fbo.release()
+    with GLObjects() as local:
+        fbo = local.own(ctx.framebuffer(depth_attachment=depth))
+        fbo.use()
+        ctx.viewport = (0, 0, size, size)
+        fbo.clear(depth=1.0)
+        set_uniforms(prog, {"m_light": m_light, "texture0": 0})
+        for vao, tex, mat, first, count in vao_parts:
+            tex.use(0)
+            set_uniforms(prog, {"is_leaf": mat.is_leaf})
+            vao.render(moderngl.TRIANGLES, vertices=count, first=first)
     return depth, m_light
 
 
@@ -126,10 +128,16 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
 
 
 def _bake(ctx, model, plans, rects_px, size, sun, progress):
+    """Render every plan into its atlas rectangle: [colour, normal, pre-lit], each (size, size, 4) uint8."""
+    with GLObjects() as gl:
+        return _bake_into(ctx, gl, model, plans, rects_px, size, sun, progress)
+
+
+def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, progress):
     bake = load_program(ctx, "plant.vert", "bake.frag")
     shadow = load_program(ctx, "shadow.vert", "shadow.frag")
-    vbo = ctx.buffer(np.hstack([model.positions, model.normals, model.uvs]).astype("f4").tobytes())
-    textures = [upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None)
+    vbo = gl.own(ctx.buffer(np.hstack([model.positions, model.normals, model.uvs]).astype("f4").tobytes()))
+    textures = [gl.own(upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None))
                 for m in model.materials]
     # One index buffer: every plan's triangles, grouped by material, back to back.
     chunks, draws, first = [], [], 0
@@ -141,15 +149,13 @@ def _bake(ctx, model, plans, rects_px, size, sun, progress):
             chunks.append(sel.reshape(-1))
             draws.append((i, int(mi), first, sel.size))
             first += sel.size
-    ibo = ctx.buffer(np.concatenate(chunks).astype("u4").tobytes())
-    vao_bake = ctx.vertex_array(bake, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")], ibo,
-                                skip_errors=True)
-    vao_shadow = ctx.vertex_array(shadow, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0")], ibo,
-                                  skip_errors=True)
+    ibo = gl.own(ctx.buffer(np.concatenate(chunks).astype("u4").tobytes()))
+    vao_bake = gl.own(ctx.vertex_array(bake, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")], ibo,
+                                       skip_errors=True))
     # The shadow map needs every triangle once, not once per crossed plane.
-    all_tris = ctx.buffer(model.triangles.astype("u4").tobytes())
-    vao_all = ctx.vertex_array(shadow, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0")], all_tris,
-                               skip_errors=True)
+    all_tris = gl.own(ctx.buffer(model.triangles.astype("u4").tobytes()))
+    vao_all = gl.own(ctx.vertex_array(shadow, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0")], all_tris,
+                                      skip_errors=True))
     parts_all = []
     for mi, mat in enumerate(model.materials):
         idx = np.flatnonzero(model.material == mi)
@@ -159,11 +165,11 @@ def _bake(ctx, model, plans, rects_px, size, sun, progress):
             parts_all += [(vao_all, textures[mi], mat, int(r[0]) * 3, len(r) * 3) for r in runs]
     ctx.enable(moderngl.DEPTH_TEST)
     ctx.disable(moderngl.CULL_FACE)
-    depth_tex, m_light = _shadow_map(ctx, shadow, parts_all, model, sun)
+    depth_tex, m_light = _shadow_map(ctx, gl, shadow, parts_all, model, sun)
 
-    atts = [ctx.texture((size, size), 4) for _ in range(3)]
-    depth_rb = ctx.depth_renderbuffer((size, size))
-    fbo = ctx.framebuffer(atts, depth_rb)
+    atts = [gl.own(ctx.texture((size, size), 4)) for _ in range(3)]
+    depth_rb = gl.own(ctx.depth_renderbuffer((size, size)))
+    fbo = gl.own(ctx.framebuffer(atts, depth_rb))
     fbo.use()
     fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
     light = Light(sun_dir=sun)
@@ -196,6 +202,4 @@ def _bake(ctx, model, plans, rects_px, size, sun, progress):
     for att in atts:
         data = np.frombuffer(att.read(alignment=1), np.uint8).reshape(size, size, 4)
         images.append(data[::-1].copy())  # GL rows bottom-up -> image rows top-down
-    for obj in (fbo, depth_rb, *atts, depth_tex, vao_bake, vao_shadow, vao_all, ibo, all_tris, vbo, *textures):
-        obj.release()
     return images

@@ -14,14 +14,15 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from shared.render.camera import look_at, orthographic
 from shared.cloud.asset import BillboardCloud
-from shared.world.far_tile import VERTEX_FORMAT, FarTile
-from shared.gl.upload import set_uniforms
-from shared.render.passes.far_tiles import FarTilePass
 from shared.gl.shaders import load_program
+from shared.gl.upload import set_uniforms
+from shared.render.camera import look_at, orthographic
+from shared.render.passes.far_tiles import FarTilePass
+from shared.world.far_tile import VERTEX_FORMAT, FarTile
 
 from .atlas import dilate, dither_alpha, layout, nearest_inside
+from .gl_objects import GLObjects
 
 
 def slice_quads(bounds: np.ndarray, k: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
@@ -57,36 +58,35 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
     atlas = 1 << int(np.ceil(np.log2(texels * np.sqrt(len(quads) * 1.3))))
     rects, density = layout(ext, atlas_size=atlas, padding=2)
     prog = load_program(ctx, "far_tile.vert", "far_tile.frag", {"BAKE": 1})
-    gpu = far_pass.upload(tile)
-    vao = ctx.vertex_array(prog, [(gpu.vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
-                                   "in_layer", "in_rotation")], gpu.ibo, skip_errors=True)
-    atts = [ctx.texture((atlas, atlas), 4) for _ in range(2)]
-    depth = ctx.depth_renderbuffer((atlas, atlas))
-    fbo = ctx.framebuffer(atts, depth)
-    fbo.use()
-    fbo.clear(0, 0, 0, 0, depth=1.0)
-    ctx.enable(moderngl.DEPTH_TEST)
-    ctx.disable(moderngl.CULL_FACE)
-    for i, t in enumerate(far_pass.textures):
-        t.use(i)
-    lo, hi = tile.bounds.astype(np.float64)
-    set_uniforms(prog, {"texture0": 0, "texture1": 1, "alpha_cutoff": 0.5, "tile_min": lo, "tile_size": hi - lo,
-                        "camera_pos": 0.5 * (lo + hi)})
-    for (corners, n, half), (x, y, w, h) in zip(quads, rects):
-        centre = corners.mean(0)
-        u = corners[1] - corners[0]
-        v = corners[3] - corners[0]
-        reach = half
-        # Near and far planes are the slab's faces: only the slab's plants land in its texture.
-        view = look_at(centre + n * reach, centre, up=v / np.linalg.norm(v))
-        set_uniforms(prog, {"m_proj": orthographic(np.linalg.norm(u) / 2, np.linalg.norm(v) / 2, 0.0, 2 * reach),
-                            "m_view": view, "slice_normal": n, "camera_pos": centre + n * 1e4})
-        ctx.viewport = (int(x), int(y), int(w), int(h))
-        vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
-    imgs = [np.frombuffer(a.read(alignment=1), np.uint8).reshape(atlas, atlas, 4)[::-1].copy() for a in atts]
-    for obj in (fbo, depth, *atts, vao):
-        obj.release()
-    far_pass.release(gpu)
+    with GLObjects() as gl:
+        gpu = far_pass.upload(tile)
+        gl.callback(far_pass.release, gpu)
+        vao = gl.own(ctx.vertex_array(prog, [(gpu.vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
+                                              "in_layer", "in_rotation")], gpu.ibo, skip_errors=True))
+        atts = [gl.own(ctx.texture((atlas, atlas), 4)) for _ in range(2)]
+        depth = gl.own(ctx.depth_renderbuffer((atlas, atlas)))
+        fbo = gl.own(ctx.framebuffer(atts, depth))
+        fbo.use()
+        fbo.clear(0, 0, 0, 0, depth=1.0)
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.CULL_FACE)
+        for i, t in enumerate(far_pass.textures):
+            t.use(i)
+        lo, hi = tile.bounds.astype(np.float64)
+        set_uniforms(prog, {"texture0": 0, "texture1": 1, "alpha_cutoff": 0.5, "tile_min": lo, "tile_size": hi - lo,
+                            "camera_pos": 0.5 * (lo + hi)})
+        for (corners, n, half), (x, y, w, h) in zip(quads, rects):
+            centre = corners.mean(0)
+            u = corners[1] - corners[0]
+            v = corners[3] - corners[0]
+            reach = half
+            # Near and far planes are the slab's faces: only the slab's plants land in its texture.
+            view = look_at(centre + n * reach, centre, up=v / np.linalg.norm(v))
+            set_uniforms(prog, {"m_proj": orthographic(np.linalg.norm(u) / 2, np.linalg.norm(v) / 2, 0.0, 2 * reach),
+                                "m_view": view, "slice_normal": n, "camera_pos": centre + n * 1e4})
+            ctx.viewport = (int(x), int(y), int(w), int(h))
+            vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        imgs = [np.frombuffer(a.read(alignment=1), np.uint8).reshape(atlas, atlas, 4)[::-1].copy() for a in atts]
     color, normal = imgs
     mask = color[..., 3] > 0
     near = nearest_inside(mask)
