@@ -71,6 +71,7 @@ from websockets.asyncio.client import connect  # noqa: E402
 
 from client.local_server import LocalServer  # noqa: E402
 from shared.wire import protocol as P  # noqa: E402
+from shared.wire.messages import CameraView  # noqa: E402
 
 WORLD = "mixed-300"
 VIEWPORT = (1024, 768)
@@ -213,9 +214,9 @@ async def fly(url: str, path, far: float, stats: ClientStats, start: asyncio.Eve
                 break
             seq = i + 1
             if held:  # the server re-sends released tiles: every update streams its full set
-                await ws.send(P.pack({"type": "release", "tiles": [list(k) for k in held]}))
+                await ws.send(P.make_tiles("release", held))
             t0 = time.perf_counter()
-            await ws.send(P.make_camera(seq, pos, direction, FOV, VIEWPORT, far))
+            await ws.send(P.make_camera(seq, CameraView(pos, direction, FOV, VIEWPORT, far)))
             wanted, got = None, set()
             limit = t0 + update_timeout
             while wanted is None or not wanted <= got:
@@ -244,7 +245,7 @@ async def fly(url: str, path, far: float, stats: ClientStats, start: asyncio.Eve
                 break
             stats.set_lat.append(time.perf_counter() - t0)
             stats.updates += 1
-            held = {k[:3] for k in got}
+            held = set(got)
 
 
 async def stream_run(url: str, n_clients: int, path, far: float, budget: float, update_timeout: float,
