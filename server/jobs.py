@@ -61,7 +61,7 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
         from shared.plant.generator import generate
         m = recipe["model"]
         model = generate(m["species"], seed=m["seed"], detail=m["detail"])
-        return build_cloud(model, ctx=gl(), **recipe["params"]).to_bytes()
+        return build_cloud(model, ctx=gl(), known_id=recipes.asset_id(recipe), **recipe["params"]).to_bytes()
     if kind in ("far", "horizon"):
         from shared.cloud.asset import BillboardCloud
         from shared.world.far_tile import merge_far_tile

@@ -9,11 +9,14 @@ from __future__ import annotations
 import hashlib
 import json
 
-BAKE_VERSION = 2  # bump when a baker's output changes for the same recipe
+from shared.cloud.params import COARSE_ATLAS, COARSE_BUDGET, build_params
+
+BAKE_VERSION = 3  # bump when a baker's output changes for the same recipe
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
-CLOUD_PARAMS = {"method": "hierarchy", "n_billboards": 64, "atlas_size": 1024}
-COARSE_PARAMS = {"method": "hierarchy", "n_billboards": 6, "atlas_size": 256}
+# The full parameter sets: a cloud's recipe, and so its id, covers every parameter.
+CLOUD_PARAMS = build_params()
+COARSE_PARAMS = build_params(n_billboards=COARSE_BUDGET, atlas_size=COARSE_ATLAS)
 MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle
 HORIZON = {"k": 3, "texels": 128}  # 256 made 4 MB tiles: 855 MB streamed over forest-1000's path
 

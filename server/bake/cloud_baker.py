@@ -11,7 +11,8 @@ import moderngl
 import numpy as np
 
 from shared.cloud.asset import BillboardCloud, cloud_id
-from shared.cloud.billboards import METHODS, plan_billboards
+from shared.cloud.billboards import plan_billboards
+from shared.cloud.params import DEFAULTS, build_params  # noqa: F401  (DEFAULTS: the CLI's help)
 from shared.gl.context import create_context
 from shared.gl.shaders import load_program
 from shared.gl.upload import set_uniforms, upload_texture
@@ -21,32 +22,6 @@ from shared.render.lighting import Light, sun_direction
 
 from .atlas import dilate, dither_alpha, layout, nearest_inside
 from .gl_objects import GLObjects
-
-DEFAULTS = {
-    "method": "hierarchy",
-    "n_billboards": 64,
-    "atlas_size": 1024,
-    "random_state": 0,
-    "flat_threshold": 0.25,
-    "crossed_triangles": "all",
-    "box_method": "jitter",
-    "prelit_sun": (35.0, 50.0),  # azimuth, elevation in degrees
-}
-
-
-def build_params(**overrides) -> dict:
-    """The full, validated parameter set (what the content id hashes)."""
-    unknown = set(overrides) - set(DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown cloud parameters: {sorted(unknown)}")
-    p = {**DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
-    if p["method"] not in METHODS:
-        raise ValueError(f"method {p['method']!r} must be one of {METHODS}")
-    if not isinstance(p["n_billboards"], int) or not 1 <= p["n_billboards"] <= 4096:
-        raise ValueError(f"n_billboards {p['n_billboards']!r} must be an int in 1..4096")
-    p["prelit_sun"] = [float(x) for x in p["prelit_sun"]]
-    return p
-
 
 def _shadow_map(ctx, gl: GLObjects, prog, vao_parts, model: PlantModel, sun: np.ndarray, size: int = 2048):
     """Depth texture (owned by ``gl``) of ``model`` seen from the ``sun`` (3,), and its (4, 4) light matrix."""
@@ -70,8 +45,12 @@ def _shadow_map(ctx, gl: GLObjects, prog, vao_parts, model: PlantModel, sun: np.
     return depth, m_light
 
 
-def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress=None, **params) -> BillboardCloud:
-    """Build the cloud of ``model``; ``params`` as :data:`DEFAULTS`.
+def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress=None, known_id: str | None = None,
+                **params) -> BillboardCloud:
+    """Build the cloud of ``model``; ``params`` as :data:`shared.cloud.params.DEFAULTS`.
+
+    ``known_id``: the id the cloud is known by (the server passes its recipe's asset id,
+    so a served cloud has one id); by default the hash of the model and the full parameters.
 
     ``progress`` is an optional callable(stage: str, done: int, total: int).
     """
@@ -110,7 +89,7 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     mats = {("leaf" if m.is_leaf else "bark"): {"specular": m.specular, "shininess": m.shininess,
                                                   "translucency": m.translucency} for m in model.materials}
     meta = {
-        "id": cloud_id(model.content_hash(), p),
+        "id": known_id or cloud_id(model.content_hash(), p),
         "params": p,
         "model_hash": model.content_hash(),
         "model_name": model.name,

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from shared.cloud.asset import BillboardCloud
+from shared.cloud.params import COARSE_BUDGET
 from shared.wire.instances import decode_instances
 from shared.world.spec import load_world
 
@@ -45,6 +46,8 @@ def test_asset_etag_304_and_views(server):
     assert r.status_code == 200 and r.headers["etag"] == f'"{aid}"' and "immutable" in r.headers["cache-control"]
     cloud = BillboardCloud.from_bytes(r.content)
     assert cloud.n_billboards > 0
+    assert cloud.id == aid, "a served cloud has one id: its own is the asset id it is served by"
+    assert cloud.meta["params"]["n_billboards"] == COARSE_BUDGET  # the recipe carries the full parameters
     r2 = httpx.get(server.url + f"/api/assets/{aid}", headers={"If-None-Match": f'"{aid}"'})
     assert r2.status_code == 304 and not r2.content
     png = httpx.get(server.url + f"/api/assets/{aid}/atlas.png?layer=normal")

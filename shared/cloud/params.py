@@ -1,0 +1,38 @@
+"""The build parameters of a billboard cloud: their one home, defaults and validation.
+
+Whoever builds a cloud (the server's recipes, the bake CLI, the benchmarks)
+takes its parameters from :func:`build_params`, so the budget and every other
+default are written once, and the full set is what a cloud's id hashes.
+"""
+from __future__ import annotations
+
+from shared.cloud.billboards import METHODS
+
+BILLBOARD_BUDGET = 64       # billboards of a plant's full cloud (near band and middle ring)
+COARSE_BUDGET = 6           # billboards of the coarse cloud (outer middle ring, far tiles)
+COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
+
+DEFAULTS = {
+    "method": "hierarchy",
+    "n_billboards": BILLBOARD_BUDGET,
+    "atlas_size": 1024,
+    "random_state": 0,
+    "flat_threshold": 0.25,
+    "crossed_triangles": "all",
+    "box_method": "jitter",
+    "prelit_sun": (35.0, 50.0),  # azimuth, elevation in degrees
+}
+
+
+def build_params(**overrides) -> dict:
+    """The full, validated parameter set (what the content id hashes)."""
+    unknown = set(overrides) - set(DEFAULTS)
+    if unknown:
+        raise ValueError(f"unknown cloud parameters: {sorted(unknown)}")
+    p = {**DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
+    if p["method"] not in METHODS:
+        raise ValueError(f"method {p['method']!r} must be one of {METHODS}")
+    if not isinstance(p["n_billboards"], int) or not 1 <= p["n_billboards"] <= 4096:
+        raise ValueError(f"n_billboards {p['n_billboards']!r} must be an int in 1..4096")
+    p["prelit_sun"] = [float(x) for x in p["prelit_sun"]]
+    return p
