@@ -9,6 +9,7 @@ from shared.wire.blobstore import BlobStore, check_id, default_cache_dir
 
 
 class AssetClient:
+    """Assets by id over REST, kept in a local checksummed store so a restart downloads nothing twice."""
     def __init__(self, base_url: str, cache_dir=None, max_bytes: int = 1 << 30, timeout: float = 300.0):
         self.base_url = base_url.rstrip("/")
         self.store = BlobStore(cache_dir or default_cache_dir("cloudforest-client"), max_bytes)
@@ -17,6 +18,7 @@ class AssetClient:
         self.requests = 0
 
     def get(self, asset_id: str, retries: int = 5) -> bytes:
+        """The asset's bytes: from the local store, else from the server (retrying transport errors and 5xx with backoff)."""
         check_id(asset_id)
         data = self.store.get(asset_id)
         if data is not None:
@@ -40,9 +42,11 @@ class AssetClient:
         raise RuntimeError(f"asset {asset_id}: server kept failing")
 
     def json(self, path: str):
+        """GET a JSON document at ``path`` on the server (HTTP errors raise)."""
         r = self.http.get(self.base_url + path)
         r.raise_for_status()
         return r.json()
 
     def close(self):
+        """Close the HTTP connection pool."""
         self.http.close()

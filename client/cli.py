@@ -15,6 +15,7 @@ from .local_server import LocalServer
 
 
 def parse_size(text: str) -> tuple[int, int]:
+    """argparse type for WIDTHxHEIGHT (16..8192 per side)."""
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
@@ -25,6 +26,7 @@ def parse_size(text: str) -> tuple[int, int]:
 
 
 def main(argv=None) -> int:
+    """The cloudforest-view command; returns the process exit code."""
     ap = argparse.ArgumentParser(prog="cloudforest-view", description=__doc__)
     ap.add_argument("--server", default=None, help="server URL, e.g. http://127.0.0.1:8750 (default: start one)")
     ap.add_argument("--world", default=None, help="world name or id (default: the server's)")
@@ -58,6 +60,7 @@ def main(argv=None) -> int:
 
 
 def run(args, url: str, out: Path) -> int:
+    """Draw from the server at ``url``: a window when there is a display, else the headless fly-through."""
     from .renderer import RenderOptions
     options = RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod)
     if args.headless or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -67,6 +70,7 @@ def run(args, url: str, out: Path) -> int:
 
 
 def run_headless(args, url: str, out: Path, options) -> int:
+    """The headless fly-through on an EGL context: PNG frames, stats.csv and summary.json under ``out``."""
     from shared.gl.context import create_context
 
     from .app import ForestClient

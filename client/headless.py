@@ -25,6 +25,7 @@ FIELDS = ("frame", "t", "frame_ms", "update_ms", "wait_s", "draw_calls", "triang
 
 
 def rss_mb() -> float:
+    """This process's resident memory in MiB (Linux /proc), 0 elsewhere."""
     try:
         with open("/proc/self/status") as f:
             for line in f:

@@ -39,6 +39,7 @@ class Overlay:
         self.size = (0, 0)
 
     def set_text(self, lines: list[str]) -> None:
+        """Render ``lines`` into the overlay texture (replaces the previous text)."""
         w, h = 8 * max(len(s) for s in lines) + 12, 14 * len(lines) + 8
         img = Image.new("RGBA", (w, h), (0, 0, 0, 150))
         d = ImageDraw.Draw(img)
@@ -50,6 +51,7 @@ class Overlay:
         self.size = (w, h)
 
     def draw(self, screen: tuple[int, int]) -> None:
+        """Blend the overlay into the top-left corner of a ``screen`` (w, h) pixels."""
         if self.tex is None:
             return
         self.ctx.disable(moderngl.DEPTH_TEST)
@@ -62,6 +64,7 @@ class Overlay:
 
 
 def run_window(url: str, world: str | None, size: tuple[int, int], options: RenderOptions, cache_dir=None) -> int:
+    """The interactive glfw viewer: fly camera, toggles and a statistics overlay; returns an exit code."""
     import glfw
 
     if not glfw.init():

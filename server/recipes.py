@@ -26,21 +26,26 @@ MEDIA_TYPES = {"model": "application/x-cloudforest-plant", "cloud": "application
 
 
 def asset_id(recipe: dict) -> str:
+    """Content id of an asset: the hash of its recipe and the bake code's version."""
     blob = json.dumps({"recipe": recipe, "bake_version": BAKE_VERSION}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
 def model_recipe(species: str, seed: int = 0, detail: float = MODEL_DETAIL) -> dict:
+    """Recipe of a species' generated model (near-ring detail by default)."""
     return {"kind": "model", "species": species, "seed": int(seed), "detail": float(detail)}
 
 
 def cloud_recipe(species: str, params: dict, seed: int = 0, detail: float = MODEL_DETAIL) -> dict:
+    """Recipe of a species' billboard cloud: its model's recipe and the full build parameters."""
     return {"kind": "cloud", "model": model_recipe(species, seed, detail), "params": dict(params)}
 
 
 def far_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str]) -> dict:
+    """Recipe of a merged far tile: the world, the tile key and the coarse clouds it merges."""
     return {"kind": "far", "world": world, "tile": list(key), "coarse": list(coarse_ids)}
 
 
 def horizon_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str]) -> dict:
+    """Recipe of a horizon tile: a far tile's inputs plus the slicing settings."""
     return {"kind": "horizon", "world": world, "tile": list(key), "coarse": list(coarse_ids), **HORIZON}
