@@ -28,6 +28,8 @@ from shared.render.passes.geometry import GeometryPass, GpuPlant
 from shared.render.passes.terrain import TerrainPass
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
+from .profiler import NoProfiler
+
 DEBUG_COLORS = {  # LOD debug view: near red, band orange, middle green, far blue, horizon violet
     "near": (0.9, 0.15, 0.1), "band": (1.0, 0.6, 0.0), "middle": (0.2, 0.8, 0.2),
     "far": (0.15, 0.35, 0.95), "horizon": (0.6, 0.2, 0.8), "terrain": (0.45, 0.42, 0.38)}
@@ -58,6 +60,19 @@ class FrameStats:
     triangles: int = 0
     plants: dict = field(default_factory=lambda: {"near": 0, "band": 0, "middle": 0})
     tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "terrain": 0})
+
+
+class _Counter:
+    """Adds a pass's draw calls and triangles to the frame's stats and to its profiled cost."""
+
+    def __init__(self, stats: FrameStats, cost):
+        self.stats, self.cost = stats, cost
+
+    def add(self, calls: int, triangles: int) -> None:
+        self.stats.draw_calls += calls
+        self.stats.triangles += triangles
+        self.cost.draw_calls += calls
+        self.cost.triangles += triangles
 
 
 class _Species:
@@ -136,9 +151,14 @@ class ForestRenderer:
                 passes[kind].release(gpu)
 
     # ---- frame -------------------------------------------------------------------------
-    def draw(self, frame, camera: Camera, light: Light, aspect: float, opt: RenderOptions) -> FrameStats:
-        """Draw ``frame`` (a :class:`client.scene.Frame`) into the bound framebuffer."""
+    def draw(self, frame, camera: Camera, light: Light, aspect: float, opt: RenderOptions,
+             profiler=None) -> FrameStats:
+        """Draw ``frame`` (a :class:`client.scene.Frame`) into the bound framebuffer.
+
+        ``profiler`` (a :class:`client.profiler.PassProfiler`) measures each pass.
+        """
         ctx = self.ctx
+        prof = profiler or NoProfiler()
         st = FrameStats()
         fog = (opt.fog_color, opt.fog_density)
         common = view_uniforms(camera, light, aspect, fog)
@@ -147,48 +167,56 @@ class ForestRenderer:
         ctx.depth_func = "<="
         ctx.disable(moderngl.CULL_FACE)
         mode = opt.lighting if opt.lighting in LIGHTING_MODES else "normal"
-        self._draw_geometry(frame, common, opt, dbg, st)
-        self._draw_billboards(frame, common, opt, mode, dbg, st)
-        if opt.far and self.far_pass is not None and frame.far:
-            self.far_pass.begin(camera, light, aspect, mode=mode, fog=fog, debug_color=dbg("far"))
-            for key in frame.far:
-                g = self.far.get(key)
-                if g is not None:
-                    st.draw_calls += self.far_pass.draw(g)
-                    st.triangles += g.n_indices // 3
-                    st.tiles["far"] += 1
-        if opt.horizon:
-            for key in frame.horizon:
-                g = self.horizon.get(key)
-                if g is not None:
-                    st.draw_calls += self.horizon_pass.draw(g, camera, light, aspect,
-                                                            mode="color" if mode == "prelit" else mode,
-                                                            fog=fog, debug_color=dbg("horizon"))
-                    st.triangles += g.n_indices // 3
-                    st.tiles["horizon"] += 1
-        if opt.terrain:
-            self.terrain_pass.begin({**common, "debug_color": dbg("terrain")})
-            for key in frame.terrain:
-                g = self.terrain.get(key)
-                if g is not None:
-                    st.draw_calls += self.terrain_pass.draw(g)
-                    st.triangles += g.n_indices // 3
-                    st.tiles["terrain"] += 1
-        # sky, at the far plane, behind everything drawn
-        vp = camera.projection(aspect) @ camera.view()
-        set_uniforms(self.sky_prog, {"m_inv_view_proj": np.linalg.inv(vp), "fog_color": opt.fog_color,
-                                     "zenith_color": opt.zenith_color, "sun_dir": tuple(light.sun_dir)})
-        self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
-        st.draw_calls += 1
+        with prof.section("geometry") as cost:
+            self._draw_geometry(frame, common, opt, dbg, _Counter(st, cost))
+        with prof.section("clouds") as cost:
+            self._draw_billboards(frame.billboards, [s.full for s in self.species], common, opt, mode, dbg,
+                                  _Counter(st, cost))
+        with prof.section("coarse") as cost:
+            if frame.coarse is not None:
+                self._draw_billboards(frame.coarse, [s.coarse for s in self.species], common, opt, mode, dbg,
+                                      _Counter(st, cost))
+        with prof.section("far") as cost:
+            count = _Counter(st, cost)
+            if opt.far and self.far_pass is not None and frame.far:
+                self.far_pass.begin(camera, light, aspect, mode=mode, fog=fog, debug_color=dbg("far"))
+                for key in frame.far:
+                    g = self.far.get(key)
+                    if g is not None:
+                        count.add(self.far_pass.draw(g), g.n_indices // 3)
+                        st.tiles["far"] += 1
+        with prof.section("horizon") as cost:
+            count = _Counter(st, cost)
+            if opt.horizon:
+                for key in frame.horizon:
+                    g = self.horizon.get(key)
+                    if g is not None:
+                        count.add(self.horizon_pass.draw(g, camera, light, aspect,
+                                                         mode="color" if mode == "prelit" else mode,
+                                                         fog=fog, debug_color=dbg("horizon")), g.n_indices // 3)
+                        st.tiles["horizon"] += 1
+        with prof.section("terrain") as cost:
+            count = _Counter(st, cost)
+            if opt.terrain:
+                self.terrain_pass.begin({**common, "debug_color": dbg("terrain")})
+                for key in frame.terrain:
+                    g = self.terrain.get(key)
+                    if g is not None:
+                        count.add(self.terrain_pass.draw(g), g.n_indices // 3)
+                        st.tiles["terrain"] += 1
+        with prof.section("sky") as cost:
+            # at the far plane, behind everything drawn
+            vp = camera.projection(aspect) @ camera.view()
+            set_uniforms(self.sky_prog, {"m_inv_view_proj": np.linalg.inv(vp), "fog_color": opt.fog_color,
+                                         "zenith_color": opt.zenith_color, "sun_dir": tuple(light.sun_dir)})
+            self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
+            _Counter(st, cost).add(1, 1)
         ctx.depth_func = "<"
         return st
 
-    def _draw_billboards(self, frame, common, opt, mode, dbg, st):
-        jobs = [(s.full, inst) for s, inst in zip(self.species, frame.billboards)]
-        if frame.coarse is not None:
-            jobs += [(s.coarse, inst) for s, inst in zip(self.species, frame.coarse) if s.coarse is not None]
-        for g, inst in jobs:
-            if inst is None or len(inst) == 0:
+    def _draw_billboards(self, rows, clouds, common, opt, mode, dbg, count):
+        for g, inst in zip(clouds, rows):
+            if g is None or inst is None or len(inst) == 0:
                 continue
             band = inst[:, 6] > 0.5 + 1e-6  # threshold above 0.5: still fading in
             keep = np.ones(len(inst), bool)
@@ -198,10 +226,9 @@ class ForestRenderer:
                 keep &= band
             inst = inst[keep]
             calls = self.cloud_pass.draw_instances(g, inst, common, mode, dbg("middle"), DEBUG_COLORS["band"])
-            st.draw_calls += calls
-            st.triangles += 2 * g.quads * len(inst) if calls else 0
+            count.add(calls, 2 * g.quads * len(inst) if calls else 0)
 
-    def _draw_geometry(self, frame, common, opt, dbg, st):
+    def _draw_geometry(self, frame, common, opt, dbg, count):
         for s, inst in zip(self.species, frame.geometry):
             if inst is None or len(inst) == 0:
                 continue
@@ -213,8 +240,7 @@ class ForestRenderer:
                 keep &= ~band
             inst = inst[keep]
             calls = self.geometry_pass.draw_instances(s.geometry, inst, common, dbg("near"), DEBUG_COLORS["band"])
-            st.draw_calls += calls
-            st.triangles += s.geometry.n_triangles * len(inst) if calls else 0
+            count.add(calls, s.geometry.n_triangles * len(inst) if calls else 0)
 
     def close(self):
         """Release every GL object the renderer owns, the cached programs of its context too."""

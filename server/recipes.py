@@ -11,7 +11,7 @@ import json
 
 from shared.cloud.params import COARSE_ATLAS, COARSE_BUDGET, build_params
 
-BAKE_VERSION = 3  # bump when a baker's output changes for the same recipe
+BAKE_VERSION = 4  # bump when a baker's output changes for the same recipe
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 # The full parameter sets: a cloud's recipe, and so its id, covers every parameter.

@@ -21,6 +21,7 @@ import numpy as np
 
 from shared.wire import npzio
 from shared.cloud.asset import BillboardCloud
+from shared.cloud.cards import cloud_cards
 
 VERTEX_DTYPE = np.dtype([("position", "<u2", 3), ("uv", "<u2", 2), ("normal", "i1", 3),
                          ("layer", "u1"), ("rotation", "i1", 2)])
@@ -112,22 +113,27 @@ def merge_far_tile(clouds: list[BillboardCloud], positions: np.ndarray, rotation
         raise ValueError(f"species slots must be in [0, {len(clouds)}), got [{species.min()}, {species.max()}]")
     if not np.all(np.isfinite(positions)):
         raise ValueError("positions must be finite")
-    parts_pos, parts_uv, parts_nrm, parts_layer, parts_rot = [], [], [], [], []
+    parts_pos, parts_uv, parts_nrm, parts_layer, parts_rot, parts_idx = [], [], [], [], [], []
+    base = 0
     for slot, cloud in enumerate(clouds):
         sel = np.flatnonzero(species == slot)
         if len(sel) == 0 or cloud.n_billboards == 0:
             continue
+        cards = cloud_cards(cloud)                                        # tight polygons, not rectangles
+        nv = len(cards.positions)
         rot = yaw_matrices(rotation[sel])                                  # (P, 3, 3)
-        corners = cloud.corners.reshape(-1, 3).astype(np.float64)          # (4Q, 3)
-        world = np.einsum("pij,vj->pvi", rot, corners) * scale[sel, None, None] + positions[sel, None, :]
-        nrm = np.einsum("pij,qj->pqi", rot, cloud.normals.astype(np.float64))
+        world = (np.einsum("pij,vj->pvi", rot, cards.positions.astype(np.float64)) * scale[sel, None, None]
+                 + positions[sel, None, :])
+        nrm = np.einsum("pij,vj->pvi", rot, cards.normals.astype(np.float64))
         parts_pos.append(world.reshape(-1, 3))
-        parts_uv.append(np.broadcast_to(cloud.quad_uvs().reshape(1, -1, 2), (len(sel), 4 * cloud.n_billboards, 2))
-                        .reshape(-1, 2))
-        parts_nrm.append(np.repeat(nrm, 4, axis=1).reshape(-1, 3))
-        parts_layer.append(np.full(len(sel) * 4 * cloud.n_billboards, slot, np.uint8))
+        parts_uv.append(np.broadcast_to(cards.uvs[None], (len(sel), nv, 2)).reshape(-1, 2))
+        parts_nrm.append(nrm.reshape(-1, 3))
+        parts_layer.append(np.full(len(sel) * nv, slot, np.uint8))
         yaw = np.stack([np.cos(rotation[sel]), np.sin(rotation[sel])], 1)
-        parts_rot.append(np.repeat(yaw, 4 * cloud.n_billboards, axis=0))
+        parts_rot.append(np.repeat(yaw, nv, axis=0))
+        offsets = base + nv * np.arange(len(sel), dtype=np.int64)
+        parts_idx.append((cards.triangles.astype(np.int64)[None] + offsets[:, None, None]).reshape(-1))
+        base += nv * len(sel)
     if parts_pos:
         pos = np.concatenate(parts_pos)
         lo, hi = pos.min(0), pos.max(0)
@@ -142,6 +148,5 @@ def merge_far_tile(clouds: list[BillboardCloud], positions: np.ndarray, rotation
         v["normal"] = np.round(np.concatenate(parts_nrm) * 127.0).astype(np.int8)
         v["layer"] = np.concatenate(parts_layer)
         v["rotation"] = np.round(np.concatenate(parts_rot) * 127.0).astype(np.int8)
-    quads = len(pos) // 4
-    idx = (np.array([0, 1, 2, 0, 2, 3], np.uint32)[None] + 4 * np.arange(quads, dtype=np.uint32)[:, None]).reshape(-1)
+    idx = np.concatenate(parts_idx).astype(np.uint32) if parts_idx else np.zeros(0, np.uint32)
     return FarTile(v, idx, np.stack([lo, hi]).astype(np.float32), n, [c.id for c in clouds], meta or {})

@@ -12,6 +12,7 @@ import moderngl
 import numpy as np
 
 from shared.cloud.asset import LIGHTING_MODES, BillboardCloud
+from shared.cloud.cards import cloud_cards
 from shared.gl.shaders import load_program
 from shared.gl.upload import set_uniforms, upload_texture
 from shared.render.camera import Camera
@@ -34,14 +35,20 @@ class GpuCloud:
     instances: InstanceBuffer | None = None
 
 
-def cloud_vertices(cloud: BillboardCloud) -> tuple[np.ndarray, np.ndarray]:
-    """Interleaved (4N, 8) float32 position, normal, uv and (2N, 3) uint32 triangles."""
-    n = cloud.n_billboards
-    pos = cloud.corners.reshape(-1, 3)
-    nrm = np.repeat(cloud.normals, 4, axis=0)
-    uv = cloud.quad_uvs().reshape(-1, 2)
-    tris = (np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(n)[:, None, None]).reshape(-1, 3)
-    return np.hstack([pos, nrm, uv]).astype("f4"), tris.astype("u4")
+def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Interleaved (V, 8) float32 position, normal, uv and (T, 3) uint32 triangles.
+
+    ``tight``: each billboard is the convex polygon around its coverage
+    (:func:`shared.cloud.cards.cloud_cards`), else its whole rectangle.
+    """
+    if not tight:
+        n = cloud.n_billboards
+        nrm = np.repeat(cloud.normals, 4, axis=0)
+        tris = (np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(n)[:, None, None]).reshape(-1, 3)
+        return (np.hstack([cloud.corners.reshape(-1, 3), nrm, cloud.quad_uvs().reshape(-1, 2)]).astype("f4"),
+                tris.astype("u4"))
+    cards = cloud_cards(cloud)
+    return np.hstack([cards.positions, cards.normals, cards.uvs]).astype("f4"), cards.triangles.astype("u4")
 
 
 def lighting_uniforms(mode: str) -> dict:
@@ -54,15 +61,16 @@ def lighting_uniforms(mode: str) -> dict:
 class BillboardPass:
     """Owns the GL resources of the clouds it uploads."""
 
-    def __init__(self, ctx: moderngl.Context, instanced: bool = False):
+    def __init__(self, ctx: moderngl.Context, instanced: bool = False, tight: bool = True):
         self.ctx = ctx
         self.instanced = bool(instanced)
+        self.tight = bool(tight)
         self.prog = load_program(ctx, "billboard.vert", "billboard.frag", {"INSTANCED": 1} if instanced else None)
         self._uploaded: list[GpuCloud] = []
 
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
         """Quads and the three atlases (colour, normal, pre-lit) of ``cloud``."""
-        verts, tris = cloud_vertices(cloud)
+        verts, tris = cloud_vertices(cloud, self.tight)
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
         inst = InstanceBuffer(self.ctx) if self.instanced else None

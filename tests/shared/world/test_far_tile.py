@@ -1,5 +1,7 @@
 """A merged far tile: one draw call, and it looks like drawing each plant's cloud."""
 import numpy as np
+
+from shared.cloud.cards import cloud_cards
 import pytest
 
 from server.bake.cloud_baker import build_cloud
@@ -27,12 +29,13 @@ def plants(n=40, seed=0):
 def test_merge_layout_and_round_trip(coarse_clouds):
     pos, rot, scale, sp = plants()
     tile = merge_far_tile(coarse_clouds, pos, rot, scale, sp)
-    quads = sum(coarse_clouds[s].n_billboards for s in sp)
-    assert len(tile.vertices) == 4 * quads and len(tile.indices) == 6 * quads
+    cards = [cloud_cards(c) for c in coarse_clouds]  # each billboard is its tight card
+    assert len(tile.vertices) == sum(len(cards[s].positions) for s in sp)
+    assert len(tile.indices) == 3 * sum(len(cards[s].triangles) for s in sp)
     assert VERTEX_DTYPE.itemsize == 16
-    # dequantised corners match the float transform within the quantisation step
-    c = coarse_clouds[sp[0]]
-    want = (yaw_matrices(rot[:1])[0] @ c.corners.reshape(-1, 3).T).T * scale[0] + pos[0]
+    # dequantised card vertices match the float transform within the quantisation step
+    first = np.flatnonzero(sp == 0)[0]  # slot 0's plants come first, in order
+    want = (yaw_matrices(rot[first:first + 1])[0] @ cards[0].positions.T).T * scale[first] + pos[first]
     step = (tile.bounds[1] - tile.bounds[0]) / 65535
     assert np.all(np.abs(tile.positions()[: len(want)] - want) <= step + 1e-4)
     back = FarTile.from_bytes(tile.to_bytes())

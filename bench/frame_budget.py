@@ -1,0 +1,197 @@
+"""Frame budget on a CPU rasteriser: per frame and per pass, against full geometry.
+
+    .venv/bin/python bench/frame_budget.py [--worlds mixed-300,forest-1000,small-forest-300]
+        [--sizes 1024x768,640x480] [--frames 8] [--no-reference] [--json out.json]
+
+Flies each built-in world's camera path (no MSAA) and prints, per frame: wall
+and CPU ms of the LOD frame, the Python part of it (scene split), quads, draw
+calls, fragments rasterised per pixel (fragment shader invocations) and passed
+per pixel (survived alpha and depth tests); per pass the same, as medians over
+the path; and, in the same run, the full-geometry frame of the same camera
+(every near and middle plant as geometry): its time, the LOD frame's SSIM and
+mean colour error against it, and the pop measure (mean absolute difference
+between consecutive frames, LOD against geometry).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from skimage.metrics import structural_similarity
+
+from client.app import ForestClient
+from client.camera_path import CameraPath
+from client.local_server import LocalServer
+from client.profiler import PassProfiler
+from client.renderer import RenderOptions
+from shared.gl.context import create_context, describe
+from shared.gl.target import OffscreenTarget
+from shared.render.lighting import Light
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from table1 import geometry_frame, settle  # noqa: E402
+
+LUM = np.array([0.2126, 0.7152, 0.0722])
+
+
+def timed(ctx, fn):
+    """(result, wall ms, CPU ms) of ``fn`` with its GL work finished."""
+    ctx.finish()
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    ctx.finish()
+    return out, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
+
+
+def fly(ctx, client, name, size, frames, reference, far):
+    path = CameraPath.load(name)
+    w, h = size
+    aspect, px = w / h, w * h
+    target = OffscreenTarget(ctx, size, samples=0)
+    light, opt = Light(), RenderOptions()
+    prof = PassProfiler(ctx)
+    rows, passes, prev = [], [], {}
+    for i in range(frames):
+        t = i / max(frames - 1, 1)
+        cam = path.camera(client.scene.world, t)
+        settle(client, cam, size, far)
+        focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
+        vp = cam.projection(aspect) @ cam.view()
+
+        def lod():
+            frame, py_ms = timed_py(lambda: client.scene.frame(cam.position, vp, focal))
+            target.use(clear=(0, 0, 0, 1))
+            return client.renderer.draw(frame, cam, light, aspect, opt), py_ms
+
+        lod()  # warm: first uploads of instance buffers
+        (st, py_ms), wall, cpu = timed(ctx, lod)
+        img = target.read()[..., :3].astype(np.float32) / 255
+        prof.reset()
+        target.use(clear=(0, 0, 0, 1))
+        client.renderer.draw(client.scene.frame(cam.position, vp, focal), cam, light, aspect, opt, profiler=prof)
+        passes.append({k: vars(v).copy() for k, v in prof.passes.items()})
+        frags = sum(max(v.fragments, 0) for v in prof.passes.values())
+        passed = sum(max(v.passed, 0) for v in prof.passes.values())
+        quads = sum(v.triangles for k, v in prof.passes.items() if k not in ("geometry", "terrain", "sky")) // 2
+        row = {"world": name, "size": f"{w}x{h}", "frame": i, "wall_ms": wall, "cpu_ms": cpu, "python_ms": py_ms,
+               "draw_calls": st.draw_calls, "quads": quads, "triangles": st.triangles,
+               "rasterised_px": frags / px, "passed_px": passed / px}
+        if reference:
+            def geo():
+                target.use(clear=(0, 0, 0, 1))
+                return client.renderer.draw(geometry_frame(client, client.scene.frame(cam.position, vp, focal)),
+                                            cam, light, aspect, opt)
+            _, gwall, gcpu = timed(ctx, geo)
+            ref = target.read()[..., :3].astype(np.float32) / 255
+            row.update(geo_wall_ms=gwall, geo_cpu_ms=gcpu,
+                       ssim=float(structural_similarity(img @ LUM, ref @ LUM, data_range=1.0)),
+                       color_error=float(np.abs(img - ref).mean() * 255))
+            if prev:
+                row["pop_lod"] = float(np.abs(img - prev["lod"]).mean() * 255)
+                row["pop_geo"] = float(np.abs(ref - prev["geo"]).mean() * 255)
+            prev = {"lod": img, "geo": ref}
+        rows.append(row)
+        print(f"  {name} {w}x{h} frame {i + 1}/{frames}: {wall:.0f} ms wall, {cpu:.0f} ms CPU, "
+              f"{row['rasterised_px']:.1f} frag/px" + (f", geometry {row['geo_wall_ms']:.0f} ms, SSIM "
+                                                        f"{row['ssim']:.3f}" if reference else ""), flush=True)
+    prof.release()
+    target.release()
+    return rows, passes
+
+
+def timed_py(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, (time.perf_counter() - t0) * 1e3
+
+
+def report(rows, passes, size_px):
+    print("\n| world | size | frame | wall ms | CPU ms | Python ms | draws | quads | rasterised/px | passed/px "
+          "| geometry ms | SSIM | colour err | pop LOD | pop geo |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        g = lambda k, f: (f.format(r[k]) if k in r else "-")  # noqa: E731
+        print(f"| {r['world']} | {r['size']} | {r['frame']} | {r['wall_ms']:.0f} | {r['cpu_ms']:.0f} | "
+              f"{r['python_ms']:.0f} | {r['draw_calls']} | {r['quads']:,} | {r['rasterised_px']:.1f} | "
+              f"{r['passed_px']:.1f} | {g('geo_wall_ms', '{:.0f}')} | {g('ssim', '{:.3f}')} | "
+              f"{g('color_error', '{:.1f}')} | {g('pop_lod', '{:.2f}')} | {g('pop_geo', '{:.2f}')} |")
+    print("\nPer pass (medians over the path's frames):\n")
+    print("| world | size | pass | wall ms | CPU ms | share of CPU | draws | quads/tris | rasterised/px | passed/px |")
+    print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|")
+    groups = {}
+    for r, p in zip(rows, passes):
+        groups.setdefault((r["world"], r["size"]), []).append(p)
+    for (world, size), ps in groups.items():
+        px = size_px[size]
+        total = np.median([sum(v["cpu_ms"] for v in p.values()) for p in ps])
+        for name in ps[0]:
+            med = lambda k: float(np.median([p[name][k] for p in ps]))  # noqa: E731
+            print(f"| {world} | {size} | {name} | {med('wall_ms'):.1f} | {med('cpu_ms'):.1f} | "
+                  f"{100 * med('cpu_ms') / max(total, 1e-9):.0f}% | {med('draw_calls'):.0f} | {med('triangles'):,.0f} | "
+                  f"{med('fragments') / px:.1f} | {med('passed') / px:.1f} |")
+    print("\nSummary:\n")
+    print("| world | size | median fps | worst / median frame | rasterised/px median / max | geometry median ms "
+          "| speed-up vs geometry | SSIM mean | colour err mean | pop LOD / geo |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    summary = []
+    for (world, size), _ in groups.items():
+        rs = [r for r in rows if r["world"] == world and r["size"] == size]
+        wall = np.array([r["wall_ms"] for r in rs])
+        fr = np.array([r["rasterised_px"] for r in rs])
+        s = {"world": world, "size": size, "fps_median": 1000 / np.median(wall),
+             "worst_over_median": wall.max() / np.median(wall), "rasterised_median": float(np.median(fr)),
+             "rasterised_max": float(fr.max())}
+        if "geo_wall_ms" in rs[0]:
+            gw = np.array([r["geo_wall_ms"] for r in rs])
+            pops = [(r["pop_lod"], r["pop_geo"]) for r in rs if "pop_lod" in r]
+            s.update(geo_median_ms=float(np.median(gw)), speedup=float(np.median(gw / wall)),
+                     ssim=float(np.mean([r["ssim"] for r in rs])),
+                     color_error=float(np.mean([r["color_error"] for r in rs])),
+                     pop_ratio=float(np.mean([p[0] for p in pops]) / max(np.mean([p[1] for p in pops]), 1e-9))
+                     if pops else float("nan"))
+        summary.append(s)
+        g = lambda k, f: (f.format(s[k]) if k in s else "-")  # noqa: E731
+        print(f"| {world} | {size} | {s['fps_median']:.2f} | {s['worst_over_median']:.2f} | "
+              f"{s['rasterised_median']:.1f} / {s['rasterised_max']:.1f} | {g('geo_median_ms', '{:.0f}')} | "
+              f"{g('speedup', '{:.1f}x')} | {g('ssim', '{:.3f}')} | {g('color_error', '{:.1f}')} | "
+              f"{g('pop_ratio', '{:.2f}')} |")
+    return summary
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--worlds", default="mixed-300,forest-1000,small-forest-300")
+    ap.add_argument("--sizes", default="1024x768,640x480")
+    ap.add_argument("--frames", type=int, default=8)
+    ap.add_argument("--far", type=float, default=1500.0)
+    ap.add_argument("--no-reference", action="store_true", help="skip the full-geometry frames")
+    ap.add_argument("--cache", default=None, help="server cache folder (default: the user cache)")
+    ap.add_argument("--json", default=None, help="also write every number to this JSON file")
+    args = ap.parse_args()
+    sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
+    ctx = create_context(window=False)
+    machine = f"{platform.processor() or platform.machine()}, {describe(ctx)}"
+    print(f"command: {' '.join(sys.argv)}\nmachine: {machine}\n", flush=True)
+    rows, passes = [], []
+    with LocalServer(Path("/tmp/cloudforest-frame-budget-server.log"), cache=args.cache, workers=1) as server:
+        for name in args.worlds.split(","):
+            client = ForestClient(server.url, ctx, world=name)
+            client.wait_ready(timeout=900)
+            for size in sizes:
+                r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far)
+                rows += r
+                passes += p
+            client.close()
+    summary = report(rows, passes, {f"{w}x{h}": w * h for w, h in sizes})
+    if args.json:
+        Path(args.json).write_text(json.dumps({"command": " ".join(sys.argv), "machine": machine, "rows": rows,
+                                               "passes": passes, "summary": summary}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
