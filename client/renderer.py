@@ -180,18 +180,18 @@ class ForestRenderer:
             count = _Counter(st, cost)
             if opt.far and self.far_pass is not None and frame.far:
                 self.far_pass.begin(camera, light, aspect, mode=mode, fog=fog, debug_color=dbg("far"))
-                for key in frame.far:
+                for key, threshold in frame.far:
                     g = self.far.get(key)
                     if g is not None:
-                        count.add(self.far_pass.draw(g), g.n_indices // 3)
+                        count.add(self.far_pass.draw(g, threshold), g.n_indices // 3)
                         st.tiles["far"] += 1
         with prof.section("horizon") as cost:
             count = _Counter(st, cost)
             if opt.horizon:
-                for key in frame.horizon:
+                for key, threshold in frame.horizon:
                     g = self.horizon.get(key)
                     if g is not None:
-                        count.add(self.horizon_pass.draw(g, camera, light, aspect,
+                        count.add(self.horizon_pass.draw(g, camera, light, aspect, alpha_cutoff=threshold,
                                                          mode="color" if mode == "prelit" else mode,
                                                          fog=fog, debug_color=dbg("horizon")), g.n_indices // 3)
                         st.tiles["horizon"] += 1

@@ -38,7 +38,8 @@ class Frame:
 
     Per-species instance rows are (N, 7) float32: x, y, z, scale, cos yaw, sin yaw and
     the crossfade value (keep fraction for geometry, alpha threshold for billboards).
-    ``far`` and ``horizon`` list :class:`TileRef` s, ``terrain`` (level, x, z) keys.
+    ``far`` and ``horizon`` list (:class:`TileRef`, alpha threshold) pairs, 0.5 unless the tile
+    is crossfading between far tile and slices; ``terrain`` lists (level, x, z) keys.
     """
 
     geometry: list        # per species (N, 7) float32 or None
@@ -210,12 +211,21 @@ class Scene:
             out.geometry[j] = front_to_back(geo_parts[j])
             out.billboards[j] = front_to_back(bb_parts[j])
             out.coarse[j] = front_to_back(coarse_parts[j])
+        # Tiles the server lists both as far tile and as slices are inside the slice band:
+        # the far tile's alpha threshold rises 0.5 -> 1.0 while the slices' falls 1.0 -> 0.5.
+        both = ({k.key for k, _, _ in self.wanted if k.kind == "far"}
+                & {k.key for k, _, _ in self.wanted if k.kind == "horizon"})
         for kind, lst in (("far", out.far), ("horizon", out.horizon)):
-            keys = [k for k, _, _ in self.wanted if k.kind == kind and k in self.tiles]
-            if keys:
-                lo = np.array([self.tiles[k].bounds[0] for k in keys])
-                hi = np.array([self.tiles[k].bounds[1] for k in keys])
-                lst.extend(k for k, v in zip(keys, boxes_visible(planes, lo, hi)) if v)
+            entries = [(k, d) for k, _, d in self.wanted if k.kind == kind and k in self.tiles]
+            if not entries:
+                continue
+            lo = np.array([self.tiles[k].bounds[0] for k, _ in entries])
+            hi = np.array([self.tiles[k].bounds[1] for k, _ in entries])
+            fade = self.lod.slice_fade_t([d for _, d in entries], focal_px, self.world.tile_size)
+            for (k, _), v, f in zip(entries, boxes_visible(planes, lo, hi), fade):
+                if v:
+                    thr = 0.5 if k.key not in both else (0.5 + 0.5 * f if kind == "far" else 1.0 - 0.5 * f)
+                    lst.append((k, float(thr)))
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts
         return out

@@ -10,6 +10,7 @@ import hashlib
 import json
 
 from shared.cloud.params import COARSE_ATLAS, COARSE_BUDGET, build_params
+from shared.world.tiles import LodConfig
 
 BAKE_VERSION = 4  # bump when a baker's output changes for the same recipe
 
@@ -18,7 +19,9 @@ BAKE_VERSION = 4  # bump when a baker's output changes for the same recipe
 CLOUD_PARAMS = build_params()
 COARSE_PARAMS = build_params(n_billboards=COARSE_BUDGET, atlas_size=COARSE_ATLAS)
 MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle
-HORIZON = {"k": 3, "texels": 128}  # 256 made 4 MB tiles: 855 MB streamed over forest-1000's path
+# Slices per tile side; texels per slice from the LOD config, which places the slice switch by them.
+# (256 texels made 4 MB tiles: 855 MB streamed over forest-1000's path.)
+HORIZON = {"k": 3, "texels": LodConfig().horizon_texels}
 
 KINDS = ("model", "cloud", "far", "horizon")
 MEDIA_TYPES = {"model": "application/x-cloudforest-plant", "cloud": "application/x-cloudforest-cloud",

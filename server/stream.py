@@ -15,7 +15,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from shared.wire import protocol as P
 from shared.wire.messages import TileRef
-from shared.world.tiles import Lod, select_tiles
+from shared.world.tiles import select_tiles
 
 from .bakery import BakeError
 from .forest import Forest, NotFound
@@ -25,7 +25,6 @@ log = logging.getLogger("cloudforest.stream")
 SEND_QUEUE = 16           # frames waiting for a slow client, at most
 HELLO_TIMEOUT = 10.0
 MAX_ERRORS = 100          # a client that sends only garbage is dropped after this many
-KIND_OF = {Lod.NEAR: "instances", Lod.MIDDLE: "instances", Lod.FAR: "far", Lod.HORIZON: "horizon"}
 
 
 class Session:
@@ -142,10 +141,10 @@ class Session:
             await self.error("bad_camera", str(err))
             return
         self.selection = sel
+        streamed = sel.streamed()
         await self.queue.put(P.pack({"type": "tileset", "seq": cam["seq"], "tiles": [
-            [k.level, k.x, k.z, KIND_OF[lod], int(lod), round(float(d), 2)] for k, lod, d in sel.tiles]}))
-        for key, lod, dist in sel.tiles:  # nearest first
-            kind = KIND_OF[lod]
+            [k.level, k.x, k.z, kind, int(lod), round(float(d), 2)] for k, lod, kind, d in streamed]}))
+        for key, lod, kind, dist in streamed:  # nearest first
             tag = TileRef(key.level, key.x, key.z, kind)
             if tag in self.have:
                 continue

@@ -42,6 +42,7 @@ class Lod(IntEnum):
 
 
 NEAR, MIDDLE, FAR, HORIZON = Lod
+KIND_OF = {NEAR: "instances", MIDDLE: "instances", FAR: "far", HORIZON: "horizon"}  # streamed payload per class
 _LODS = tuple(Lod)
 
 
@@ -128,6 +129,12 @@ class LodConfig:
     plant_band_ratio: float = 0.5
     coarse_after: float = 30.0
     min_pixels: float = 10.0
+    # Slices (HORIZON) replace merged far tiles where a level-0 slice texel, tile_size /
+    # horizon_texels metres, is no larger than a pixel: the FAR|HORIZON boundary follows the
+    # camera's focal length in pixels (see far_boundary), between middle_distance and
+    # far_distance. Across a band of ``slice_fade`` x that distance both are drawn, crossfading.
+    horizon_texels: int = 128
+    slice_fade: float = 0.2
 
     def __post_init__(self):
         object.__setattr__(self, "height_range", tuple(float(h) for h in self.height_range))
@@ -135,6 +142,10 @@ class LodConfig:
                      "near_distance", "middle_distance", "far_distance", "horizon_distance",
                      "plant_near", "plant_band_ratio", "coarse_after", "min_pixels"):
             as_positive(name, getattr(self, name))
+        if not isinstance(self.horizon_texels, int) or not 8 <= self.horizon_texels <= 4096:
+            raise ValueError(f"horizon_texels {self.horizon_texels!r} must be an int in 8..4096")
+        if not 0 <= self.slice_fade < 1:
+            raise ValueError(f"slice_fade {self.slice_fade!r} must be in [0, 1)")
         if self.plant_near * (1 + self.plant_band_ratio) > self.near_distance + self.band:
             raise ValueError(f"plant_near {self.plant_near} with its band ({self.plant_band_ratio} x) must end "
                              f"inside the NEAR tiles (near_distance + band = {self.near_distance + self.band})")
@@ -167,8 +178,30 @@ class LodConfig:
 
     @property
     def boundaries(self) -> tuple[float, float, float]:
-        """Distances between NEAR|MIDDLE, MIDDLE|FAR and FAR|HORIZON."""
+        """Distances between NEAR|MIDDLE, MIDDLE|FAR and the largest FAR|HORIZON (far_distance)."""
         return (self.near_distance + self.band, self.middle_distance, self.far_distance)
+
+    def far_boundary(self, focal_px: float, tile_size: float) -> float:
+        """FAR|HORIZON distance for a camera of ``focal_px`` pixels per metre at 1 m.
+
+        A level-0 slice texel (tile_size / horizon_texels metres) covers one pixel at
+        texel * focal_px metres; nearer, slices would show their texels. Clamped to
+        [middle_distance, far_distance].
+        """
+        d = as_positive("tile_size", tile_size) / self.horizon_texels * as_positive("focal_px", focal_px)
+        return float(min(max(d, self.middle_distance), self.far_distance))
+
+    def boundaries_for(self, focal_px: float, tile_size: float) -> tuple[float, float, float]:
+        """:attr:`boundaries` with the FAR|HORIZON boundary of this camera (:meth:`far_boundary`)."""
+        return (self.near_distance + self.band, self.middle_distance, self.far_boundary(focal_px, tile_size))
+
+    def slice_fade_t(self, distance, focal_px: float, tile_size: float):
+        """(N,) crossfade of far tiles to slices: 0 far tile only, 1 slices only (arrays broadcast)."""
+        b = self.far_boundary(focal_px, tile_size)
+        w = self.slice_fade * b
+        if w <= 0:
+            return (np.asarray(distance, np.float64) > b).astype(np.float64)
+        return np.clip((np.asarray(distance, np.float64) - (b - w / 2)) / w, 0.0, 1.0)
 
     def geometric_error(self, lod, level, tile_size: float):
         """Geometric error in metres of class(es) ``lod`` at ``level``; broadcasts like numpy."""
@@ -185,7 +218,8 @@ def screen_space_error(geometric_error, distance, camera: CameraView):
 
 @dataclass(frozen=True, eq=False)
 class Selection:
-    """``tiles``: [(TileKey, Lod, distance m)] nearest first; ``classes``: {TileKey: Lod}.
+    """``tiles``: [(TileKey, Lod, distance m)] nearest first; ``classes``: {TileKey: Lod};
+    ``fades``: the FAR/HORIZON tiles inside the slice crossfade band, with their fade.
 
     Pass it back as ``previous`` next frame: it also remembers which tiles were refined.
     """
@@ -193,8 +227,23 @@ class Selection:
     tiles: list
     classes: dict
     tile_size: float
+    fades: dict = field(default_factory=dict)  # TileKey -> slice crossfade in (0, 1): send far and horizon
     _leaves: dict = field(default_factory=dict, repr=False)  # level -> (sorted codes (N,), classes (N,))
     _refined: dict = field(default_factory=dict, repr=False)  # level -> sorted codes (M,)
+
+    def streamed(self) -> list[tuple]:
+        """[(TileKey, Lod, kind, distance)] nearest first: what a client must hold for this view.
+
+        The payload kind follows the class (:data:`KIND_OF`); a tile inside the slice
+        crossfade band is listed twice, as its far tile and as its slices.
+        """
+        out = []
+        for key, lod, d in self.tiles:
+            if key in self.fades:
+                out += [(key, lod, "far", d), (key, lod, "horizon", d)]
+            else:
+                out.append((key, lod, KIND_OF[lod], d))
+        return out
 
     def counts(self) -> dict[Lod, int]:
         return {lod: n for lod, n in zip(Lod, np.bincount(list(self.classes.values()), minlength=4).tolist())}
@@ -285,6 +334,7 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
     if math.pi * (forced + 1.5 * ts) ** 2 / ts**2 > MAX_CANDIDATES:
         raise ValueError(f"tile_size {tile_size!r} too small for middle_distance {config.middle_distance}")
     eye, radius = camera.position, min(config.horizon_distance, camera.far)
+    bounds = config.boundaries_for(camera.focal_px, ts)
     planes = camera.frustum_planes() if config.frustum_cull else None
     top = min(MAX_LEVEL, max(0, math.ceil(math.log2(2 * radius / ts))))  # at most 2 x 2 roots span the disc
     lo, hi = eye[[0, 2]] - radius, eye[[0, 2]] + radius
@@ -300,7 +350,7 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
         if level == 0:
             found.append((0, X, Z, d))
             break
-        error = config.geometric_error(_classify(d, level, config.boundaries, h), level, ts)
+        error = config.geometric_error(_classify(d, level, bounds, h), level, ts)
         threshold = np.full(len(d), config.sse_threshold)
         if previous is not None:
             codes = _codes(X, Z)
@@ -319,7 +369,7 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
         for lv, (table, cls) in previous._leaves.items():
             m = (L == lv) & _member(codes, table)
             prev[m] = cls[np.searchsorted(table, codes[m])]
-    C = _classify(D, L, config.boundaries, h, prev)
+    C = _classify(D, L, bounds, h, prev)
     order = np.lexsort((Z, X, L, D))  # nearest first; ties by key so the order is deterministic
     L, X, Z, D, C = L[order], X[order], Z[order], D[order], C[order]
     keys = [TileKey._make(k) for k in zip(L.tolist(), X.tolist(), Z.tolist())]
@@ -328,4 +378,7 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
     for lv in np.unique(L).tolist():  # sorted codes per level: next frame's lookups are searchsorted
         o = np.flatnonzero(L == lv)[np.argsort(codes[L == lv])]
         leaves[lv] = (codes[o], C[o])
-    return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, leaves, refined)
+    fade = config.slice_fade_t(D, camera.focal_px, ts)
+    band = np.flatnonzero((C >= FAR) & (fade > 0) & (fade < 1))
+    fades = {keys[i]: float(fade[i]) for i in band.tolist()}
+    return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, fades, leaves, refined)

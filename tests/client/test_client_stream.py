@@ -69,7 +69,9 @@ def test_lod_colours_where_the_selection_put_them(client, gl_ctx):
     cam = Camera(position=pos, target=target, fov=60, near=0.2, far=FAR)
     settle(client, cam)
     lods = {lod for _, lod, _ in client.scene.wanted}
-    assert {0, 1, 2} <= lods, f"the selection should hold near, middle and far tiles: {lods}"
+    # at 200x150 a slice texel is smaller than a pixel right after the middle ring: no far tiles
+    distant = "far" if 2 in lods else "horizon"
+    assert {0, 1, 3} <= lods, f"the selection should hold near, middle and slice tiles: {lods}"
     img, st = render(client, gl_ctx, cam, RenderOptions(debug_lod=True, fog_density=0.0))
     rgb = img[..., :3].astype(float)
 
@@ -77,9 +79,9 @@ def test_lod_colours_where_the_selection_put_them(client, gl_ctx):
         c = np.array(DEBUG_COLORS[name]) * 255 * 0.85
         return (np.abs(rgb - c).max(axis=2) < 60).mean()
 
-    # far tiles at the top of the picture, the middle ring below them
-    assert share("far") > 0.002 and share("middle") > 0.01, (share("far"), share("middle"))
-    far_c = np.array(DEBUG_COLORS["far"]) * 255 * 0.85
+    # distant tiles at the top of the picture, the middle ring below them
+    assert share(distant) > 0.002 and share("middle") > 0.01, (share(distant), share("middle"))
+    far_c = np.array(DEBUG_COLORS[distant]) * 255 * 0.85
     mid_c = np.array(DEBUG_COLORS["middle"]) * 255 * 0.85
     far_rows = np.flatnonzero((np.abs(rgb - far_c).max(axis=2) < 60).any(axis=1))
     mid_rows = np.flatnonzero((np.abs(rgb - mid_c).max(axis=2) < 60).any(axis=1))

@@ -104,3 +104,33 @@ def test_instanced_billboards_follow_the_light_prelit_do_not(gl_ctx):
     pa, pb = asymmetry("prelit", left), asymmetry("prelit", right)
     renderer.close()
     assert abs(pa - pb) < 0.5, "pre-lit billboards must not follow the light"
+
+
+def test_tiles_in_the_slice_band_crossfade_far_tile_against_slices():
+    """A tile the server streams as far tile and as slices is drawn as both, thresholds complementary."""
+    from client.scene import Scene, Tile
+    from shared.wire.messages import TileRef
+    from shared.world.spec import load_world
+    from shared.world.tiles import LodConfig
+
+    world = load_world("mixed-300")
+    lod = LodConfig()
+    focal = 665.0
+    b = lod.far_boundary(focal, world.tile_size)
+    scene = Scene(world, lod)
+    box = np.array([[0.0, 0.0, 200.0], [50.0, 20.0, 250.0]])
+    band, plain = (0, 0, 4), (0, 1, 4)
+    for key in (band, plain):
+        for kind in ("far", "horizon") if key == band else ("far",):
+            ref = TileRef(*key, kind)
+            scene.tiles[ref] = Tile(ref, 2, None, 0, box)
+    d_band = b + 0.25 * lod.slice_fade * b  # three quarters of the way into the band
+    scene.set_tileset([[*band, "far", 2, d_band], [*band, "horizon", 3, d_band], [*plain, "far", 2, b]])
+    view = Camera(position=(25.0, 10.0, 0.0), target=(25.0, 10.0, 225.0), fov=60.0, far=3000.0)
+    frame = scene.frame(view.position, view.projection(1.0) @ view.view(), focal)
+    far, horizon = dict(frame.far), dict(frame.horizon)
+    t = lod.slice_fade_t(d_band, focal, world.tile_size)
+    assert float(t) == pytest.approx(0.75)
+    assert far[TileRef(*band, "far")] == pytest.approx(0.5 + 0.5 * t)
+    assert horizon[TileRef(*band, "horizon")] == pytest.approx(1.0 - 0.5 * t)
+    assert far[TileRef(*plain, "far")] == 0.5  # a tile streamed once is drawn whole

@@ -52,6 +52,7 @@ class FarTilePass:
             self.textures.append(tex)
         self.materials = cloud_material_uniforms(clouds[0].meta.get("materials"))
         self._tiles: list[GpuFarTile] = []
+        self._cutoff = 0.5
 
     def upload(self, tile: FarTile) -> GpuFarTile:
         """One tile's merged quads (its layers must be this pass's species clouds)."""
@@ -68,6 +69,7 @@ class FarTilePass:
     def begin(self, camera: Camera, light: Light, aspect: float, mode: str = "normal",
               alpha_cutoff: float = 0.5, fog: tuple | None = None, debug_color=NO_DEBUG) -> None:
         """Per-frame state shared by every tile drawn after it; ``fog`` is (colour, density)."""
+        self._cutoff = float(alpha_cutoff)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
         for i, t in enumerate(self.textures):
@@ -78,10 +80,11 @@ class FarTilePass:
             "lighting_mode": 0 if mode == "normal" else 2,
         })
 
-    def draw(self, gpu: GpuFarTile) -> int:
-        """One draw call for the whole tile."""
+    def draw(self, gpu: GpuFarTile, alpha_cutoff: float | None = None) -> int:
+        """One draw call for the whole tile; ``alpha_cutoff`` overrides :meth:`begin`'s (crossfade)."""
         lo, hi = gpu.bounds
-        set_uniforms(self.prog, {"tile_min": lo, "tile_size": hi - lo})
+        cutoff = self._cutoff if alpha_cutoff is None else float(alpha_cutoff)
+        set_uniforms(self.prog, {"tile_min": lo, "tile_size": hi - lo, "alpha_cutoff": cutoff})
         gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         return 1
 

@@ -175,7 +175,7 @@ def test_near_tiles_within_band():
 @pytest.mark.parametrize("boundary", ["near", "middle", "far"])
 def test_hysteresis_holds_classes_under_jitter(boundary):
     cfg = LodConfig(frustum_cull=False)
-    b = dict(zip(["near", "middle", "far"], cfg.boundaries))[boundary]
+    b = dict(zip(["near", "middle", "far"], cfg.boundaries_for(cam().focal_px, TS)))[boundary]
     x = math.ceil(b / 100) * 100 - b  # a tile edge (levels 0 and 1) lies exactly b ahead
     path = [x + 0.5 * (-1) ** i for i in range(8)]
 
@@ -319,3 +319,29 @@ def test_bad_arguments():
         LodConfig(middle_distance=20.0)
     with pytest.raises(ValueError, match="height_range"):
         LodConfig(height_range=(5.0, -5.0))
+
+
+def test_slice_switch_follows_the_resolution_and_crossfades():
+    cfg = LodConfig(frustum_cull=False)
+    lo_res, hi_res = cam(viewport=(1024, 768)), cam(viewport=(2048, 1536))
+    b_lo, b_hi = cfg.far_boundary(lo_res.focal_px, TS), cfg.far_boundary(hi_res.focal_px, TS)
+    # a level-0 slice texel (TS / horizon_texels) covers one pixel at the boundary
+    assert b_lo == pytest.approx(TS / cfg.horizon_texels * lo_res.focal_px)
+    assert b_hi == pytest.approx(min(2 * b_lo, cfg.far_distance))
+    assert cfg.far_boundary(1.0, TS) == cfg.middle_distance  # never inside the middle ring
+    for c, b in ((lo_res, b_lo), (hi_res, b_hi)):
+        sel = select_tiles(c, TS, None, cfg)
+        w = cfg.slice_fade * b
+        for k, lod, d in sel.tiles:
+            if d > b + w:
+                assert lod == HORIZON, (k, lod, d, b)
+            elif cfg.middle_distance * (1 + cfg.hysteresis) < d < b - w:
+                assert lod == FAR, (k, lod, d, b)
+        assert sel.fades and all(0 < f < 1 for f in sel.fades.values())
+        kinds = {}
+        for k, lod, kind, d in sel.streamed():
+            kinds.setdefault(k, []).append(kind)
+        for k, f in sel.fades.items():  # inside the band a tile is streamed as far tile and as slices
+            assert sorted(kinds[k]) == ["far", "horizon"]
+        fade = cfg.slice_fade_t([b - w, b, b + w], c.focal_px, TS)
+        assert fade[0] == 0.0 and fade[1] == pytest.approx(0.5) and fade[2] == 1.0
