@@ -35,7 +35,7 @@ def main():
     model = generate(args.species, detail=0.35)
     cloud = build_cloud(model, ctx=ctx, n_billboards=64)
     r = ForestRenderer(ctx)
-    r.set_species([model], [cloud], [cloud])
+    r.set_species([model], [[cloud]], [cloud])
     cam = frame_bounds(model.bounds(), (-0.8, -0.15, -0.6), fov=35)
     opt = RenderOptions(terrain=False, far=False, horizon=False, fog_density=0.0)
     row = np.array([[0, 0, 0, 1.0, 1.0, 0.0, 0.0]], np.float32)
@@ -44,9 +44,9 @@ def main():
         for state in range(N_STATES):
             g = row.copy(); g[0, 6] = keep_fraction(state)
             b = row.copy(); b[0, 6] = alpha_threshold(state)
-            for name, frame in (("billboards", Frame([None], [b if state else None], [None])),
-                                ("geometry", Frame([g if state < 5 else None], [None], [None])),
-                                ("both", Frame([g if state < 5 else None], [b if state else None], [None]))):
+            for name, frame in (("billboards", Frame([None], [[b if state else None]])),
+                                ("geometry", Frame([g if state < 5 else None], [[None]])),
+                                ("both", Frame([g if state < 5 else None], [[b if state else None]]))):
                 t.use(clear=(0, 0, 0, 1))
                 r.draw(frame, cam, Light(), 1.0, opt)
                 panels[name].append(t.read()[..., :3])

@@ -36,6 +36,7 @@ from client.renderer import RenderOptions
 from shared.gl.context import create_context, describe
 from shared.render.lighting import Light
 from shared.gl.target import OffscreenTarget
+from shared.cloud.params import COARSE_LEVEL
 from shared.world.far_tile import far_species_mask
 from shared.world.placement import count_plants, plants_in_tile
 
@@ -73,7 +74,9 @@ def no_merge_frame(client, frame):
     for s in range(len(world.species)):
         extra = np.concatenate(coarse[s]).astype(np.float32) if coarse[s] else None
         if extra is not None:
-            frame.coarse[s] = extra if frame.coarse[s] is None else np.concatenate([frame.coarse[s], extra])
+            lv = COARSE_LEVEL if len(frame.billboards[s]) > COARSE_LEVEL else -1  # far tiles merge this level
+            have = frame.billboards[s][lv]
+            frame.billboards[s][lv] = extra if have is None else np.concatenate([have, extra])
     frame.far = []
     return frame
 
@@ -81,13 +84,12 @@ def no_merge_frame(client, frame):
 def geometry_frame(client, frame):
     """Every near/middle plant as full geometry."""
     for s in range(len(frame.geometry)):
-        parts = [a for a in (frame.geometry[s], frame.billboards[s], frame.coarse[s]) if a is not None]
+        parts = [a for a in (frame.geometry[s], *frame.billboards[s]) if a is not None]
         if parts:
             g = np.concatenate(parts).copy()
             g[:, 6] = 1.0
             frame.geometry[s] = g
-        frame.billboards[s] = None
-        frame.coarse[s] = None
+        frame.billboards[s] = [None] * len(frame.billboards[s])
     return frame
 
 

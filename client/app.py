@@ -61,9 +61,14 @@ class ForestClient:
             self._drain(block=0.05)
         species = self.welcome["species"]
         models = [PlantModel.from_bytes(self.assets.get(s["model"])) for s in species]
-        clouds = [BillboardCloud.from_bytes(self.assets.get(s["cloud"])) for s in species]
-        coarse = [BillboardCloud.from_bytes(self.assets.get(s["coarse"])) for s in species]
-        self.renderer.set_species(models, clouds, coarse)
+        chains = [[BillboardCloud.from_bytes(self.assets.get(i)) for i in self._chain(s)] for s in species]
+        coarse = [chain[self._chain(s).index(s["coarse"])] for s, chain in zip(species, chains)]
+        self.renderer.set_species(models, chains, coarse)
+
+    @staticmethod
+    def _chain(species: dict) -> list[str]:
+        """A species' cloud LOD chain (an older server names only the full and the coarse cloud)."""
+        return list(species.get("chain") or [species["cloud"], species["coarse"]])
 
     # ---- per frame ----------------------------------------------------------------------
     def update(self, camera: Camera, viewport, far: float = 3000.0) -> None:
@@ -86,8 +91,10 @@ class ForestClient:
                 self.welcome = m
                 world = WorldSpec.from_dict(m["world"])
                 lod = LodConfig.from_dict(m["lod"]) if "lod" in m else LodConfig()
-                if self.scene is None or self.scene.world.id != world.id or self.scene.lod != lod:
-                    self.scene = Scene(world, lod, self.memory_bytes)
+                levels = len(self._chain(m["species"][0])) if m["species"] else 1
+                if (self.scene is None or self.scene.world.id != world.id or self.scene.lod != lod
+                        or self.scene.levels != levels):
+                    self.scene = Scene(world, lod, self.memory_bytes, levels=levels)
             elif t == "tileset" and self.scene is not None:
                 self.scene.set_tileset(m["tiles"])
                 self.tileset_seq = m["seq"]

@@ -76,10 +76,10 @@ class _Counter:
 
 
 class _Species:
-    """GPU resources of one species: its instanced geometry, full cloud and coarse cloud."""
+    """GPU resources of one species: its instanced geometry and its cloud LOD chain, finest first."""
 
-    def __init__(self, geometry: GpuPlant, full: GpuCloud, coarse: GpuCloud | None):
-        self.geometry, self.full, self.coarse = geometry, full, coarse
+    def __init__(self, geometry: GpuPlant, chain: list[GpuCloud]):
+        self.geometry, self.chain = geometry, chain
 
 
 class ForestRenderer:
@@ -100,12 +100,15 @@ class ForestRenderer:
         self.terrain: dict = {}
 
     # ---- resources -------------------------------------------------------------------
-    def set_species(self, models: list[PlantModel], clouds: list[BillboardCloud], coarse: list[BillboardCloud]):
-        """Upload the world's species (model, full cloud, coarse cloud each); replaces earlier ones."""
+    def set_species(self, models: list[PlantModel], chains: list[list[BillboardCloud]],
+                    coarse: list[BillboardCloud]):
+        """Upload the world's species: a model and a cloud LOD chain (finest first) each, and the
+        coarse clouds far tiles are merged from; replaces earlier species."""
+        if len({len(c) for c in chains}) > 1:
+            raise ValueError(f"every species needs a chain of the same length, got {[len(c) for c in chains]}")
         self._release_species()
-        self.species = [_Species(self.geometry_pass.upload(m), self.cloud_pass.upload(c),
-                                 self.cloud_pass.upload(k) if k is not None else None)
-                        for m, c, k in zip(models, clouds, coarse)]
+        self.species = [_Species(self.geometry_pass.upload(m), [self.cloud_pass.upload(c) for c in chain])
+                        for m, chain in zip(models, chains)]
         if self.far_pass is not None:
             self.far_pass.release_all()
         self.far = {}
@@ -114,9 +117,8 @@ class ForestRenderer:
     def _release_species(self) -> None:
         for s in self.species:
             self.geometry_pass.release(s.geometry)
-            self.cloud_pass.release(s.full)
-            if s.coarse is not None:
-                self.cloud_pass.release(s.coarse)
+            for g in s.chain:
+                self.cloud_pass.release(g)
         self.species = []
 
     def has(self, kind: str, key) -> bool:
@@ -169,12 +171,10 @@ class ForestRenderer:
         mode = opt.lighting if opt.lighting in LIGHTING_MODES else "normal"
         with prof.section("geometry") as cost:
             self._draw_geometry(frame, common, opt, dbg, _Counter(st, cost))
-        with prof.section("clouds") as cost:
-            self._draw_billboards(frame.billboards, [s.full for s in self.species], common, opt, mode, dbg,
-                                  _Counter(st, cost))
-        with prof.section("coarse") as cost:
-            if frame.coarse is not None:
-                self._draw_billboards(frame.coarse, [s.coarse for s in self.species], common, opt, mode, dbg,
+        for level in range(len(self.species[0].chain) if self.species else 0):
+            with prof.section(f"clouds{level}") as cost:
+                self._draw_billboards([rows[level] if level < len(rows) else None for rows in frame.billboards],
+                                      [s.chain[level] for s in self.species], common, opt, mode, dbg,
                                       _Counter(st, cost))
         with prof.section("far") as cost:
             count = _Counter(st, cost)

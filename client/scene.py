@@ -16,7 +16,7 @@ import numpy as np
 from shared.cloud.asset import BillboardCloud
 from shared.wire.messages import TileRef
 from shared.world.tiles import LodConfig
-from shared.render.crossfade import alpha_threshold, band_state, keep_fraction
+from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction
 from shared.world.far_tile import FarTile
 from shared.wire.instances import decode_instances
 from shared.plant.species import get_species
@@ -43,8 +43,7 @@ class Frame:
     """
 
     geometry: list        # per species (N, 7) float32 or None
-    billboards: list      # per species (M, 7) float32 or None: full clouds (band, inner middle ring)
-    coarse: list = None   # per species (K, 7) float32 or None: coarse clouds (outer middle ring)
+    billboards: list      # per species, per cloud chain level (finest first): (M, 7) float32 or None
     far: list = field(default_factory=list)
     horizon: list = field(default_factory=list)
     terrain: list = field(default_factory=list)
@@ -71,8 +70,12 @@ class Scene:
     (``plant_near``, ``plant_band_ratio``, ``coarse_after``, ``min_pixels``) come from there.
     """
 
-    def __init__(self, world, lod: LodConfig | None = None, memory_bytes: int = 512 << 20):
+    def __init__(self, world, lod: LodConfig | None = None, memory_bytes: int = 512 << 20, levels: int = 2):
         lod = lod or LodConfig()
+        if not 1 <= int(levels) <= len(lod.cloud_switch_px) + 1:
+            raise ValueError(f"levels {levels!r}: the LOD config switches between at most "
+                             f"{len(lod.cloud_switch_px) + 1} cloud levels")
+        self.levels = int(levels)
         self.world = world
         self.lod = lod
         self.memory_bytes = int(memory_bytes)
@@ -85,8 +88,6 @@ class Scene:
         # parallax small (the paper's last open problem is exactly this cost).
         self.near = np.clip(1.5 * self.heights, 4.0, lod.plant_near)
         self.band = np.maximum(lod.plant_band_ratio * self.near, 3.0)
-        # Beyond this, the coarse cloud (a few quads) replaces the full one.
-        self.coarse_after = self.near + self.band + lod.coarse_after * np.clip(self.heights / 16.0, 0.25, 1.0)
         self.bytes = 0
 
     # ---- tiles ---------------------------------------------------------------------
@@ -150,67 +151,56 @@ class Scene:
         """Split the tiles in view into per-species instance rows and tile lists.
 
         camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m.
+        All plants of the visible instance tiles go through one vectorised pass.
         """
         planes = frustum_planes(view_proj)
-        n_species = len(self.heights)
-        geo_parts = [[] for _ in range(n_species)]
-        bb_parts = [[] for _ in range(n_species)]
-        coarse_parts = [[] for _ in range(n_species)]
-        out = Frame([None] * n_species, [None] * n_species, [None] * n_species)
+        n_species, n_levels = len(self.heights), self.levels
+        out = Frame([None] * n_species, [[None] * n_levels for _ in range(n_species)])
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
-        inst = [(k, lod, d) for k, lod, d in self.wanted if k.kind == "instances" and k in self.tiles]
+        inst = [k for k, _, _ in self.wanted if k.kind == "instances" and k in self.tiles]
         if inst:
-            lo = np.array([self.tiles[k].bounds[0] for k, _, _ in inst])
-            hi = np.array([self.tiles[k].bounds[1] for k, _, _ in inst])
-            vis = boxes_visible(planes, lo, hi)
-            # the max distance at which each species still covers min_pixels
-            dmax = self.heights * focal_px / self.min_pixels
-            for (k, lod, d), v in zip(inst, vis):
-                if not v:
-                    continue
-                p = self.tiles[k].payload
-                pos = p["pos"]
-                if len(pos) == 0:
-                    continue
-                dist = np.linalg.norm(pos - cam, axis=1)
-                sp = p["species"]
-                alive = dist <= dmax[sp] * p["scale"]
-                # per-species rings: the state is computed in units of each species' band
-                t = (dist - self.near[sp]) / self.band[sp]
-                state = band_state(t, 0.0, 1.0)
-                geo = alive & (state < 5)
-                bb = alive & (state > 0)
-                coarse = bb & (dist > self.coarse_after[sp])
-                bb &= ~coarse
-                counts["near"] += int(np.count_nonzero(geo & (state == 0)))
-                counts["band"] += int(np.count_nonzero(geo & (state > 0)))
-                counts["middle"] += int(np.count_nonzero((bb | coarse) & (state == 5)))
-                for mask, parts, value in ((geo, geo_parts, keep_fraction(state)),
-                                           (bb, bb_parts, alpha_threshold(state)),
-                                           (coarse, coarse_parts, alpha_threshold(state))):
-                    idx = np.flatnonzero(mask)
-                    if len(idx) == 0:
-                        continue
-                    rows = np.column_stack([pos[idx], p["scale"][idx], p["cos"][idx], p["sin"][idx],
-                                            value[idx]]).astype(np.float32)
-                    s = sp[idx]
-                    order = np.argsort(s, kind="stable")
-                    bounds = np.searchsorted(s[order], np.arange(n_species + 1))
-                    for j in range(n_species):
-                        if bounds[j + 1] > bounds[j]:
-                            parts[j].append(rows[order[bounds[j]:bounds[j + 1]]])
-        def front_to_back(parts):
-            # Near first, so the depth test rejects what later, farther plants would shade.
-            if not parts:
-                return None
-            a = np.concatenate(parts)
-            return a[np.argsort(np.einsum("ij,ij->i", a[:, :3] - cam, a[:, :3] - cam), kind="stable")]
-
-        for j in range(n_species):
-            out.geometry[j] = front_to_back(geo_parts[j])
-            out.billboards[j] = front_to_back(bb_parts[j])
-            out.coarse[j] = front_to_back(coarse_parts[j])
+            lo = np.array([self.tiles[k].bounds[0] for k in inst])
+            hi = np.array([self.tiles[k].bounds[1] for k in inst])
+            tiles = [self.tiles[k].payload for k, v in zip(inst, boxes_visible(planes, lo, hi)) if v]
+            tiles = [p for p in tiles if len(p["pos"])]
+        else:
+            tiles = []
+        if tiles:
+            pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
+                                        for f in ("pos", "scale", "cos", "sin", "species"))
+            dist = np.linalg.norm(pos - cam, axis=1)
+            size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
+            alive = size_px >= self.min_pixels
+            # per-species rings: the state is computed in units of each species' band
+            state = band_state((dist - self.near[sp]) / self.band[sp], 0.0, 1.0)
+            geo = alive & (state < 5)
+            bb = alive & (state > 0)
+            counts["near"] = int(np.count_nonzero(geo & (state == 0)))
+            counts["band"] = int(np.count_nonzero(geo & (state > 0)))
+            counts["middle"] = int(np.count_nonzero(bb & (state == 5)))
+            base = alpha_threshold(state)
+            level, fade = cloud_levels(size_px, self.lod.cloud_switch_px[:n_levels - 1], self.lod.cloud_fade)
+            both = bb & (fade > 0)  # crossfading between two chain levels
+            i_geo, i_bb, i_next = np.flatnonzero(geo), np.flatnonzero(bb), np.flatnonzero(both)
+            idx = np.concatenate([i_geo, i_bb, i_next])
+            value = np.concatenate([keep_fraction(state[i_geo]),
+                                    np.maximum(base[i_bb], 0.5 + 0.5 * fade[i_bb]),
+                                    np.maximum(base[i_next], 1.0 - 0.5 * fade[i_next])])
+            # groups: geometry per species, then billboards per (species, level)
+            group = np.concatenate([sp[i_geo], n_species + sp[i_bb] * n_levels + level[i_bb],
+                                    n_species + sp[i_next] * n_levels + level[i_next] + 1])
+            order = np.lexsort((dist[idx], group))  # front to back within each group
+            idx, value, group = idx[order], value[order], group[order]
+            rows = np.column_stack([pos[idx], scale[idx], cos[idx], sin[idx], value]).astype(np.float32)
+            edges = np.searchsorted(group, np.arange(n_species * (1 + n_levels) + 1))
+            for g in np.flatnonzero(np.diff(edges)):
+                part = rows[edges[g]:edges[g + 1]]
+                if g < n_species:
+                    out.geometry[g] = part
+                else:
+                    s, lv = divmod(g - n_species, n_levels)
+                    out.billboards[s][lv] = part
         # Tiles the server lists both as far tile and as slices are inside the slice band:
         # the far tile's alpha threshold rises 0.5 -> 1.0 while the slices' falls 1.0 -> 0.5.
         both = ({k.key for k, _, _ in self.wanted if k.kind == "far"}

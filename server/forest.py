@@ -34,8 +34,9 @@ class SpeciesAssets:
 
     name: str
     model: str
-    cloud: str
-    coarse: str
+    cloud: str    # the chain's finest cloud
+    coarse: str   # the chain level far tiles merge
+    chain: tuple = ()  # every cloud of the LOD chain, finest first
 
 
 class Forest:
@@ -79,12 +80,12 @@ class Forest:
             for rule in world.species:
                 ids = []
                 for recipe in (recipes.model_recipe(rule.species),
-                               recipes.cloud_recipe(rule.species, recipes.CLOUD_PARAMS),
-                               recipes.cloud_recipe(rule.species, recipes.COARSE_PARAMS)):
+                               *(recipes.cloud_recipe(rule.species, p) for p in recipes.CHAIN_PARAMS)):
                     aid = recipes.asset_id(recipe)
                     self.recipes[aid] = recipe
                     ids.append(aid)
-                out.append(SpeciesAssets(rule.species, *ids))
+                chain = tuple(ids[1:])
+                out.append(SpeciesAssets(rule.species, ids[0], chain[0], chain[recipes.COARSE_LEVEL], chain))
             self._species[world.id] = out
         return out
 

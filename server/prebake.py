@@ -29,7 +29,7 @@ def plan(forest: Forest, world: WorldSpec, region, levels) -> list[tuple[str, di
     """(asset id, recipe) pairs in dependency order: species assets first."""
     items = []
     for s in forest.species(world):
-        for aid in (s.model, s.cloud, s.coarse):
+        for aid in (s.model, *s.chain):
             items.append((aid, forest.recipes[aid]))
     x0, z0, x1, z1 = region
     for level in levels:

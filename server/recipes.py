@@ -9,15 +9,16 @@ from __future__ import annotations
 import hashlib
 import json
 
-from shared.cloud.params import COARSE_ATLAS, COARSE_BUDGET, build_params
+from shared.cloud.params import CLOUD_CHAIN, COARSE_LEVEL, build_params
 from shared.world.tiles import LodConfig
 
 BAKE_VERSION = 4  # bump when a baker's output changes for the same recipe
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 # The full parameter sets: a cloud's recipe, and so its id, covers every parameter.
-CLOUD_PARAMS = build_params()
-COARSE_PARAMS = build_params(n_billboards=COARSE_BUDGET, atlas_size=COARSE_ATLAS)
+CHAIN_PARAMS = tuple(build_params(n_billboards=n, atlas_size=a) for n, a in CLOUD_CHAIN)
+CLOUD_PARAMS = CHAIN_PARAMS[0]
+COARSE_PARAMS = CHAIN_PARAMS[COARSE_LEVEL]
 MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle
 # Slices per tile side; texels per slice from the LOD config, which places the slice switch by them.
 # (256 texels made 4 MB tiles: 855 MB streamed over forest-1000's path.)

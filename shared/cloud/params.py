@@ -11,6 +11,12 @@ from shared.cloud.billboards import METHODS
 BILLBOARD_BUDGET = 64       # billboards of a plant's full cloud (near band and middle ring)
 COARSE_BUDGET = 6           # billboards of the coarse cloud (outer middle ring, far tiles)
 COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
+# A plant's cloud LOD chain, finest first: (billboards, atlas texels per side). The client
+# picks a level by projected height (shared.world.tiles.LodConfig.cloud_switch_px); far tiles
+# merge the coarse level. Nested by construction: the hierarchy method cuts the same
+# branch hierarchy at the level that meets each budget.
+CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024), (16, 512), (COARSE_BUDGET, COARSE_ATLAS), (2, 128))
+COARSE_LEVEL = 2
 
 DEFAULTS = {
     "method": "hierarchy",

@@ -55,3 +55,28 @@ def keep_fraction(state: np.ndarray) -> np.ndarray:
 def alpha_threshold(state: np.ndarray) -> np.ndarray:
     """The billboards' alpha-test threshold in each state (1.0 ... 0.5)."""
     return np.asarray(THRESHOLDS)[np.asarray(state)]
+
+
+def cloud_levels(height_px, switch_px, fade: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
+    """Level of each plant in its cloud LOD chain, from its projected height in pixels.
+
+    height_px (N,); ``switch_px`` the decreasing heights (K,) at which level i gives way
+    to level i + 1 (so K + 1 levels). Around each switch, over heights within a factor
+    (1 + fade) either side, a plant crossfades: it is drawn with level L at alpha
+    threshold 0.5 + f / 2 and with level L + 1 at 1 - f / 2, the same dithered crossfade
+    as the geometry-to-billboard band, so a level change never pops. Returns (level (N,)
+    int, f (N,) float in [0, 1)), f = 0 outside the bands.
+    """
+    h = np.maximum(np.asarray(height_px, np.float64), 1e-6)
+    s = np.asarray(switch_px, np.float64).reshape(-1)
+    if s.size and (np.any(s <= 0) or np.any(np.diff(s) >= 0)):
+        raise ValueError(f"switch_px {switch_px!r} must be positive and decreasing")
+    if not 0 < fade < 1:
+        raise ValueError(f"fade {fade!r} must be in (0, 1)")
+    if s.size and np.any(s[1:] * (1 + fade) > s[:-1] / (1 + fade)):
+        raise ValueError(f"switch_px {switch_px!r} are closer than their fade bands (factor {1 + fade})")
+    w = np.log1p(fade)
+    c = np.clip((np.log(s[None, :]) + w - np.log(h[:, None])) / (2 * w), 0.0, 1.0).sum(axis=1) if s.size \
+        else np.zeros(len(h))
+    level = np.minimum(np.floor(c + 1e-12), s.size).astype(np.int64)
+    return level, np.where(level < s.size, c - level, 0.0)

@@ -121,13 +121,17 @@ class LodConfig:
     hysteresis: float = 0.1
     height_range: tuple[float, float] = (-100.0, 200.0)
     frustum_cull: bool = True
-    # Per plant, inside NEAR tiles (the client's crossfade; the server sends these in its welcome):
-    # geometry up to ``plant_near`` metres (less for small plants), the band of
-    # ``plant_band_ratio * plant_near`` beyond it, the coarse cloud after ``coarse_after``
-    # more metres, and no plant drawn below ``min_pixels`` on screen.
+    # Per plant, inside NEAR and MIDDLE tiles (the client's crossfade; the server sends these in
+    # its welcome): geometry up to ``plant_near`` metres (less for small plants), the band of
+    # ``plant_band_ratio * plant_near`` beyond it, then the billboard cloud of the chain level its
+    # projected height calls for: level i gives way to level i + 1 below ``cloud_switch_px[i]``
+    # pixels, crossfading over a factor (1 + cloud_fade) either side; no plant is drawn below
+    # ``min_pixels``. On llvmpipe a 63-quad cloud rasterises 11-12 fragments per covered pixel,
+    # a 15-quad one about 6, a 6-quad one about 4 (bench/frame_budget.py; docs/results.md).
     plant_near: float = 12.0
     plant_band_ratio: float = 0.5
-    coarse_after: float = 30.0
+    cloud_switch_px: tuple[float, ...] = (200.0, 80.0, 30.0)
+    cloud_fade: float = 0.2
     min_pixels: float = 10.0
     # Slices (HORIZON) replace merged far tiles where a level-0 slice texel, tile_size /
     # horizon_texels metres, is no larger than a pixel: the FAR|HORIZON boundary follows the
@@ -140,8 +144,16 @@ class LodConfig:
         object.__setattr__(self, "height_range", tuple(float(h) for h in self.height_range))
         for name in ("sse_threshold", "middle_error", "far_error", "horizon_error_ratio",
                      "near_distance", "middle_distance", "far_distance", "horizon_distance",
-                     "plant_near", "plant_band_ratio", "coarse_after", "min_pixels"):
+                     "plant_near", "plant_band_ratio", "min_pixels"):
             as_positive(name, getattr(self, name))
+        object.__setattr__(self, "cloud_switch_px", tuple(float(h) for h in self.cloud_switch_px))
+        s = self.cloud_switch_px
+        if any(not (math.isfinite(v) and v > 0) for v in s) or any(a * (1 + self.cloud_fade) >= b / (1 + self.cloud_fade)
+                                                                  for a, b in zip(s[1:], s[:-1])):
+            raise ValueError(f"cloud_switch_px {s!r} must be positive, decreasing and apart by more than "
+                             f"their fade bands (factor {(1 + self.cloud_fade) ** 2:.2f})")
+        if not 0 < self.cloud_fade < 1:
+            raise ValueError(f"cloud_fade {self.cloud_fade!r} must be in (0, 1)")
         if not isinstance(self.horizon_texels, int) or not 8 <= self.horizon_texels <= 4096:
             raise ValueError(f"horizon_texels {self.horizon_texels!r} must be an int in 8..4096")
         if not 0 <= self.slice_fade < 1:

@@ -55,8 +55,9 @@ def test_client_draws_streamed_tiles_along_a_path(client, gl_ctx):
         greenish = (rgb[..., 1] > rgb[..., 2] + 5).mean()
         assert greenish > 0.15, f"too little vegetation on screen: {greenish:.2f}"
         n_species = len(client.renderer.species)
-        # per species: geometry (bark, leaves) for near + band, full and coarse billboards: 4; plus the sky
-        bound = st.tiles["far"] + st.tiles["horizon"] + st.tiles["terrain"] + 4 * n_species + 1
+        # per species: geometry (bark, leaves) for near + band, one draw per cloud chain level; plus the sky
+        levels = len(client.renderer.species[0].chain)
+        bound = st.tiles["far"] + st.tiles["horizon"] + st.tiles["terrain"] + (2 + levels) * n_species + 1
         assert st.draw_calls <= bound, (st.draw_calls, bound)
 
 

@@ -29,7 +29,7 @@ def renderer(gl_ctx):
     m = generate("hazel", detail=0.5)
     cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512)
     r = ForestRenderer(gl_ctx)
-    r.set_species([m], [cloud], [cloud])
+    r.set_species([m], [[cloud]], [cloud])
     yield r
     r.close()
 
@@ -39,7 +39,7 @@ def draw(gl_ctx, renderer, geometry=None, billboards=None):
     opt = RenderOptions(terrain=False, far=False, horizon=False, fog_density=0.0)
     with OffscreenTarget(gl_ctx, (160, 160)) as t:
         t.use(clear=(0, 0, 0, 0))
-        st = renderer.draw(Frame([geometry], [billboards], [None]), cam, Light(), 1.0, opt)
+        st = renderer.draw(Frame([geometry], [[billboards]]), cam, Light(), 1.0, opt)
         img = t.read()
     # the sky fills the background: a plant pixel is one that differs from an empty frame
     return img, st
@@ -82,7 +82,7 @@ def test_instanced_billboards_follow_the_light_prelit_do_not(gl_ctx):
     m = ellipsoid()
     cloud = build_cloud(m, ctx=gl_ctx, method="kmeans", n_billboards=3, atlas_size=256, flat_threshold=0.0)
     renderer = ForestRenderer(gl_ctx)
-    renderer.set_species([m], [cloud], [cloud])
+    renderer.set_species([m], [[cloud]], [cloud])
     row = np.array([[0, 0, 0, 1.0, 1.0, 0.0, 0.5]], np.float32)
     cam = Camera(position=(0, 1.5, 8), target=(0, 1.5, 0), fov=35, near=0.1, far=100)
     empty, _ = draw(gl_ctx, renderer)
@@ -92,7 +92,7 @@ def test_instanced_billboards_follow_the_light_prelit_do_not(gl_ctx):
         opt = RenderOptions(terrain=False, far=False, horizon=False, fog_density=0.0, lighting=mode)
         with OffscreenTarget(gl_ctx, (160, 160)) as t:
             t.use(clear=(0, 0, 0, 0))
-            renderer.draw(Frame([None], [row], [None]), cam, Light(sun_dir=sun), 1.0, opt)
+            renderer.draw(Frame([None], [[row]]), cam, Light(sun_dir=sun), 1.0, opt)
             img = t.read().astype(float)
         plant = np.abs(img - empty).sum(2) > 30
         g = img[..., :3].mean(2)
@@ -134,3 +134,56 @@ def test_tiles_in_the_slice_band_crossfade_far_tile_against_slices():
     assert far[TileRef(*band, "far")] == pytest.approx(0.5 + 0.5 * t)
     assert horizon[TileRef(*band, "horizon")] == pytest.approx(1.0 - 0.5 * t)
     assert far[TileRef(*plain, "far")] == 0.5  # a tile streamed once is drawn whole
+
+
+def test_cloud_level_follows_projected_size_and_crossfades_between_levels():
+    from shared.render.crossfade import cloud_levels
+    switch, fade = (200.0, 80.0, 30.0), 0.2
+    h = np.array([1000.0, 240.1, 200.0, 100.0, 80.0, 40.0, 25.0, 5.0])
+    level, f = cloud_levels(h, switch, fade)
+    assert list(level) == [0, 0, 0, 1, 1, 2, 3, 3]
+    assert f[0] == 0 and f[1] == 0 and f[2] == pytest.approx(0.5) and f[4] == pytest.approx(0.5)
+    # moving a plant away makes its mix change continuously: the finer level's threshold only rises
+    hs = np.geomspace(400, 10, 400)
+    lv, fr = cloud_levels(hs, switch, fade)
+    c = lv + fr
+    assert np.all(np.diff(c) >= -1e-9) and np.max(np.diff(c)) < 0.05, "level coordinate must be continuous"
+    with pytest.raises(ValueError, match="decreasing"):
+        cloud_levels(h, (30.0, 80.0), fade)
+
+
+def test_scene_puts_each_plant_in_its_chain_level_with_complementary_thresholds():
+    from client.scene import Scene, Tile
+    from shared.plant.species import get_species
+    from shared.wire.messages import TileRef
+    from shared.world.spec import load_world
+    from shared.world.tiles import LodConfig
+
+    world = load_world("forest-1000")
+    lod = LodConfig()
+    scene = Scene(world, lod, levels=4)
+    s = 0
+    h = get_species(world.species[s].species).height
+    focal = 600.0
+    # plants straight ahead at distances giving chosen projected heights
+    px = np.array([400.0, 200.0, 100.0, 50.0, 30.0, 20.0])
+    d = h * focal / px
+    pos = np.column_stack([np.zeros(len(d)), np.zeros(len(d)), d]).astype(np.float32)
+    payload = {"pos": pos, "scale": np.ones(len(d), np.float32), "cos": np.ones(len(d), np.float32),
+               "sin": np.zeros(len(d), np.float32), "species": np.full(len(d), s)}
+    ref = TileRef(0, 0, 0, "instances")
+    scene.tiles[ref] = Tile(ref, 1, payload, 0, np.array([[-5.0, -5.0, 0.0], [5.0, 50.0, d.max() + 5]]))
+    scene.set_tileset([[0, 0, 0, "instances", 1, 0.0]])
+    view = Camera(position=(0.0, 0.0, -1.0), target=(0.0, 0.0, 10.0), fov=60.0, far=5000.0)
+    frame = scene.frame(view.position, view.projection(1.0) @ view.view(), focal)
+    rows = frame.billboards[s]
+    where = {}
+    for lv, r in enumerate(rows):
+        for z, thr in zip([] if r is None else r[:, 2], [] if r is None else r[:, 6]):
+            where.setdefault(round(float(z), 3), []).append((lv, float(thr)))
+    by_px = {p: where[round(float(z), 3)] for p, z in zip(px, d)}
+    assert [lv for lv, _ in by_px[400.0]] == [0] and [lv for lv, _ in by_px[100.0]] == [1]
+    assert [lv for lv, _ in by_px[50.0]] == [2] and [lv for lv, _ in by_px[20.0]] == [3]
+    for p in (200.0, 30.0):  # on a switch: both levels, thresholds summing to 1.5 (half each)
+        (la, ta), (lb, tb) = sorted(by_px[p])
+        assert lb == la + 1 and ta + tb == pytest.approx(1.5) and ta == pytest.approx(0.75, abs=0.03)

@@ -33,7 +33,8 @@ def expected_assets(world) -> dict[str, str]:
     out, coarse = {}, []
     for rule in world.species:
         out[recipes.asset_id(recipes.model_recipe(rule.species))] = "model"
-        out[recipes.asset_id(recipes.cloud_recipe(rule.species, recipes.CLOUD_PARAMS))] = "cloud"
+        for params in recipes.CHAIN_PARAMS:  # every level of the cloud LOD chain
+            out[recipes.asset_id(recipes.cloud_recipe(rule.species, params))] = "cloud"
         cid = recipes.asset_id(recipes.cloud_recipe(rule.species, recipes.COARSE_PARAMS))
         out[cid] = "coarse"
         coarse.append(cid)
