@@ -83,7 +83,7 @@ def cache_copy(baked, tmp_path):
 def test_prebake_fills_the_cache_with_every_asset(baked, world):
     root, summary, summary_file = baked
     want = expected_assets(world)
-    assert len(want) == 3 * len(world.species) + 2 == 17
+    assert len(want) == (1 + len(recipes.CHAIN_PARAMS)) * len(world.species) + 2 == 27  # model + cloud chain
     assert summary["assets"] == len(want)
     assert summary["baked"] == len(want) and summary["skipped"] == 0 and summary["failed"] == 0
     assert summary["world"] == "mixed-300" and summary["world_id"] == world.id
@@ -119,7 +119,8 @@ def test_second_cli_run_skips_everything_and_is_fast(baked, world, tmp_path):
     assert r.returncode == 0, r.stderr
     summary = json.loads(summary_file.read_text())
     assert json.loads(r.stdout) == summary
-    assert summary["assets"] == 17 and summary["baked"] == 0 and summary["skipped"] == 17 and summary["failed"] == 0
+    n = len(expected_assets(world))
+    assert summary["assets"] == n and summary["baked"] == 0 and summary["skipped"] == n and summary["failed"] == 0
     assert summary["seconds"] < 2.0, summary
     assert wall < 15, f"a run with nothing to bake took {wall:.1f} s"
     assert cache_files(root) == before, "a resumed run must not rewrite cached files"
@@ -130,7 +131,7 @@ def test_run_resumes_after_a_partial_bake(cache_copy, world):
     horizon = next(aid for aid, kind in want.items() if kind == "horizon")
     (cache_copy / horizon[:2] / horizon).unlink()
     summary = prebake(world, AssetCache(cache_copy), region=REGION, levels=(0,), workers=1)
-    assert summary["baked"] == 1 and summary["skipped"] == 16 and summary["failed"] == 0, summary
+    assert summary["baked"] == 1 and summary["skipped"] == len(expected_assets(world)) - 1 and summary["failed"] == 0, summary
     assert set(cache_files(cache_copy)) == set(want)
 
 
@@ -141,8 +142,9 @@ def test_cli_prebake_of_a_two_tile_region_adds_only_the_new_tile(cache_copy, wor
                 "--summary", str(summary_file), "--workers", "1")
     assert r.returncode == 0, r.stderr
     summary = json.loads(summary_file.read_text())
-    assert summary["assets"] == 19 and summary["baked"] == 2 and summary["skipped"] == 17, summary
-    assert len(cache_files(cache_copy)) == 19
+    n = len(expected_assets(world))
+    assert summary["assets"] == n + 2 and summary["baked"] == 2 and summary["skipped"] == n, summary
+    assert len(cache_files(cache_copy)) == n + 2
 
 
 @pytest.mark.parametrize("region,message", [
@@ -222,5 +224,5 @@ def test_corrupt_cached_file_is_baked_again(cache_copy, world):
     with open(path, "r+b") as f:
         f.truncate(os.path.getsize(path) // 2)
     summary = prebake(world, AssetCache(cache_copy), region=REGION, levels=(0,), workers=1)
-    assert summary["baked"] == 1 and summary["skipped"] == 16, summary
+    assert summary["baked"] == 1 and summary["skipped"] == len(expected_assets(world)) - 1, summary
     assert AssetCache(cache_copy).get(coarse) is not None
