@@ -6,6 +6,7 @@ import json
 import platform
 import resource
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,9 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
     target = OffscreenTarget(client.ctx, size, samples=samples)
     world = client.scene.world
     bar = tqdm(range(frames), desc="frames", unit="frame", disable=not progress)
+    # PNG encoding (about 0.4 s a frame at 1024x768) runs beside the render loop, outside the frame time.
+    writer = ThreadPoolExecutor(max_workers=1, thread_name_prefix="png")
+    pending = []
     for i in bar:
         t = i / max(frames - 1, 1)
         cam = path.camera(world, t)
@@ -70,7 +74,8 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
         client.ctx.finish()
         frame_ms = (time.perf_counter() - t2) * 1e3
         if save_every and i % save_every == 0:
-            Image.fromarray(target.read()[..., :3]).save(out / f"frame_{i:04d}.png")
+            pixels = target.read()[..., :3]
+            pending.append(writer.submit(lambda a, f: Image.fromarray(a).save(f), pixels, out / f"frame_{i:04d}.png"))
         rows.append({"frame": i, "t": round(t, 4), "frame_ms": round(frame_ms, 2), "update_ms": round(update_ms, 2),
                      "wait_s": round(wait_s, 2), "draw_calls": stats.draw_calls, "triangles": stats.triangles,
                      **stats.plants, "far_tiles": stats.tiles["far"], "horizon_tiles": stats.tiles["horizon"],
@@ -78,6 +83,9 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
                      "scene_mb": round(client.scene.bytes / 2**20, 1), "rss_mb": round(rss_mb(), 1)})
         bar.set_postfix(ms=f"{frame_ms:.0f}", calls=stats.draw_calls)
     target.release()
+    writer.shutdown(wait=True)
+    for job in pending:
+        job.result()  # a failed write (disk full, say) is an error, not a missing picture
     with open(out / "stats.csv", "w", newline="") as f:
         wr = csv.DictWriter(f, FIELDS)
         wr.writeheader()

@@ -2,10 +2,14 @@
 // comes from the baked normal texture and is flipped toward the viewer.
 #include "lighting.glsl"
 
-uniform sampler2D texture0;   // albedo + dithered coverage
+// LIGHTING (a #define, one program per mode): 0 normal texture, 1 pre-lit, 2 colour only (quad normal)
+#ifndef LIGHTING
+#define LIGHTING 0
+#endif
+
+uniform sampler2D texture0;   // albedo (sRGB texture) + dithered coverage
 uniform sampler2D texture1;   // object-space normal, alpha = leaf
 uniform sampler2D texture2;   // pre-lit colour
-uniform int lighting_mode;    // 0 normal texture, 1 pre-lit, 2 colour only (quad normal)
 uniform float alpha_cutoff;   // 0.5 shows all coverage; 1.0 shows nothing (crossfade)
 uniform vec3 camera_pos;
 uniform vec3 view_forward;
@@ -27,41 +31,42 @@ flat in float v_threshold;
 out vec4 f_color;
 
 void main() {
-    vec4 albedo = texture(texture0, v_uv);
+    // Coverage first: everything below is wasted on a fragment the alpha test drops.
+    vec4 albedo = texture(texture0, v_uv);   // an sRGB texture: the sampler returns linear colour
 #ifdef INSTANCED
     float cutoff = max(alpha_cutoff, v_threshold);
 #else
     float cutoff = alpha_cutoff;
 #endif
     if (albedo.a < cutoff) discard;
-    if (lighting_mode == 1) {
-        f_color = vec4(apply_fog(texture(texture2, v_uv).rgb, v_world), 1.0);
-        f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
-        return;
-    }
+#if LIGHTING == 1
+    f_color = vec4(apply_fog(texture(texture2, v_uv).rgb, v_world), 1.0);
+    f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
+#else
     vec4 nt = texture(texture1, v_uv);
     bool leaf = nt.a > 0.5;
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
     vec3 quad_n = normalize(v_normal);
     vec3 n = quad_n;
-    if (lighting_mode == 0) {
+#if LIGHTING == 0
 #ifdef INSTANCED
-        vec3 o = nt.xyz * 2.0 - 1.0;
-        n = normalize(vec3(v_yaw.x * o.x + v_yaw.y * o.z, o.y, -v_yaw.y * o.x + v_yaw.x * o.z));
+    vec3 o = nt.xyz * 2.0 - 1.0;
+    n = normalize(vec3(v_yaw.x * o.x + v_yaw.y * o.z, o.y, -v_yaw.y * o.x + v_yaw.x * o.z));
 #else
-        n = normalize(m_model_normal * (nt.xyz * 2.0 - 1.0));
+    n = normalize(m_model_normal * (nt.xyz * 2.0 - 1.0));
 #endif
-        // The texture holds the surface seen from the quad's front. From behind,
-        // the cluster's far side shows: mirror the normal through the quad's
-        // plane (a plain flip would also mirror left and right).
-        if (dot(quad_n, view_dir) < 0.0) n = reflect(n, quad_n);
-    }
+    // The texture holds the surface seen from the quad's front. From behind,
+    // the cluster's far side shows: mirror the normal through the quad's
+    // plane (a plain flip would also mirror left and right).
+    if (dot(quad_n, view_dir) < 0.0) n = reflect(n, quad_n);
+#endif
     vec3 m = leaf ? leaf_material : bark_material;
-    vec3 c = shade(srgb_to_linear(albedo.rgb), n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
+    vec3 c = shade(albedo.rgb, n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     vec3 dc = debug_color.rgb;
 #ifdef INSTANCED
     if (v_threshold > 0.501) dc = debug_band_color;
 #endif
     f_color.rgb = mix(f_color.rgb, dc, debug_color.a);
+#endif
 }

@@ -1,7 +1,7 @@
 // Far tiles lit like billboard clouds; the species' atlases are layers of one array.
 #include "lighting.glsl"
 
-uniform sampler2DArray texture0;   // albedo + coverage
+uniform sampler2DArray texture0;   // albedo (sRGB bytes: moderngl makes no sRGB arrays) + coverage
 uniform sampler2DArray texture1;   // object-space normal, alpha = leaf
 uniform float alpha_cutoff;
 uniform vec3 camera_pos;

@@ -21,10 +21,10 @@ in vec2 v_uv;
 out vec4 f_color;
 
 void main() {
-    vec4 tex = texture(texture0, v_uv);
+    vec4 tex = texture(texture0, v_uv);   // an sRGB texture: the sampler returns linear colour
     if (tex.a < alpha_cutoff) discard;
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
-    vec3 c = shade(srgb_to_linear(tex.rgb), normalize(v_normal), view_dir,
+    vec3 c = shade(tex.rgb, normalize(v_normal), view_dir,
                    specular, shininess, translucency, two_sided, 1.0);
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     vec3 dc = debug_color.rgb;

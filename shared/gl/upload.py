@@ -31,10 +31,16 @@ def default_anisotropy(ctx: moderngl.Context) -> float:
     return 1.0 if is_software(ctx) else min(8.0, ctx.max_anisotropy)
 
 
+GL_SRGB8_ALPHA8 = 0x8C43
+
+
 def upload_texture(ctx: moderngl.Context, rgba: np.ndarray, repeat: bool = True, mipmaps: bool = True,
                    anisotropy: float | None = None, alpha_cutoff: float | None = None,
-                   alpha_max: int = 255) -> moderngl.Texture:
+                   alpha_max: int = 255, srgb: bool = False) -> moderngl.Texture:
     """An RGBA8 texture from an (H, W, 4) uint8 image whose row 0 is the image top.
+
+    ``srgb``: the colour is sRGB-encoded albedo; the sampler decodes it to linear (cheaper
+    on llvmpipe than a pow per fragment, and mips average in linear light).
 
     Rows are flipped so that uv (0, 0) is the image's bottom-left corner, the
     OBJ convention that trimesh and the generator use. With ``alpha_cutoff``
@@ -43,7 +49,8 @@ def upload_texture(ctx: moderngl.Context, rgba: np.ndarray, repeat: bool = True,
     img = np.asarray(rgba)
     if img.ndim != 3 or img.shape[2] != 4 or img.dtype != np.uint8:
         raise ValueError(f"texture must be (H, W, 4) uint8, got {img.shape} {img.dtype}")
-    tex = ctx.texture((img.shape[1], img.shape[0]), 4, np.ascontiguousarray(img[::-1]).tobytes())
+    tex = ctx.texture((img.shape[1], img.shape[0]), 4, np.ascontiguousarray(img[::-1]).tobytes(),
+                      internal_format=GL_SRGB8_ALPHA8 if srgb else None)
     tex.repeat_x = tex.repeat_y = repeat
     if mipmaps:
         tex.build_mipmaps()

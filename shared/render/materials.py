@@ -35,4 +35,4 @@ def plant_material_uniforms(material, alpha_cutoff: float = 0.5) -> dict:
 def upload_material_texture(ctx, material):
     """A material's texture on the GPU: bark tiles (repeat), leaves keep their alpha-test coverage in every mip."""
     return upload_texture(ctx, material.texture, repeat=not material.is_leaf,
-                          alpha_cutoff=0.5 if material.is_leaf else None)
+                          alpha_cutoff=0.5 if material.is_leaf else None, srgb=True)

@@ -6,7 +6,7 @@ with its own position, scale, yaw and alpha-test threshold (the crossfade).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import moderngl
 import numpy as np
@@ -24,15 +24,18 @@ from shared.render.passes.view import NO_DEBUG, view_uniforms
 
 @dataclass
 class GpuCloud:
-    """GL resources of one uploaded cloud, owned by the :class:`BillboardPass`."""
+    """GL resources of one uploaded cloud, owned by the :class:`BillboardPass`.
 
-    vao: moderngl.VertexArray
+    ``vaos``: one vertex array per lighting mode's program, made when first drawn.
+    """
+
     buffers: list
     textures: list
     n_indices: int
     materials: dict
     quads: int = 0
     instances: InstanceBuffer | None = None
+    vaos: dict = field(default_factory=dict)
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -51,11 +54,10 @@ def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarra
     return np.hstack([cards.positions, cards.normals, cards.uvs]).astype("f4"), cards.triangles.astype("u4")
 
 
-def lighting_uniforms(mode: str) -> dict:
-    """The billboard shader's lighting switch; ValueError for an unknown mode."""
+def _check_mode(mode: str) -> str:
     if mode not in LIGHTING_MODES:
         raise ValueError(f"lighting mode {mode!r} must be one of {LIGHTING_MODES}")
-    return {"lighting_mode": LIGHTING_MODES.index(mode), "texture0": 0, "texture1": 1, "texture2": 2}
+    return mode
 
 
 class BillboardPass:
@@ -65,7 +67,11 @@ class BillboardPass:
         self.ctx = ctx
         self.instanced = bool(instanced)
         self.tight = bool(tight)
-        self.prog = load_program(ctx, "billboard.vert", "billboard.frag", {"INSTANCED": 1} if instanced else None)
+        # The lighting mode is a #define: one program per mode, no per-fragment branch on a uniform.
+        base = {"INSTANCED": 1} if instanced else {}
+        self.programs = {m: load_program(ctx, "billboard.vert", "billboard.frag", {**base, "LIGHTING": i})
+                         for i, m in enumerate(LIGHTING_MODES)}
+        self.prog = self.programs["normal"]
         self._uploaded: list[GpuCloud] = []
 
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
@@ -74,15 +80,11 @@ class BillboardPass:
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
         inst = InstanceBuffer(self.ctx) if self.instanced else None
-        bindings = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")]
-        if inst is not None:
-            bindings.append((inst.buffer, INSTANCE_LAYOUT, "in_instance", "in_yaw_threshold"))
-        vao = self.ctx.vertex_array(self.prog, bindings, ibo, skip_errors=True)
         # alpha_max 254: the dithered coverage never reaches 255, so threshold 1.0 shows nothing
-        texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254),
+        texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254, srgb=True),
                 upload_texture(self.ctx, cloud.normal, repeat=False),
                 upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254)]
-        gpu = GpuCloud(vao, [vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst)
+        gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst)
         self._uploaded.append(gpu)
         return gpu
 
@@ -94,11 +96,11 @@ class BillboardPass:
             raise ValueError("an instanced BillboardPass draws with draw_instances()")
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
-        self._begin(gpu, {**view_uniforms(camera, light, aspect, fog, debug_color, m), **lighting_uniforms(mode),
-                          "alpha_cutoff": float(alpha_cutoff)})
-        if "m_model_normal" in self.prog:
-            self.prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
-        gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        prog = self._begin(gpu, mode, {**view_uniforms(camera, light, aspect, fog, debug_color, m),
+                                        "alpha_cutoff": float(alpha_cutoff)})
+        if "m_model_normal" in prog:
+            prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
+        self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         return 1
 
     def draw_instances(self, gpu: GpuCloud, instances: np.ndarray, frame_uniforms: dict, mode: str = "normal",
@@ -109,21 +111,36 @@ class BillboardPass:
         n = gpu.instances.fill(instances)
         if n == 0:
             return 0
-        self._begin(gpu, {**frame_uniforms, **lighting_uniforms(mode), "alpha_cutoff": 0.5,
-                          "debug_color": tuple(debug_color), "debug_band_color": tuple(band_color)})
-        gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices, instances=n)
+        self._begin(gpu, mode, {**frame_uniforms, "alpha_cutoff": 0.5,
+                                "debug_color": tuple(debug_color), "debug_band_color": tuple(band_color)})
+        self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices, instances=n)
         return 1
 
-    def _begin(self, gpu: GpuCloud, uniforms: dict) -> None:
+    def _vao(self, gpu: GpuCloud, mode: str) -> moderngl.VertexArray:
+        vao = gpu.vaos.get(mode)
+        if vao is None:
+            vbo, ibo = gpu.buffers
+            bindings = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")]
+            if gpu.instances is not None:
+                bindings.append((gpu.instances.buffer, INSTANCE_LAYOUT, "in_instance", "in_yaw_threshold"))
+            vao = gpu.vaos[mode] = self.ctx.vertex_array(self.programs[mode], bindings, ibo, skip_errors=True)
+        return vao
+
+    def _begin(self, gpu: GpuCloud, mode: str, uniforms: dict) -> moderngl.Program:
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
         for i, t in enumerate(gpu.textures):
             t.use(i)
-        set_uniforms(self.prog, {**uniforms, **cloud_material_uniforms(gpu.materials)})
+        prog = self.programs[_check_mode(mode)]
+        set_uniforms(prog, {**uniforms, **cloud_material_uniforms(gpu.materials),
+                            "texture0": 0, "texture1": 1, "texture2": 2})
+        return prog
 
     def release(self, gpu: GpuCloud) -> None:
         """Release one uploaded cloud's GL objects."""
-        gpu.vao.release()
+        for vao in gpu.vaos.values():
+            vao.release()
+        gpu.vaos = {}
         for obj in gpu.buffers + gpu.textures:
             obj.release()
         if gpu.instances is not None:
