@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from PIL import Image
 from skimage.metrics import structural_similarity
 
 from client.app import ForestClient
@@ -48,7 +49,7 @@ def timed(ctx, fn):
     return out, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
 
 
-def fly(ctx, client, name, size, frames, reference, far):
+def fly(ctx, client, name, size, frames, reference, far, pictures=None):
     path = CameraPath.load(name)
     w, h = size
     aspect, px = w / h, w * h
@@ -91,6 +92,9 @@ def fly(ctx, client, name, size, frames, reference, far):
             row.update(geo_wall_ms=gwall, geo_cpu_ms=gcpu,
                        ssim=float(structural_similarity(img @ LUM, ref @ LUM, data_range=1.0)),
                        color_error=float(np.abs(img - ref).mean() * 255))
+            if pictures is not None and i in (0, frames // 2, frames - 1):
+                Image.fromarray(np.hstack([(img * 255).astype(np.uint8), (ref * 255).astype(np.uint8)])).save(
+                    pictures / f"frame_budget_{name}_{w}x{h}_{i}.png")
             if prev:
                 row["pop_lod"] = float(np.abs(img - prev["lod"]).mean() * 255)
                 row["pop_geo"] = float(np.abs(ref - prev["geo"]).mean() * 255)
@@ -172,8 +176,12 @@ def main():
     ap.add_argument("--no-reference", action="store_true", help="skip the full-geometry frames")
     ap.add_argument("--cache", default=None, help="server cache folder (default: the user cache)")
     ap.add_argument("--json", default=None, help="also write every number to this JSON file")
+    ap.add_argument("--pictures", default=None, help="write LOD | geometry pictures of a few frames here")
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
+    pictures = Path(args.pictures) if args.pictures else None
+    if pictures is not None:
+        pictures.mkdir(parents=True, exist_ok=True)
     ctx = create_context(window=False)
     machine = f"{platform.processor() or platform.machine()}, {describe(ctx)}"
     print(f"command: {' '.join(sys.argv)}\nmachine: {machine}\n", flush=True)
@@ -183,7 +191,7 @@ def main():
             client = ForestClient(server.url, ctx, world=name)
             client.wait_ready(timeout=900)
             for size in sizes:
-                r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far)
+                r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures)
                 rows += r
                 passes += p
             client.close()

@@ -130,8 +130,8 @@ class LodConfig:
     # a 15-quad one about 6, a 6-quad one about 4 (bench/frame_budget.py; docs/results.md).
     plant_near: float = 12.0
     plant_band_ratio: float = 0.5
-    cloud_switch_px: tuple[float, ...] = (200.0, 80.0, 30.0)
-    cloud_fade: float = 0.2
+    cloud_switch_px: tuple[float, ...] = (400.0, 200.0, 60.0)
+    cloud_fade: float = 0.12
     min_pixels: float = 10.0
     # Slices (HORIZON) replace merged far tiles where a level-0 slice texel, tile_size /
     # horizon_texels metres, is no larger than a pixel: the FAR|HORIZON boundary follows the

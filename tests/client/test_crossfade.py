@@ -166,9 +166,9 @@ def test_scene_puts_each_plant_in_its_chain_level_with_complementary_thresholds(
     h = get_species(world.species[s].species).height
     focal = 600.0
     # plants straight ahead at distances giving chosen projected heights
-    px = np.array([400.0, 200.0, 100.0, 50.0, 30.0, 20.0])
+    px = np.array([800.0, 400.0, 300.0, 100.0, 60.0, 20.0])
     d = h * focal / px
-    pos = np.column_stack([np.zeros(len(d)), np.zeros(len(d)), d]).astype(np.float32)
+    pos = np.column_stack([np.zeros(len(d)), np.zeros(len(d)), d - 1.0]).astype(np.float32)  # eye at z = -1
     payload = {"pos": pos, "scale": np.ones(len(d), np.float32), "cos": np.ones(len(d), np.float32),
                "sin": np.zeros(len(d), np.float32), "species": np.full(len(d), s)}
     ref = TileRef(0, 0, 0, "instances")
@@ -181,9 +181,9 @@ def test_scene_puts_each_plant_in_its_chain_level_with_complementary_thresholds(
     for lv, r in enumerate(rows):
         for z, thr in zip([] if r is None else r[:, 2], [] if r is None else r[:, 6]):
             where.setdefault(round(float(z), 3), []).append((lv, float(thr)))
-    by_px = {p: where[round(float(z), 3)] for p, z in zip(px, d)}
-    assert [lv for lv, _ in by_px[400.0]] == [0] and [lv for lv, _ in by_px[100.0]] == [1]
-    assert [lv for lv, _ in by_px[50.0]] == [2] and [lv for lv, _ in by_px[20.0]] == [3]
-    for p in (200.0, 30.0):  # on a switch: both levels, thresholds summing to 1.5 (half each)
+    by_px = {p: where[round(float(z), 3)] for p, z in zip(px, pos[:, 2])}
+    assert [lv for lv, _ in by_px[800.0]] == [0] and [lv for lv, _ in by_px[300.0]] == [1]
+    assert [lv for lv, _ in by_px[100.0]] == [2] and [lv for lv, _ in by_px[20.0]] == [3]
+    for p in (400.0, 60.0):  # on a switch: both levels, thresholds summing to 1.5 (half each)
         (la, ta), (lb, tb) = sorted(by_px[p])
         assert lb == la + 1 and ta + tb == pytest.approx(1.5) and ta == pytest.approx(0.75, abs=0.03)
