@@ -137,7 +137,8 @@ class ForestClient:
 
     def render(self, camera: Camera, light: Light, aspect: float, options: RenderOptions, focal_px: float):
         """Draw the current scene into the bound framebuffer; returns the renderer's FrameStats."""
-        frame = self.scene.frame(camera.position, camera.projection(aspect) @ camera.view(), focal_px)
+        hidden = self.renderer.hidden_tiles(camera, options)
+        frame = self.scene.frame(camera.position, camera.projection(aspect) @ camera.view(), focal_px, hidden)
         stats = self.renderer.draw(frame, camera, light, aspect, options)
         stats.plants = frame.plants
         return stats

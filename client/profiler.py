@@ -61,20 +61,26 @@ class PassProfiler:
         self.passes = {}
 
     @contextmanager
-    def section(self, name: str):
-        """Measure the GL work issued inside the block; yields the pass's :class:`PassCost`."""
+    def section(self, name: str, count_passed: bool = True):
+        """Measure the GL work issued inside the block; yields the pass's :class:`PassCost`.
+
+        ``count_passed=False`` for a pass that runs occlusion queries of its own (GL allows
+        one at a time); its ``passed`` is then -1.
+        """
         cost = self.passes.setdefault(name, PassCost())
         self.ctx.finish()
         w0, c0 = time.perf_counter(), time.process_time()
         lib, q = self._lib, self._queries
         if lib is not None:
             lib.glBeginQuery(GL_FRAGMENT_SHADER_INVOCATIONS, q[0])
-            lib.glBeginQuery(GL_SAMPLES_PASSED, q[1])
+            if count_passed:
+                lib.glBeginQuery(GL_SAMPLES_PASSED, q[1])
         try:
             yield cost
         finally:
             if lib is not None:
-                lib.glEndQuery(GL_SAMPLES_PASSED)
+                if count_passed:
+                    lib.glEndQuery(GL_SAMPLES_PASSED)
                 lib.glEndQuery(GL_FRAGMENT_SHADER_INVOCATIONS)
             self.ctx.finish()
             cost.wall_ms += (time.perf_counter() - w0) * 1e3
@@ -83,8 +89,11 @@ class PassProfiler:
                 r = ctypes.c_uint64()
                 lib.glGetQueryObjectui64v(q[0], GL_QUERY_RESULT, ctypes.byref(r))
                 cost.fragments += int(r.value)
-                lib.glGetQueryObjectui64v(q[1], GL_QUERY_RESULT, ctypes.byref(r))
-                cost.passed += int(r.value)
+                if count_passed:
+                    lib.glGetQueryObjectui64v(q[1], GL_QUERY_RESULT, ctypes.byref(r))
+                    cost.passed += int(r.value)
+                else:
+                    cost.passed = -1
             else:
                 cost.fragments = cost.passed = -1
 
@@ -98,5 +107,5 @@ class NoProfiler:
     """The default: sections cost nothing and record into a throwaway PassCost."""
 
     @contextmanager
-    def section(self, name: str):
+    def section(self, name: str, count_passed: bool = True):
         yield PassCost()

@@ -11,6 +11,7 @@ calls are about far + horizon + terrain tiles + 4 x species + 1.
 """
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass, field
 
 import moderngl
@@ -28,6 +29,7 @@ from shared.render.passes.geometry import GeometryPass, GpuPlant
 from shared.render.passes.terrain import TerrainPass
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
+from .occlusion import OcclusionCuller
 from .profiler import NoProfiler
 
 DEBUG_COLORS = {  # LOD debug view: near red, band orange, middle green, far blue, horizon violet
@@ -47,6 +49,7 @@ class RenderOptions:
     terrain: bool = True
     lighting: str = "normal"      # normal | prelit | color
     debug_lod: bool = False
+    occlusion: bool = True        # skip far, horizon and middle-ring tiles the depth buffer hides
     fog_density: float = 0.0012
     fog_color: tuple = (0.72, 0.79, 0.86)
     zenith_color: tuple = (0.36, 0.52, 0.74)
@@ -92,6 +95,7 @@ class ForestRenderer:
         self.horizon_pass = BillboardPass(ctx)
         self.terrain_pass = TerrainPass(ctx)
         self.far_pass: FarTilePass | None = None
+        self.culler = OcclusionCuller(ctx)
         self.sky_prog = load_program(ctx, "sky.vert", "sky.frag")
         self.sky_vao = ctx.vertex_array(self.sky_prog, [])
         self.species: list[_Species] = []
@@ -176,24 +180,35 @@ class ForestRenderer:
                 self._draw_billboards([rows[level] if level < len(rows) else None for rows in frame.billboards],
                                       [s.chain[level] for s in self.species], common, opt, mode, dbg,
                                       _Counter(st, cost))
-        with prof.section("far") as cost:
+        occlude = opt.occlusion
+        if occlude:
+            self.culler.begin(common)
+        eye = np.asarray(camera.position, np.float64)
+        with prof.section("far", count_passed=not occlude) as cost:
             count = _Counter(st, cost)
             if opt.far and self.far_pass is not None and frame.far:
                 self.far_pass.begin(camera, light, aspect, mode=mode, fog=fog, debug_color=dbg("far"))
                 for key, threshold in frame.far:
                     g = self.far.get(key)
                     if g is not None:
-                        count.add(self.far_pass.draw(g, threshold), g.n_indices // 3)
+                        q = self.culler.box_query(g.bounds, eye) if occlude else None
+                        with q.crender if q is not None else nullcontext():
+                            count.add(self.far_pass.draw(g, threshold), g.n_indices // 3)
+                        self.culler.recycle(q)
                         st.tiles["far"] += 1
-        with prof.section("horizon") as cost:
+        with prof.section("horizon", count_passed=not occlude) as cost:
             count = _Counter(st, cost)
             if opt.horizon:
                 for key, threshold in frame.horizon:
                     g = self.horizon.get(key)
                     if g is not None:
-                        count.add(self.horizon_pass.draw(g, camera, light, aspect, alpha_cutoff=threshold,
-                                                         mode="color" if mode == "prelit" else mode,
-                                                         fog=fog, debug_color=dbg("horizon")), g.n_indices // 3)
+                        q = self.culler.box_query(g.bounds, eye) if occlude else None
+                        with q.crender if q is not None else nullcontext():
+                            count.add(self.horizon_pass.draw(g, camera, light, aspect, alpha_cutoff=threshold,
+                                                             mode="color" if mode == "prelit" else mode,
+                                                             fog=fog, debug_color=dbg("horizon")),
+                                      g.n_indices // 3)
+                        self.culler.recycle(q)
                         st.tiles["horizon"] += 1
         with prof.section("terrain") as cost:
             count = _Counter(st, cost)
@@ -211,8 +226,18 @@ class ForestRenderer:
                                          "zenith_color": opt.zenith_color, "sun_dir": tuple(light.sun_dir)})
             self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
             _Counter(st, cost).add(1, 1)
+        if occlude:
+            with prof.section("occlusion", count_passed=False):
+                self.culler.begin(common)
+                self.culler.query_tiles(frame.middle, camera.position, camera.forward)
         ctx.depth_func = "<"
         return st
+
+    def hidden_tiles(self, camera: Camera, opt: RenderOptions) -> set:
+        """Middle-ring tiles the last frame's occlusion queries found hidden (empty when off)."""
+        if not opt.occlusion:
+            return set()
+        return self.culler.hidden_tiles(camera.position, camera.forward)
 
     def _draw_billboards(self, rows, clouds, common, opt, mode, dbg, count):
         for g, inst in zip(clouds, rows):
@@ -255,4 +280,5 @@ class ForestRenderer:
         self.cloud_pass.release_all()
         self.terrain_pass.release_all()
         self.sky_vao.release()
+        self.culler.release()
         release_programs(self.ctx)

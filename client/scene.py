@@ -15,7 +15,7 @@ import numpy as np
 
 from shared.cloud.asset import BillboardCloud
 from shared.wire.messages import TileRef
-from shared.world.tiles import LodConfig
+from shared.world.tiles import NEAR, LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction
 from shared.world.far_tile import FarTile
 from shared.wire.instances import decode_instances
@@ -44,6 +44,7 @@ class Frame:
 
     geometry: list        # per species (N, 7) float32 or None
     billboards: list      # per species, per cloud chain level (finest first): (M, 7) float32 or None
+    middle: list = field(default_factory=list)  # (TileRef, (2, 3) bounds) of middle-ring tiles in view
     far: list = field(default_factory=list)
     horizon: list = field(default_factory=list)
     terrain: list = field(default_factory=list)
@@ -99,8 +100,11 @@ class Scene:
             payload = {"pos": p.positions.astype(np.float32), "scale": p.scale.astype(np.float32),
                        "cos": np.cos(p.rotation).astype(np.float32), "sin": np.sin(p.rotation).astype(np.float32),
                        "species": p.species.astype(np.int64)}
-            lo = p.positions.min(0) if len(p) else np.zeros(3)
-            hi = p.positions.max(0) + [0, self.heights.max() * 1.5, 0] if len(p) else np.ones(3)
+            # crowns reach past their base points: pad by the largest plant's reach (frustum and
+            # occlusion tests of this box must never cut a visible crown)
+            reach = float(self.heights.max()) * 0.75 * (float(p.scale.max()) if len(p) else 1.0)
+            lo = p.positions.min(0) - [reach, 0.5, reach] if len(p) else np.zeros(3)
+            hi = p.positions.max(0) + [reach, 2 * reach, reach] if len(p) else np.ones(3)
             nbytes = sum(a.nbytes for a in payload.values())
         elif kind == "far":
             payload = FarTile.from_bytes(data)
@@ -147,10 +151,11 @@ class Scene:
         return list(self.tiles)
 
     # ---- per frame -------------------------------------------------------------------
-    def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float) -> Frame:
+    def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, hidden=frozenset()) -> Frame:
         """Split the tiles in view into per-species instance rows and tile lists.
 
-        camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m.
+        camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m;
+        ``hidden``: instance tiles an occlusion test found hidden (left out).
         All plants of the visible instance tiles go through one vectorised pass.
         """
         planes = frustum_planes(view_proj)
@@ -158,14 +163,18 @@ class Scene:
         out = Frame([None] * n_species, [[None] * n_levels for _ in range(n_species)])
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
-        inst = [k for k, _, _ in self.wanted if k.kind == "instances" and k in self.tiles]
+        inst = [(k, lod) for k, lod, _ in self.wanted if k.kind == "instances" and k in self.tiles]
+        tiles = []
         if inst:
-            lo = np.array([self.tiles[k].bounds[0] for k in inst])
-            hi = np.array([self.tiles[k].bounds[1] for k in inst])
-            tiles = [self.tiles[k].payload for k, v in zip(inst, boxes_visible(planes, lo, hi)) if v]
-            tiles = [p for p in tiles if len(p["pos"])]
-        else:
-            tiles = []
+            lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
+            hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
+            for (k, lod), v in zip(inst, boxes_visible(planes, lo, hi)):
+                if not v or not len(self.tiles[k].payload["pos"]):
+                    continue
+                if lod != NEAR:  # the near ring is never culled: it is what hides the rest
+                    out.middle.append((k, self.tiles[k].bounds))
+                if k not in hidden:
+                    tiles.append(self.tiles[k].payload)
         if tiles:
             pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
                                         for f in ("pos", "scale", "cos", "sin", "species"))

@@ -36,6 +36,7 @@ class GpuCloud:
     quads: int = 0
     instances: InstanceBuffer | None = None
     vaos: dict = field(default_factory=dict)
+    bounds: np.ndarray | None = None  # (2, 3) box of the quads, in the cloud's frame
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +85,10 @@ class BillboardPass:
         texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254, srgb=True),
                 upload_texture(self.ctx, cloud.normal, repeat=False),
                 upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254)]
-        gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst)
+        c = cloud.corners.reshape(-1, 3)
+        box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
+        gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
+                       bounds=box)
         self._uploaded.append(gpu)
         return gpu
 
