@@ -65,19 +65,21 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None):
         vp = cam.projection(aspect) @ cam.view()
 
         def lod():
-            frame, py_ms = timed_py(lambda: client.scene.frame(cam.position, vp, focal))
+            hidden = client.renderer.hidden_tiles(cam, opt)  # last frame's occlusion queries
+            frame, py_ms = timed_py(lambda: client.scene.frame(cam.position, vp, focal, hidden))
             target.use(clear=(0, 0, 0, 1))
             return client.renderer.draw(frame, cam, light, aspect, opt), py_ms
 
-        lod()  # warm: first uploads of instance buffers
+        lod()  # warm: first uploads of instance buffers, and occlusion queries for the next frame
         (st, py_ms), wall, cpu = timed(ctx, lod)
         img = target.read()[..., :3].astype(np.float32) / 255
         prof.reset()
         target.use(clear=(0, 0, 0, 1))
-        client.renderer.draw(client.scene.frame(cam.position, vp, focal), cam, light, aspect, opt, profiler=prof)
+        client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.hidden_tiles(cam, opt)),
+                             cam, light, aspect, opt, profiler=prof)
         passes.append({k: vars(v).copy() for k, v in prof.passes.items()})
         frags = sum(max(v.fragments, 0) for v in prof.passes.values())
-        passed = sum(max(v.passed, 0) for v in prof.passes.values())
+        passed = sum(max(v.passed, 0) for v in prof.passes.values())  # passes with box queries count none
         quads = sum(v.triangles for k, v in prof.passes.items() if k not in ("geometry", "terrain", "sky")) // 2
         row = {"world": name, "size": f"{w}x{h}", "frame": i, "wall_ms": wall, "cpu_ms": cpu, "python_ms": py_ms,
                "draw_calls": st.draw_calls, "quads": quads, "triangles": st.triangles,
@@ -137,7 +139,8 @@ def report(rows, passes, size_px):
             med = lambda k: float(np.median([p[name][k] for p in ps]))  # noqa: E731
             print(f"| {world} | {size} | {name} | {med('wall_ms'):.1f} | {med('cpu_ms'):.1f} | "
                   f"{100 * med('cpu_ms') / max(total, 1e-9):.0f}% | {med('draw_calls'):.0f} | {med('triangles'):,.0f} | "
-                  f"{med('fragments') / px:.1f} | {med('passed') / px:.1f} |")
+                  f"{med('fragments') / px:.1f} | "
+                  f"{'-' if med('passed') < 0 else format(med('passed') / px, '.1f')} |")
     print("\nSummary:\n")
     print("| world | size | median fps | worst / median frame | rasterised/px median / max | geometry median ms "
           "| speed-up vs geometry | SSIM mean | colour err mean | pop LOD / geo |")

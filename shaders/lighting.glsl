@@ -23,15 +23,20 @@ vec3 shade(vec3 albedo, vec3 n, vec3 view_dir, float specular, float shininess,
     return ambient + diffuse + through + spec;
 }
 
-// Aerial perspective: distant surfaces fade into the sky's horizon colour, so
-// the far edge of the loaded world dissolves instead of ending. Zero density
-// (the default of an unset uniform) leaves colours untouched.
+// Aerial perspective: distant surfaces fade into the air's colour, so the far
+// edge of the loaded world dissolves instead of ending. The air scatters blue
+// more than red (extinction per channel 0.55 : 0.8 : 1.0, Rayleigh-like), so a
+// forest turns blue-grey with distance; toward the sun the haze is brighter and
+// warmer (forward scattering). Zero density (an unset uniform) changes nothing.
 uniform vec3 fog_color;
-uniform float fog_density;   // per metre
+uniform float fog_density;   // per metre, for the blue channel
 uniform vec3 fog_origin;     // the eye
 
 vec3 apply_fog(vec3 srgb, vec3 world) {
-    float d = length(world - fog_origin);
-    float f = 1.0 - exp(-fog_density * d);
-    return mix(srgb, fog_color, clamp(f, 0.0, 1.0));
+    vec3 ray = world - fog_origin;
+    float d = length(ray);
+    vec3 f = 1.0 - exp(-fog_density * d * vec3(0.55, 0.8, 1.0));
+    float toward_sun = pow(max(dot(ray / max(d, 1e-6), sun_dir), 0.0), 8.0);
+    vec3 air = mix(fog_color, fog_color * vec3(1.12, 1.04, 0.9) + vec3(0.06, 0.05, 0.02), toward_sun);
+    return mix(srgb, clamp(air, 0.0, 1.0), clamp(f, 0.0, 1.0));
 }

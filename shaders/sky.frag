@@ -10,7 +10,12 @@ void main() {
     vec4 near = m_inv_view_proj * vec4(v_ndc, -1.0, 1.0);
     vec3 ray = normalize(far.xyz / far.w - near.xyz / near.w);
     float up = clamp(ray.y, 0.0, 1.0);
+    float mu = max(dot(ray, sun_dir), 0.0);
+    // zenith to horizon, a brighter haze band at the horizon, a wide warm halo
+    // around the sun (forward scattering) and the sun's disc
     vec3 c = mix(fog_color, zenith_color, pow(up, 0.6));
-    c += vec3(1.0, 0.9, 0.7) * pow(max(dot(ray, sun_dir), 0.0), 200.0) * 0.6;
-    f_color = vec4(c, 1.0);
+    c = mix(c, fog_color * 1.08, exp(-12.0 * up) * 0.5);
+    c += vec3(0.22, 0.17, 0.09) * pow(mu, 6.0) * (1.0 - 0.6 * up);
+    c += vec3(1.0, 0.9, 0.7) * pow(mu, 200.0) * 0.6;
+    f_color = vec4(clamp(c, 0.0, 1.0), 1.0);
 }
