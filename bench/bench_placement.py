@@ -3,11 +3,12 @@
     .venv/bin/python bench/bench_placement.py [--repeat 3]
 
 Prints markdown tables: per world, positions per second generated tile by
-tile (``plants_in_tile``) and in blocks (``count_plants``' path), tile time
-p50 / p99, bytes per plant of encoded instance tiles; then count_plants time
-for forest-1000 and the peak traced memory of counting forest-1000 against
-holding all its positions (and of counting 1 km^2 of the endless world, about
-twice as many plants, to show that counting stays flat).
+tile (``plants_in_tile``, every tile of the world in rows, from cold block
+caches in each run) and counted over the whole world (``count_plants``), tile
+time p50 / p99, bytes per plant of encoded instance tiles; then count_plants
+time for forest-1000 and the peak traced memory of counting forest-1000
+against holding all its positions (and of counting 1 km^2 of the endless
+world, about ten times as many plants, to show that counting stays flat).
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ import numpy as np
 from shared.wire.instances import encode_instances
 from shared.world.placement import (
     _mask_chunk,
+    _tile_block,
     count_plants,
     plants_in_tile,
     tiles_in_region,
@@ -56,6 +58,7 @@ def bench_world(world, repeat):
     sizes = 0
     encoded = 0
     for r in range(repeat):
+        _tile_block.cache_clear()  # a tile that shares a cached block is timed as such, never a whole run
         for k, (tx, tz) in enumerate(tiles):
             t = time.perf_counter()
             p = plants_in_tile(world, tx, tz)
@@ -92,10 +95,10 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}, numpy {np.__version__}; single thread\n")
 
-    print("| world | tiles | positions | tile by tile, positions / s | blocks, positions / s "
+    print("| world | tiles | positions | tile by tile, positions / s | whole-world count, positions / s "
           "| tile p50 ms | tile p99 ms | encoded bytes / plant |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
-    for name in ("mixed-300", "forest-1000", "endless"):
+    for name in ("mixed-300", "forest-1000", "small-forest-300", "endless"):
         r = bench_world(BUILTIN_WORLDS[name], args.repeat)
         label = name if name != "endless" else f"endless (tiles {FAR[0]}.., {FAR[1]}..)"
         print(f"| {label} | {r['tiles']} | {r['plants']:,} | {r['per_tile'] / 1e6:.2f} M "

@@ -77,12 +77,14 @@ _SURVIVAL = np.array([0.98029, 0.96643, 0.94752, 0.92320, 0.89309, 0.85714, 0.81
 _PACKING = _SURVIVAL * _RHO ** 2        # plants per r**2 reachable at each rho with q = 1
 _KEEP_TARGET = 0.85                     # aim thinning at <= 85 % so the grid never shows
 _OFFSETS = [(dx, dz) for dz in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dz) != (0, 0)]
+# Forward half of _OFFSETS: each neighbour pair is evaluated once, for both of its cells.
+_HALF = [(1, 0), (-1, 1), (0, 1), (1, 1)]
 
 # Salts of the per-candidate hash streams (derived from the cell hash).
 _SALT_PRIORITY = np.uint64(0x5851F42D4C957F2D)  # high 32 bits priority, low 32 thinning
 _SALT_LOOK = np.uint64(0x2545F4914F6CDD1D)
 _LOW32 = np.uint64(0xFFFFFFFF)
-_LOW24 = np.uint64(0xFFFFFF)
+_LOW24_32 = np.uint32(0xFFFFFF)
 _S16, _S32, _S40 = np.uint64(16), np.uint64(32), np.uint64(40)
 _INV24 = np.float32(1.0 / 16777216.0)
 _BELOW_TWO_PI = np.nextafter(np.float32(2 * np.pi), np.float32(0))  # float32(2 pi) > 2 pi
@@ -90,6 +92,8 @@ _MASK_OCTAVES = 3
 _MASK_STEPS = 16                        # mask lattice nodes per scale_m
 _CHUNK = 64                             # mask lattice cells per cached chunk side
 _MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is ~uniform
+_DENSE_COST = 3.0                       # a cell visited by _block against one by _near (measured)
+_BLOCKS = 8                             # cached blocks of tiles: <= 2e5 cells, about 2 MiB, each
 
 
 @dataclass(frozen=True)
@@ -101,7 +105,9 @@ class _Plan:
     keep32: int        # thinning: keep when the low 32 hash bits are below this
     key: int
     halo: float
-    checks: tuple  # ((higher rule index, R), ...)
+    checks: tuple      # ((higher rule index, R), ...)
+    targeted: bool     # a lower rule with plants checks against this one
+    mask_share: float  # expected share of the ground the mask keeps
 
 
 def cross_distance(world: WorldSpec, a: int, b: int) -> float:
@@ -138,8 +144,10 @@ def _plans(world: WorldSpec) -> tuple[_Plan, ...]:
         cell = r / float(_RHO[k])
         q = rule.density / 1e4 * cell * cell / float(_SURVIVAL[k])
         checks = tuple((j, cross_distance(world, i, j)) for j in order[:pos])
+        targeted = any(world.species[m].density > 0.0 for m in order[pos + 1:])
+        share = 1.0 if rule.mask is None else (rule.mask[1] if rule.mask[2] else 1.0 - rule.mask[1])
         plans.append(_Plan(i, r, cell, np.float32(_RHO[k] ** 2 * (1 + 1e-6)), min(round(q * 2.0**32), 2**32),
-                           derive_key(world.seed, "plants", i), halo[i], checks))
+                           derive_key(world.seed, "plants", i), halo[i], checks, targeted, share))
     return tuple(plans)
 
 
@@ -213,13 +221,14 @@ def _check_tile(world: WorldSpec, tx, tz):
     return check_tile_index(world.tile_size, tx, tz)
 
 
-def _candidates(plan: _Plan, box):
-    """Steps 1-3 for one rule inside box = (x0, z0, x1, z1) (half-open).
+def _candidates(plan: _Plan, box, blockers=()):
+    """Steps 1-3 for one rule inside box = (x0, z0, x1, z1) (half-open), and
+    the precedence checks ``blockers`` ((bx, bz, R): plants of a higher rule).
 
-    Returns (x, z, h, grid): float64 positions and uint64 cell hashes of the
-    M survivors, in cell order (row-major z, x); grid = (ix_first, iz_first,
-    width, height, core cell of each survivor) places them in the padded cell
-    grid, which the precedence check uses as a ready-made spatial index.
+    Returns (x, z, h, cells, geometry): float64 positions, uint64 cell
+    hashes and flat padded-grid cells of the M survivors, in cell order
+    (row-major z, x); geometry = (ix_first, iz_first, width, height) of the
+    padded grid, which the precedence check uses as a ready-made spatial index.
     """
     x0, z0, x1, z1 = box
     c = plan.cell
@@ -227,44 +236,74 @@ def _candidates(plan: _Plan, box):
     iz0, iz1 = math.floor(z0 / c), math.floor(z1 / c)
     nx, nz = ix1 - ix0 + 1, iz1 - iz0 + 1
     # One ring of extra cells: the neighbours that the dart throwing reads.
+    w, n = nx + 2, (nx + 2) * (nz + 2)
     ix = np.arange(ix0 - 1, ix1 + 2, dtype=np.int64)
     iz = np.arange(iz0 - 1, iz1 + 2, dtype=np.int64)
-    h = hash_ints(plan.key, ix[None, :], iz[:, None])          # (nz + 2, nx + 2)
+    h = hash_ints(plan.key, ix[None, :], iz[:, None]).reshape(-1)   # padded grid, flat
     # Jitter as 24-bit fractions of the cell: exact in float32, so distances
     # can be taken in cell units in float32 and stay exactly symmetric.
     ux = (h >> _S40).astype(np.float32) * _INV24
-    uz = ((h >> _S16) & _LOW24).astype(np.float32) * _INV24
+    uz = ((h >> _S16).astype(np.uint32) & _LOW24_32).astype(np.float32) * _INV24
     g = mix64(h ^ _SALT_PRIORITY)
     prio = (g >> _S32).astype(np.uint32)
-    core = (slice(1, nz + 1), slice(1, nx + 1))
-    cux, cuz, cp = ux[core], uz[core], prio[core]
-    dead = (g[core] & _LOW32) >= np.uint64(plan.keep32)
-    t = np.empty(cux.shape, np.float32)
-    s = np.empty(cux.shape, np.float32)
-    close = np.empty(cux.shape, bool)
-    ge = np.empty(cux.shape, bool)
-    for dx, dz in _OFFSETS:
-        nb = (slice(1 + dz, nz + 1 + dz), slice(1 + dx, nx + 1 + dx))
+    if plan.keep32 < 2**32:  # the low 32 bits, as uint32: half the memory traffic
+        dead = g.astype(np.uint32) >= np.uint32(plan.keep32)
+    else:
+        dead = np.zeros(n, bool)
+    # Each neighbour pair once, for both of its cells, on the flat grid: a
+    # pair that wraps around a row end joins two ring cells, whose results
+    # are never read.
+    for dx, dz in _HALF:
+        o = dz * w + dx
         # (d + (u_b - u_a)) is exactly the negative of (-d + (u_a - u_b)).
-        np.subtract(ux[nb], cux, out=t)
+        t = ux[o:] - ux[:n - o]
         t += np.float32(dx)
-        np.multiply(t, t, out=t)
-        np.subtract(uz[nb], cuz, out=s)
+        t *= t
+        s = uz[o:] - uz[:n - o]
         s += np.float32(dz)
-        np.multiply(s, s, out=s)
+        s *= s
         t += s
-        np.less(t, plan.rho2, out=close)
+        close = t < plan.rho2
+        pa, pb = prio[:n - o], prio[o:]
         # >= : equal priorities remove both, which keeps the rule symmetric.
-        np.greater_equal(prio[nb], cp, out=ge)
-        close &= ge
-        dead |= close
-    sel = np.flatnonzero(~dead)
-    row, col = np.divmod(sel, nx)
-    x = (ix[col + 1] + cux.ravel()[sel].astype(np.float64)) * c
-    z = (iz[row + 1] + cuz.ravel()[sel].astype(np.float64)) * c
+        dead[:n - o] |= close & (pb >= pa)
+        dead[o:] |= close & (pa >= pb)
+    # Positions of every cell, exactly as a survivor's would be computed alone.
+    gx = ((ix[None, :] + ux.reshape(-1, w).astype(np.float64)) * c).reshape(-1)
+    gz = ((iz[:, None] + uz.reshape(-1, w).astype(np.float64)) * c).reshape(-1)
+    for bx, bz, rad in blockers:
+        _block(dead, gx, gz, w, ix0 - 1, iz0 - 1, c, bx, bz, rad)
+    ring = dead.reshape(-1, w)
+    ring[0] = ring[-1] = ring[:, 0] = ring[:, -1] = True  # the ring only serves the dart throwing
+    f = np.flatnonzero(~dead)
+    x, z = gx[f], gz[f]
     inside = (x >= x0) & (x < x1) & (z >= z0) & (z < z1)
-    sel = sel[inside]
-    return x[inside], z[inside], h[core].ravel()[sel], (ix0 - 1, iz0 - 1, nx + 2, nz + 2, sel)
+    f = f[inside]
+    return x[inside], z[inside], h[f], f, (ix0 - 1, iz0 - 1, w, nz + 2)
+
+
+def _block(dead, gx, gz, w, ix_first, iz_first, c, bx, bz, rad):
+    """Marks dead (in place) the cells whose candidate lies closer than rad to
+    one of the points (bx, bz), visiting the (2k + 1)**2 cells around each
+    point; k * c >= rad, so no candidate closer than rad is missed.
+
+    dead, gx, gz: flat padded grid (rows of w cells from cell (ix_first,
+    iz_first), size c) of flags and candidate positions.
+    """
+    hgt = dead.shape[0] // w
+    k = math.ceil(rad / c)
+    d = np.arange(-k, k + 1)
+    r2 = rad * rad
+    step = max(1, 65536 // d.size ** 2)   # points per pass: bounded memory whatever k
+    for s in range(0, bx.shape[0], step):
+        px, pz = bx[s:s + step], bz[s:s + step]
+        # Beyond the grid clip to its edge: those cells are visited twice, harmlessly.
+        ci = np.clip((np.floor(px / c).astype(np.int64) - ix_first)[:, None] + d, 0, w - 1)     # (P, 2k+1)
+        ck = np.clip((np.floor(pz / c).astype(np.int64) - iz_first)[:, None] + d, 0, hgt - 1)
+        f = ((ck * w)[:, :, None] + ci[:, None, :]).reshape(px.shape[0], -1)                  # (P, (2k+1)**2)
+        d2 = (np.take(gx, f) - px[:, None]) ** 2
+        d2 += (np.take(gz, f) - pz[:, None]) ** 2
+        dead[f[d2 < r2]] = True
 
 
 def _clip(box, extent):
@@ -281,18 +320,18 @@ def _tile_box(world: WorldSpec, tx: int, tz: int, n: int = 1):
     return (tx * ts, tz * ts, (tx + n) * ts, (tz + n) * ts)
 
 
-def _region_arrays(world: WorldSpec, tile):
+def _region_arrays(world: WorldSpec, tile, heights: bool = True):
     """Per rule index: (x, z, y, h) of the final plants in box ``tile`` =
     (x0, z0, x1, z1), half-open (float64, uint64). The plants of a box are
-    exactly the union of those of the tiles it is made of."""
+    exactly the union of those of the tiles it is made of. With ``heights``
+    False, y is None wherever the terrain filters did not need it (counting)."""
     if tile[0] >= tile[2] or tile[1] >= tile[3] or _clip(tile, world.extent) is None:
         return {}
     plans = [p for p in _plans(world) if world.species[p.index].density > 0.0]
-    targets = {j for p in plans for j, _ in p.checks}
     final, out = {}, {}
     # Highest rank first: a rule's precedence check needs the final plants of
-    # the ranks above it. Cheap filters run first, the terrain (the dearest)
-    # only on what is left.
+    # the ranks above it. Every filter only removes candidates, so they run
+    # cheapest first: the terrain (the dearest) only on what is left.
     for plan in plans:
         i = plan.index
         rule = world.species[i]
@@ -300,30 +339,30 @@ def _region_arrays(world: WorldSpec, tile):
         box = _clip((tile[0] - g, tile[1] - g, tile[2] + g, tile[3] + g), world.extent)
         if box is None:
             continue
-        x, z, hh, grid = _candidates(plan, box)
-        cells = grid[4]
+        # Each precedence check runs from whichever side visits fewer cells:
+        # from the higher rule's plants over this rule's dense candidate grid
+        # (before compaction), or from this rule's survivors over the higher
+        # rule's grid. Both evaluate the same distances, so the result is the same.
+        expected = rule.density / 1e4 * (box[2] - box[0]) * (box[3] - box[1]) * plan.mask_share
+        dense, sparse = [], []
+        for j, rad in plan.checks:
+            if j in final:
+                bx, bz = final[j][:2]
+                k = math.ceil(rad / plan.cell)
+                if _DENSE_COST * bx.shape[0] * (2 * k + 1) ** 2 < expected * 9:
+                    dense.append((bx, bz, rad))
+                else:
+                    sparse.append((j, rad))
+        x, z, hh, cells, geometry = _candidates(plan, box, dense)
         if rule.mask is not None and x.size:
             scale_m, threshold, invert = rule.mask
             m = mask_value(world, scale_m, x, z)
             ok = (m < threshold) if invert else (m >= threshold)
             x, z, hh, cells = x[ok], z[ok], hh[ok], cells[ok]
-        if plan.checks and x.size:
-            taken = np.zeros(x.shape[0], bool)
-            own = None
-            for j, rad in plan.checks:
-                if j not in final:
-                    continue
-                grid_j, bx, bz = final[j]
-                # Search from whichever side has fewer cells to visit; both
-                # evaluate the same distances, so the result is the same.
-                k = math.ceil(rad / plan.cell)
-                if 3 * bx.shape[0] * (2 * k + 1) ** 2 < x.shape[0] * 9:  # ~3x dearer per cell
-                    if own is None:
-                        own = _index_grid(grid, cells)
-                    taken |= _taken_by(own, plan.cell, x, z, bx, bz, rad, k)
-                else:
-                    taken |= _near(grid_j, x, z, rad)
-            free = ~taken
+        for j, rad in sparse:
+            if not x.size:
+                break
+            free = ~_near(_grid_of(final[j]), x, z, rad)
             x, z, hh, cells = x[free], z[free], hh[free], cells[free]
         lo, hi = rule.elevation
         amp = world.terrain.amplitude * 1.001  # |height| <= amplitude, float32 rounding aside
@@ -338,15 +377,15 @@ def _region_arrays(world: WorldSpec, tile):
                 x, z, y, hh, cells = x[ok], z[ok], y[ok], hh[ok], cells[ok]
         else:
             y = None  # the terrain cannot remove any: heights later, for the tile only
-        if i in targets:
-            final[i] = (_grid_of(grid, plan.cell, cells, x, z), x, z)
+        if plan.targeted:
+            final[i] = [x, z, cells, geometry, plan.cell]  # gridded on first use by _grid_of
         if g > 0.0:
             inside = (x >= tile[0]) & (x < tile[2]) & (z >= tile[1]) & (z < tile[3])
             x, z, hh = x[inside], z[inside], hh[inside]
             y = None if y is None else y[inside]
         out[i] = (x, z, y, hh)
     later = [i for i in out if out[i][2] is None]
-    if later:
+    if later and heights:
         ys = height(world, np.concatenate([out[i][0] for i in later]), np.concatenate([out[i][1] for i in later]))
         start = 0
         for i in later:
@@ -356,69 +395,47 @@ def _region_arrays(world: WorldSpec, tile):
     return out
 
 
-def _grid_of(grid, cell, cells, x, z):
-    """Dense (height, width) arrays of a rule's final plants (inf where none)."""
-    ix_first, iz_first, w, hgt, _ = grid
-    gx = np.full(w * hgt, np.inf)
-    gz = np.full(w * hgt, np.inf)
-    # Core cell (row, col) of a (w - 2)-wide core -> padded flat index.
-    row, col = np.divmod(cells, w - 2)
-    flat = (row + 1) * w + col + 1
-    gx[flat] = x
-    gz[flat] = z
-    return gx, gz, ix_first, iz_first, w, cell
-
-
-def _index_grid(grid, cells):
-    """Padded flat grid of a rule's plant indices (-1 where none)."""
-    ix_first, iz_first, w, hgt, _ = grid
-    idx = np.full(w * hgt, -1, np.int64)
-    row, col = np.divmod(cells, w - 2)
-    idx[(row + 1) * w + col + 1] = np.arange(cells.shape[0])
-    return idx, ix_first, iz_first, w, hgt
-
-
-def _taken_by(own, cell, x, z, bx, bz, rad, k):
-    """Whether one of the points (bx, bz) is closer than rad to each (x, z),
-    found by visiting the (2k + 1)**2 cells of the (x, z) rule's own grid
-    around every b; k * cell >= rad, so no candidate closer than rad is missed."""
-    idx_grid, ix_first, iz_first, w, hgt = own
-    bi = np.floor(bx / cell).astype(np.int64) - ix_first
-    bk = np.floor(bz / cell).astype(np.int64) - iz_first
-    d = np.arange(-k, k + 1)
-    di, dk = (a.ravel() for a in np.meshgrid(d, d))
-    ci = bi[:, None] + di
-    ck = bk[:, None] + dk
-    valid = (ci >= 0) & (ci < w) & (ck >= 0) & (ck < hgt)
-    idx = np.where(valid, np.take(idx_grid, np.where(valid, ck * w + ci, 0)), -1)
-    hit = idx >= 0
-    a = idx[hit]
-    b = np.nonzero(hit)[0]
-    d2 = (x[a] - bx[b]) ** 2 + (z[a] - bz[b]) ** 2
-    taken = np.zeros(x.shape[0], bool)
-    taken[a[d2 < rad * rad]] = True
-    return taken
+def _grid_of(entry):
+    """Padded-grid arrays of a rule's final plants, built once from its entry
+    [x, z, cells, geometry, cell size] of _region_arrays: positions (inf
+    where none) and whether any of the 3 x 3 cells around a cell holds one."""
+    if len(entry) == 5:
+        x, z, cells, (ix_first, iz_first, w, hgt), cell = entry
+        gx = np.full(w * hgt, np.inf)
+        gz = np.full(w * hgt, np.inf)
+        gx[cells] = x
+        gz[cells] = z
+        n = w * hgt
+        any9 = np.zeros(n, bool)
+        any9[cells] = True
+        for o in (1, w):  # separable 3 x 3 dilation (a row wrap only touches ring cells)
+            grown = any9.copy()
+            grown[o:] |= any9[:n - o]
+            grown[:n - o] |= any9[o:]
+            any9 = grown
+        entry.append((gx, gz, any9, ix_first, iz_first, w, cell))
+    return entry[5]
 
 
 def _near(grid, x, z, rad):
     """Whether a plant of the gridded rule is closer than rad to each (x, z).
 
     rad <= the gridded rule's min_distance < its cell size (rho <= 0.9), so
-    the 3 x 3 cells around the point hold every candidate closer than rad.
+    the 3 x 3 cells around the point hold every candidate closer than rad;
+    points with none there are free without a distance.
     """
-    gx, gz, ix_first, iz_first, w, cell = grid
+    gx, gz, any9, ix_first, iz_first, w, cell = grid
     flat = (np.floor(z / cell).astype(np.int64) - iz_first) * w + (np.floor(x / cell).astype(np.int64) - ix_first)
-    offsets = (-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1)
-    r2 = rad * rad
-    if x.shape[0] <= 4096:  # small: one (M, 9) pass beats nine calls' overhead
-        f = flat[:, None] + np.array(offsets)
-        d2 = (np.take(gx, f) - x[:, None]) ** 2 + (np.take(gz, f) - z[:, None]) ** 2
-        return (d2 < r2).any(axis=1)
     near = np.zeros(x.shape[0], bool)
-    for off in offsets:
+    some = np.flatnonzero(np.take(any9, flat))
+    flat, x, z = flat[some], x[some], z[some]
+    r2 = rad * rad
+    hit = np.zeros(x.shape[0], bool)
+    for off in (-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
         f = flat + off
         d2 = (np.take(gx, f) - x) ** 2 + (np.take(gz, f) - z) ** 2
-        near |= d2 < r2
+        hit |= d2 < r2
+    near[some] = hit
     return near
 
 
@@ -446,13 +463,48 @@ def _to_plants(world: WorldSpec, arrays: dict) -> TilePlants:
     return TilePlants(np.concatenate(pos), np.concatenate(rot), np.concatenate(sc), np.concatenate(sp))
 
 
+@lru_cache(maxsize=_BLOCKS)
+def _tile_block(world: WorldSpec, bx: int, bz: int, n: int):
+    """The plants of the n x n tiles from (bx, bz), generated at once and
+    sorted by tile (row-major), each tile's in its own order (species, then
+    cell): (TilePlants, start of each tile and the end). A block is a pure
+    function of its arguments, so whatever is cached, tiles are the same."""
+    arrays = _region_arrays(world, _tile_box(world, bx, bz, n))
+    plants = _to_plants(world, arrays)
+    if not arrays:
+        return plants, np.zeros(n * n + 1, np.int64)
+    # A plant's tile from its float64 position and the tile bounds of
+    # _tile_box (float32 positions may round across a border).
+    ts = world.tile_size
+    x = np.concatenate([arrays[i][0] for i in sorted(arrays)])
+    z = np.concatenate([arrays[i][1] for i in sorted(arrays)])
+    kx = np.searchsorted(np.array([(bx + k) * ts for k in range(1, n)]), x, side="right")
+    kz = np.searchsorted(np.array([(bz + k) * ts for k in range(1, n)]), z, side="right")
+    tile = kz * n + kx
+    order = np.argsort(tile, kind="stable")
+    starts = np.searchsorted(tile[order], np.arange(n * n + 1))
+    fields = (plants.positions, plants.rotation, plants.scale, plants.species)
+    return TilePlants(*(np.take(a, order, axis=0) for a in fields)), starts
+
+
 def plants_in_tile(world: WorldSpec, tx: int, tz: int) -> TilePlants:
     """All plants of base tile (tx, tz): x in [tx*S, (tx+1)*S), z likewise, S = tile_size.
 
-    Raises ValueError for non-integer tiles or tiles beyond MAX_ABS_COORD.
+    Sparse tiles are generated a block of tiles at a time (the block is
+    cached, so its neighbours come almost for free): the same plants as
+    generated alone. Raises ValueError for non-integer tiles or tiles beyond
+    MAX_ABS_COORD.
     """
     tx, tz = _check_tile(world, tx, tz)
-    return _to_plants(world, _region_arrays(world, _tile_box(world, tx, tz)))
+    n, ox, oz = _block_grid(world)
+    bx, bz = tx - (tx - ox) % n, tz - (tz - oz) % n
+    if n == 1 or max(abs(bx), abs(bz), abs(bx + n), abs(bz + n)) * world.tile_size > MAX_ABS_COORD:
+        return _to_plants(world, _region_arrays(world, _tile_box(world, tx, tz)))
+    block, starts = _tile_block(world, bx, bz, n)
+    k = (tz - bz) * n + (tx - bx)
+    part = slice(starts[k], starts[k + 1])
+    return TilePlants(block.positions[part].copy(), block.rotation[part].copy(),
+                      block.scale[part].copy(), block.species[part].copy())
 
 
 def plants_in_region(world: WorldSpec, region) -> TilePlants:
@@ -506,13 +558,25 @@ def tiles_in_region(world: WorldSpec, region=None) -> Iterator[tuple[int, int]]:
     return ((tx, tz) for tz in range(tz0, tz1 + 1) for tx in range(tx0, tx1 + 1))
 
 
+@lru_cache(maxsize=64)
 def _block_side(world: WorldSpec) -> int:
-    """Tiles per side of the blocks count_plants generates at once: up to
-    about 1e5 candidate cells each, so per-call overhead is amortised while
-    the peak memory stays a few MiB whatever the region."""
+    """Tiles per side of the blocks generated at once: up to about 2e5
+    candidate cells each, so per-call overhead is amortised while the peak
+    memory stays about 10 MiB whatever the region."""
     cells = sum((world.tile_size / p.cell) ** 2 for p in _plans(world)
                 if world.species[p.index].density > 0.0)
-    return max(1, min(16, int(math.sqrt(1e5 / max(cells, 1.0)))))
+    return max(1, min(16, int(math.sqrt(2e5 / max(cells, 1.0)))))
+
+
+@lru_cache(maxsize=64)
+def _block_grid(world: WorldSpec) -> tuple[int, int, int]:
+    """(n, tx0, tz0): plants_in_tile's cached blocks of n x n tiles start at
+    tile (tx0, tz0) (a bounded world's first tile, so no block is wasted on
+    its outside) plus multiples of n."""
+    if world.extent is None:
+        return _block_side(world), 0, 0
+    tx0, tz0, _, _ = _tile_range(world, world.extent)
+    return _block_side(world), tx0, tz0
 
 
 def count_plants(world: WorldSpec, region=None,
@@ -536,7 +600,7 @@ def count_plants(world: WorldSpec, region=None,
             for bx in range(tx0, tx1 + 1, n):
                 b = _tile_box(world, bx, bz, n)
                 box = (max(b[0], r[0]), max(b[1], r[1]), min(b[2], r[2]), min(b[3], r[3]))
-                for i, (x, _, _, _) in _region_arrays(world, box).items():
+                for i, (x, _, _, _) in _region_arrays(world, box, heights=False).items():
                     counts[i] += x.shape[0]
                 done += (min(bx + n, tx1 + 1) - bx) * (min(bz + n, tz1 + 1) - bz)
                 if progress is not None:

@@ -126,6 +126,24 @@ def test_region_is_the_union_of_its_tiles():
     np.testing.assert_array_equal(tiles.rotation[key_t], region.rotation[key_r])
 
 
+def test_cached_blocks_give_the_tiles_generated_alone():
+    """plants_in_tile serves sparse tiles from cached blocks of tiles: bit for
+    bit the plants of the tile generated on its own, whatever was cached."""
+    for w in (FOREST, SMALL, MIXED):
+        n, ox, oz = P._block_grid(w)
+        assert n > 1, w.name
+        tiles = [(ox, oz), (ox + n - 1, oz), (ox + n, oz + n - 1), (-1, -1), (0, 0), (2, -3)]
+        P._tile_block.cache_clear()
+        for t in tiles:
+            alone = P._to_plants(w, P._region_arrays(w, P._tile_box(w, *t)))
+            assert digest(plants_in_tile(w, *t)) == digest(alone), (w.name, t)
+        # a served tile is a copy: changing it leaves the cache alone
+        p = plants_in_tile(w, 0, 0)
+        ref = digest(p)
+        p.positions[:] = 0
+        assert digest(plants_in_tile(w, 0, 0)) == ref
+
+
 _CHILD = """
 import hashlib, numpy as np
 from shared.world.spec import BUILTIN_WORLDS
