@@ -12,9 +12,13 @@ from shared.world.placement import plants_in_tile, tiles_in_region
 from shared.world.terrain import height, normal
 from shared.world.spec import load_world
 
-# One colour per species slot (trees dark, undergrowth light), for the density map.
-PALETTE = np.array([[30, 70, 45], [70, 110, 30], [150, 170, 60], [110, 150, 80], [170, 200, 120],
-                    [90, 60, 40], [60, 90, 120], [200, 160, 80]], float)
+# One colour per species (trees dark, undergrowth light), for the density map;
+# species without one take the fallback.
+COLOURS = {"spruce": (25, 60, 40), "oak": (60, 95, 25), "birch": (125, 150, 55),
+           "hazel": (95, 135, 45), "fern": (150, 190, 95)}
+FALLBACK = (110, 140, 80)
+GROUND = np.array([200, 190, 140], float)   # open ground: clearings, meadows
+WATER = np.array([70, 115, 170], float)     # below the world's water level
 
 
 def report(ref: str, out: Path, region=None, pixel: float = 1.0) -> dict:
@@ -48,10 +52,18 @@ def report(ref: str, out: Path, region=None, pixel: float = 1.0) -> dict:
     from scipy import ndimage
     sm = np.stack([ndimage.gaussian_filter(c, 1.5) for c in counts])
     total = sm.sum(0)
-    mix = np.tensordot(np.moveaxis(sm, 0, -1), PALETTE[: len(world.species)], axes=([2], [0])) / np.maximum(total, 1e-6)[..., None]
-    # Trees matter more than their count says: weight by rule order (trees first) for visibility.
+    palette = np.array([COLOURS.get(r.species, FALLBACK) for r in world.species], float).reshape(-1, 3)
+    mix = np.tensordot(np.moveaxis(sm, 0, -1), palette, axes=([2], [0])) / np.maximum(total, 1e-6)[..., None]
     shade = np.clip(np.log1p(total) / np.log1p(np.percentile(total, 99) + 1e-6), 0, 1)[..., None]
-    img = (mix * (0.35 + 0.65 * shade) + np.array([235, 225, 200]) * (total[..., None] == 0)).clip(0, 255)
+    # Pixels without plants: water below the water level, open ground elsewhere.
+    px = x0 + (np.arange(w) + 0.5) * pixel
+    pz = z0 + (np.arange(h) + 0.5) * pixel
+    empty = GROUND
+    if world.water_level is not None:
+        wet = (height(world, px[None, :], pz[:, None]) < world.water_level)[..., None]
+        empty = np.where(wet, WATER, GROUND)
+    cover = np.clip(total / 0.5, 0, 1)[..., None]  # blend to the ground where plants thin out
+    img = (mix * (0.35 + 0.65 * shade) * cover + empty * (1 - cover)).clip(0, 255)
     Image.fromarray(img[::-1].astype(np.uint8)).save(out / f"{world.name}_density.png")
     # Shaded relief.
     gx = np.linspace(x0, x1, min(w, 1024))
@@ -63,9 +75,13 @@ def report(ref: str, out: Path, region=None, pixel: float = 1.0) -> dict:
     hgt = height(world, X, Z)
     t = (hgt - hgt.min()) / max(np.ptp(hgt), 1e-6)
     base = np.stack([90 + 100 * t, 120 + 70 * t, 70 + 60 * t], -1)
+    if world.water_level is not None:
+        base = np.where((hgt < world.water_level)[..., None], WATER, base)
     relief = (base * (0.35 + 0.65 * light[..., None])).clip(0, 255).astype(np.uint8)
     Image.fromarray(relief[::-1]).save(out / f"{world.name}_relief.png")
-    return {"world": world, "region": region, "tiles": len(tiles),
-            "species": {r.species: int(c) for r, c in zip(world.species, per_species)},
+    by_name: dict[str, int] = {}
+    for r, c in zip(world.species, per_species):  # rules sharing a species name are summed
+        by_name[r.species] = by_name.get(r.species, 0) + int(c)
+    return {"world": world, "region": region, "tiles": len(tiles), "species": by_name,
             "total": int(per_species.sum()), "seconds": seconds,
             "height_range": (float(hgt.min()), float(hgt.max()))}

@@ -23,7 +23,9 @@ Placement rule, per species rule s (radius r = min_distance, density D):
    removes plants. ``density`` is therefore the density *before* the filters of
    step 4, which only remove plants (never move or add them).
 4. Filters, all pure functions of the position: the world extent, the rule's
-   noise mask, its elevation range and max slope (terrain of
+   noise mask, the landscape (its moisture range in the world's moisture
+   field, its clearing mode against the world's clearing noise), its
+   elevation range and max slope and the world's water level (terrain of
    :mod:`shared.world.terrain`), and precedence between rules: rules are ranked by
    min_distance (larger first, ties by rule order; trees before shrubs before
    ferns), and a plant of rule a is removed when a final plant of a
@@ -56,7 +58,7 @@ from shared.wire.instances import TilePlants, check_tile_index
 from shared.world.hashing import derive_key, hash_ints, mix64
 from shared.world.noise import fbm
 from shared.world.spec import MAX_ABS_COORD, WorldSpec
-from shared.world.terrain import height, height_and_gradient
+from shared.world.terrain import height, height_and_gradient, height_bounds
 
 __all__ = [
     "plants_in_tile",
@@ -66,6 +68,8 @@ __all__ = [
     "cross_distance",
     "precedence",
     "mask_value",
+    "moisture_value",
+    "clearing_value",
 ]
 
 # Survival probability S(rho) of a jittered-grid candidate under step 2 for
@@ -180,15 +184,35 @@ def mask_value(world: WorldSpec, scale_m: float, x, z) -> np.ndarray:
     wavelength of scale_m / 4, so the interpolation is invisible, and the
     lattice values are computed once per chunk of 64 x 64 cells, not per plant.
     """
+    if isinstance(scale_m, bool) or not isinstance(scale_m, numbers.Real) or not 0 < scale_m < math.inf:
+        raise ValueError(f"mask_value: scale_m must be a positive finite number, got {scale_m!r}")
+    return _field(derive_key(world.seed, "mask", float(scale_m)), float(scale_m), x, z)
+
+
+def moisture_value(world: WorldSpec, x, z) -> np.ndarray:
+    """The world's moisture in [0, 1] (about uniform) at x, z (broadcast shape):
+    a field like :func:`mask_value`'s of wavelength ``world.moisture_scale``,
+    with its own key, so it is independent of every mask."""
+    return _field(derive_key(world.seed, "moisture"), world.moisture_scale, x, z)
+
+
+def clearing_value(world: WorldSpec, x, z) -> np.ndarray:
+    """The world's clearing noise in [0, 1] at x, z (broadcast shape): a
+    clearing where it is below ``world.clearings[1]``; 1 (never a clearing)
+    in a world without clearings."""
+    if world.clearings is None:
+        x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
+        return np.ones(x.shape)
+    return _field(derive_key(world.seed, "clearing", world.clearings[0]), world.clearings[0], x, z)
+
+
+def _field(key: int, scale_m: float, x, z) -> np.ndarray:
+    """A lattice noise field of :func:`mask_value`'s kind under hash key ``key``."""
     x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
     shape = x.shape
     x, z = x.ravel(), z.ravel()
     if x.size == 0:
         return np.zeros(shape)
-    if isinstance(scale_m, bool) or not isinstance(scale_m, numbers.Real) or not 0 < scale_m < math.inf:
-        raise ValueError(f"mask_value: scale_m must be a positive finite number, got {scale_m!r}")
-    scale_m = float(scale_m)
-    key = derive_key(world.seed, "mask", scale_m)
     step = scale_m / _MASK_STEPS
     gx, gz = x / step, z / step
     fx0, fz0 = np.floor(gx), np.floor(gz)
@@ -359,14 +383,20 @@ def _region_arrays(world: WorldSpec, tile, heights: bool = True):
             m = mask_value(world, scale_m, x, z)
             ok = (m < threshold) if invert else (m >= threshold)
             x, z, hh, cells = x[ok], z[ok], hh[ok], cells[ok]
+        ok = _landscape(world, rule, x, z) if x.size else None
+        if ok is not None:
+            x, z, hh, cells = x[ok], z[ok], hh[ok], cells[ok]
         for j, rad in sparse:
             if not x.size:
                 break
             free = ~_near(_grid_of(final[j]), x, z, rad)
             x, z, hh, cells = x[free], z[free], hh[free], cells[free]
         lo, hi = rule.elevation
-        amp = world.terrain.amplitude * 1.001  # |height| <= amplitude, float32 rounding aside
-        if rule.max_slope < 90.0 or lo > -amp or hi < amp:
+        if world.water_level is not None:
+            lo = max(lo, world.water_level)  # no plants in the water
+        bottom, top = height_bounds(world)
+        slack = 1e-3 * (top - bottom)  # float32 rounding of the noise aside
+        if rule.max_slope < 90.0 or lo > bottom - slack or hi < top + slack:
             if rule.max_slope < 90.0:
                 y, gx, gz = height_and_gradient(world, x, z)
                 ok = (y >= lo) & (y <= hi) & (gx * gx + gz * gz <= math.tan(math.radians(rule.max_slope)) ** 2)
@@ -393,6 +423,29 @@ def _region_arrays(world: WorldSpec, tile, heights: bool = True):
             out[i] = (x, z, ys[start:start + x.shape[0]], hh)
             start += x.shape[0]
     return out
+
+
+def _landscape(world: WorldSpec, rule, x, z):
+    """Which of the points (x, z) the rule's moisture range and clearing mode
+    keep (bool array), or None when they keep all."""
+    ok = None
+    lo, hi = rule.moisture
+    if lo > 0.0 or hi < 1.0:
+        m = moisture_value(world, x, z)
+        ok = (m >= lo) & (m <= hi)
+    if rule.clearing != "any" and world.clearings is not None:
+        _, threshold, edge = world.clearings
+        c = clearing_value(world, x, z)
+        if rule.clearing == "outside":
+            keep = c >= threshold
+        elif rule.clearing == "forest":
+            keep = c >= threshold - edge
+        elif rule.clearing == "inside":
+            keep = c < threshold - edge
+        else:  # "edge"
+            keep = np.abs(c - threshold) <= edge
+        ok = keep if ok is None else ok & keep
+    return ok
 
 
 def _grid_of(entry):

@@ -46,8 +46,10 @@ __all__ = [
     "BUILTIN_WORLDS",
     "DEFAULT_WORLD",
     "MAX_ABS_COORD",
+    "MAX_BASINS",
     "MAX_PACKING",
     "MAX_SPECIES",
+    "CLEARING_MODES",
     "load_world",
 ]
 
@@ -56,6 +58,9 @@ __all__ = [
 MAX_PACKING = 0.36
 # Species index takes 4 bits in the encoded instances.
 MAX_SPECIES = 16
+# Terrain basins are summed per height sample: a handful is plenty.
+MAX_BASINS = 16
+CLEARING_MODES = ("any", "outside", "forest", "edge", "inside")
 
 
 def _err(owner: str, fld: str, value, why: str) -> ValueError:
@@ -117,6 +122,14 @@ class SpeciesRule:
                   the same scale share it, so ``invert`` makes complementary
                   stands); plants only where noise >= threshold (or < with
                   invert)
+    moisture      (min, max) of the world's moisture field (about uniform in
+                  [0, 1], see WorldSpec.moisture_scale) where it grows
+    clearing      where it grows against the world's clearings: "any",
+                  "outside" (never in a clearing), "forest" (outside and in
+                  the edge band: shrubs fringing the clearings; both
+                  anywhere in a world without clearings), "edge" (only
+                  within the edge band around a clearing's border) or
+                  "inside" (only in a clearing's core, beyond the band: meadows)
     """
 
     species: str
@@ -126,6 +139,8 @@ class SpeciesRule:
     elevation: tuple[float, float] = (-10000.0, 10000.0)
     max_slope: float = 90.0
     mask: tuple[float, float, bool] | None = None
+    moisture: tuple[float, float] = (0.0, 1.0)
+    clearing: str = "any"
 
     def __post_init__(self):
         o = "SpeciesRule"
@@ -136,6 +151,9 @@ class SpeciesRule:
         _set(self, "scale", _pair(o, "scale", self.scale, 0.0, 100.0, lo_open=True))
         _set(self, "elevation", _pair(o, "elevation", self.elevation, -1e5, 1e5))
         _set(self, "max_slope", _real(o, "max_slope", self.max_slope, 0.0, 90.0))
+        _set(self, "moisture", _pair(o, "moisture", self.moisture, 0.0, 1.0))
+        if self.clearing not in CLEARING_MODES:
+            raise _err(o, "clearing", self.clearing, f"must be one of {', '.join(CLEARING_MODES)}")
         packing = self.density / 1e4 * self.min_distance ** 2
         if packing > MAX_PACKING:
             top = MAX_PACKING / self.min_distance ** 2 * 1e4
@@ -160,9 +178,15 @@ class SpeciesRule:
             _set(self, "mask", m)
 
     def to_dict(self) -> dict:
-        return {"species": self.species, "density": self.density, "min_distance": self.min_distance,
-                "scale": list(self.scale), "elevation": list(self.elevation),
-                "max_slope": self.max_slope, "mask": None if self.mask is None else list(self.mask)}
+        d = {"species": self.species, "density": self.density, "min_distance": self.min_distance,
+             "scale": list(self.scale), "elevation": list(self.elevation),
+             "max_slope": self.max_slope, "mask": None if self.mask is None else list(self.mask)}
+        # Landscape fields only when set, so the ids of worlds without them stay.
+        if self.moisture != (0.0, 1.0):
+            d["moisture"] = list(self.moisture)
+        if self.clearing != "any":
+            d["clearing"] = self.clearing
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "SpeciesRule":
@@ -177,6 +201,10 @@ class TerrainSpec:
     octaves     number of noise octaves (1..16)
     lacunarity  frequency factor per octave (> 1)
     gain        amplitude factor per octave (0..1]
+    basins      ((x, z, radius, depth), ...): smooth bowls carved into the
+                noise (depth metres at the centre, none beyond radius), for
+                lakes under WorldSpec.water_level; heights then lie in
+                [-amplitude - sum of depths, amplitude]
     """
 
     amplitude: float = 10.0
@@ -184,6 +212,7 @@ class TerrainSpec:
     octaves: int = 4
     lacunarity: float = 2.0
     gain: float = 0.5
+    basins: tuple[tuple[float, float, float, float], ...] = ()
 
     def __post_init__(self):
         o = "TerrainSpec"
@@ -192,10 +221,27 @@ class TerrainSpec:
         _set(self, "octaves", _int(o, "octaves", self.octaves, 1, 16))
         _set(self, "lacunarity", _real(o, "lacunarity", self.lacunarity, 1.0, 16.0, lo_open=True))
         _set(self, "gain", _real(o, "gain", self.gain, 0.0, 1.0, lo_open=True))
+        b = self.basins
+        if isinstance(b, (str, bytes, dict)) or not hasattr(b, "__iter__"):
+            raise _err(o, "basins", b, "must be a sequence of (x, z, radius, depth)")
+        out = []
+        for i, v in enumerate(b):
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 4:
+                raise _err(o, f"basins[{i}]", v, "must be (x, z, radius, depth)")
+            out.append((_real(o, f"basins[{i}].x", v[0], -MAX_ABS_COORD, MAX_ABS_COORD),
+                        _real(o, f"basins[{i}].z", v[1], -MAX_ABS_COORD, MAX_ABS_COORD),
+                        _real(o, f"basins[{i}].radius", v[2], 0.0, 1e5, lo_open=True),
+                        _real(o, f"basins[{i}].depth", v[3], 0.0, 1e4)))
+        if len(out) > MAX_BASINS:
+            raise _err(o, "basins", f"{len(out)} basins", f"at most {MAX_BASINS}")
+        _set(self, "basins", tuple(out))
 
     def to_dict(self) -> dict:
-        return {"amplitude": self.amplitude, "wavelength": self.wavelength, "octaves": self.octaves,
-                "lacunarity": self.lacunarity, "gain": self.gain}
+        d = {"amplitude": self.amplitude, "wavelength": self.wavelength, "octaves": self.octaves,
+             "lacunarity": self.lacunarity, "gain": self.gain}
+        if self.basins:
+            d["basins"] = [list(b) for b in self.basins]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "TerrainSpec":
@@ -218,7 +264,18 @@ def _check_keys(owner: str, d, fields, required) -> dict:
 class WorldSpec:
     """A whole world. ``extent`` (x0, z0, x1, z1) metres or None for unbounded;
     ``tile_size`` metres per side of a base tile; ``species`` at most
-    :data:`MAX_SPECIES` rules, their order is the species index of placement."""
+    :data:`MAX_SPECIES` rules, their order is the species index of placement.
+
+    Landscape (all pure functions of position, see :mod:`shared.world.placement`):
+    water_level     None, or the height in metres below which the ground is
+                    water: no plants there (a renderer draws the water plane)
+    moisture_scale  wavelength in metres of the moisture field that
+                    SpeciesRule.moisture reads
+    clearings       None, or (scale_m, threshold, edge): clearings where a
+                    noise in [0, 1] of wavelength scale_m (about uniform, so
+                    about ``threshold`` of the ground) is below threshold; the
+                    edge band is the noise within +-edge of threshold
+    """
 
     name: str
     seed: int
@@ -226,6 +283,9 @@ class WorldSpec:
     tile_size: float = 50.0
     terrain: TerrainSpec = field(default_factory=TerrainSpec)
     species: tuple[SpeciesRule, ...] = ()
+    water_level: float | None = None
+    moisture_scale: float = 250.0
+    clearings: tuple[float, float, float] | None = None
 
     def __post_init__(self):
         o = "WorldSpec"
@@ -257,16 +317,38 @@ class WorldSpec:
         if len(sp) > MAX_SPECIES:
             raise _err(o, "species", f"{len(sp)} rules", f"at most {MAX_SPECIES} rules")
         _set(self, "species", sp)
+        if self.water_level is not None:
+            _set(self, "water_level", _real(o, "water_level", self.water_level, -1e5, 1e5))
+        _set(self, "moisture_scale", _real(o, "moisture_scale", self.moisture_scale, 0.0, 1e6, lo_open=True))
+        c = self.clearings
+        if c is not None:
+            if isinstance(c, (str, bytes)) or not hasattr(c, "__len__") or len(c) != 3:
+                raise _err(o, "clearings", c, "must be None or (scale_m, threshold, edge)")
+            c = (_real(o, "clearings.scale_m", c[0], 0.0, 1e6, lo_open=True),
+                 _real(o, "clearings.threshold", c[1], 0.0, 1.0),
+                 _real(o, "clearings.edge", c[2], 0.0, 0.5))
+            _set(self, "clearings", c)
+        for i, r in enumerate(sp):
+            if r.clearing in ("edge", "inside") and c is None:
+                raise _err(o, f"species[{i}].clearing", r.clearing, "needs the world's clearings")
 
     @property
     def species_names(self) -> tuple[str, ...]:
         return tuple(r.species for r in self.species)
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "seed": self.seed,
-                "extent": None if self.extent is None else list(self.extent),
-                "tile_size": self.tile_size, "terrain": self.terrain.to_dict(),
-                "species": [r.to_dict() for r in self.species]}
+        d = {"name": self.name, "seed": self.seed,
+             "extent": None if self.extent is None else list(self.extent),
+             "tile_size": self.tile_size, "terrain": self.terrain.to_dict(),
+             "species": [r.to_dict() for r in self.species]}
+        # Landscape fields only when set, so the ids of worlds without them stay.
+        if self.water_level is not None:
+            d["water_level"] = self.water_level
+        if self.moisture_scale != 250.0:
+            d["moisture_scale"] = self.moisture_scale
+        if self.clearings is not None:
+            d["clearings"] = list(self.clearings)
+        return d
 
     def to_json(self, indent: int | None = None) -> str:
         if indent is None:
@@ -306,17 +388,26 @@ def _rules(*rules) -> tuple[SpeciesRule, ...]:
     return tuple(SpeciesRule(*r[:3], **(r[3] if len(r) > 3 else {})) for r in rules)
 
 
-# Stands: spruce where a 70 m noise is high, oak where it is low (the same
-# noise, inverted); birch everywhere below them. Ferns and shrubs leave
-# clearings where their own noises are low. Densities are before the filters
-# (see SpeciesRule), tuned so that the counts land near the paper's scenes.
+# A mixed landscape: spruce on the higher ground, oak on the lower and drier,
+# birch where it is moist; hazel as understory wherever it is not too dry,
+# and fringing every clearing (its edge band, where no tree or fern grows);
+# ferns carpet the rest of the forest floor (leaving the 25 m mask's gaps).
+# Clearings (about 17 % of the ground) stay open but for the hazel fringe;
+# the lake of mixed-300 (a basin under water_level) has none. Densities are
+# before the filters (see SpeciesRule), tuned so that the counts land near
+# the paper's 365,000 positions with some thousands of trees and tens of
+# thousands of shrubs.
 _MIXED_RULES = _rules(
-    ("spruce", 260.0, 3.5, {"scale": (0.8, 1.2), "mask": (70.0, 0.5, False), "max_slope": 35.0}),
-    ("oak", 240.0, 3.8, {"scale": (0.8, 1.25), "mask": (70.0, 0.5, True), "max_slope": 30.0}),
-    ("birch", 250.0, 3.0, {"scale": (0.8, 1.15)}),
-    ("hazel", 3400.0, 1.0, {"scale": (0.7, 1.3), "mask": (40.0, 0.35, False)}),
-    ("fern", 61000.0, 0.24, {"scale": (0.6, 1.4), "mask": (25.0, 0.2, False)}),
+    ("spruce", 520.0, 2.6, {"scale": (0.8, 1.2), "elevation": (-1.5, 10000.0), "max_slope": 35.0,
+                            "clearing": "outside"}),
+    ("oak", 450.0, 2.8, {"scale": (0.8, 1.25), "elevation": (-10000.0, 1.0), "moisture": (0.0, 0.75),
+                         "max_slope": 30.0, "clearing": "outside"}),
+    ("birch", 700.0, 2.2, {"scale": (0.8, 1.15), "moisture": (0.45, 1.0), "clearing": "outside"}),
+    ("hazel", 7000.0, 0.7, {"scale": (0.7, 1.3), "mask": (40.0, 0.15, False), "moisture": (0.2, 1.0),
+                            "clearing": "forest"}),
+    ("fern", 86000.0, 0.2, {"scale": (0.6, 1.4), "mask": (25.0, 0.2, False), "clearing": "outside"}),
 )
+_MIXED_CLEARINGS = (160.0, 0.18, 0.05)
 
 # A dense stand: the trees are near the packing limit of their min_distance.
 _FOREST_RULES = _rules(
@@ -340,11 +431,14 @@ BUILTIN_WORLDS: dict[str, WorldSpec] = {
     w.name: w
     for w in (
         WorldSpec("mixed-300", seed=300, extent=(-150.0, -150.0, 150.0, 150.0), tile_size=50.0,
-                  terrain=TerrainSpec(amplitude=12.0, wavelength=250.0, octaves=4), species=_MIXED_RULES),
+                  terrain=TerrainSpec(amplitude=12.0, wavelength=250.0, octaves=4,
+                                      basins=((-75.0, -25.0, 50.0, 7.0),)),
+                  species=_MIXED_RULES, water_level=-6.0, clearings=_MIXED_CLEARINGS),
         WorldSpec("forest-1000", seed=1000, extent=(-500.0, -500.0, 500.0, 500.0), tile_size=50.0,
                   terrain=TerrainSpec(amplitude=30.0, wavelength=600.0, octaves=5), species=_FOREST_RULES),
         WorldSpec("small-forest-300", seed=301, extent=(-150.0, -150.0, 150.0, 150.0), tile_size=50.0,
                   terrain=TerrainSpec(amplitude=8.0, wavelength=220.0, octaves=4), species=_SMALL_RULES),
+        # The mixed rules with neither clearings nor water: forest in every tile.
         WorldSpec("endless", seed=4242, extent=None, tile_size=50.0,
                   terrain=TerrainSpec(amplitude=25.0, wavelength=400.0, octaves=5), species=_MIXED_RULES),
     )

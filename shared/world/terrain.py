@@ -6,12 +6,15 @@ ground without ever storing it.
 
 Y is up; the ground plane is (x, z) in metres.
 
-Height model: ``h(x, z) = amplitude * fbm(x, z)`` with the fractal Perlin
-noise of :func:`shared.world.noise.fbm` (in [-1, 1]) keyed by the seed and
-configured by the world's :class:`shared.world.spec.TerrainSpec`, so
-``|h| <= amplitude``. The gradient is evaluated analytically, so normals and
-slopes are exact derivatives of the noise, not finite differences; the noise
-interpolates in float32, which leaves micrometre-level noise on the heights.
+Height model: ``h(x, z) = amplitude * fbm(x, z) - sum_b depth_b * (1 - d_b**2 / R_b**2)**2``
+with the fractal Perlin noise of :func:`shared.world.noise.fbm` (in [-1, 1])
+keyed by the seed and configured by the world's
+:class:`shared.world.spec.TerrainSpec`, and one smooth bowl per basin
+(centre distance d_b < radius R_b; zero, with a zero slope, at the rim), so
+``-amplitude - sum depth <= h <= amplitude`` (:func:`height_bounds`). The
+gradient is evaluated analytically, so normals and slopes are exact
+derivatives, not finite differences; the noise interpolates in float32, which
+leaves micrometre-level noise on the heights.
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ from shared.world.spec import MAX_ABS_COORD
 
 __all__ = [
     "height",
+    "height_bounds",
     "height_and_gradient",
     "normal",
     "slope_deg",
@@ -36,16 +40,40 @@ def terrain_key(world) -> int:
     return derive_key(world.seed, "terrain")
 
 
+def height_bounds(world) -> tuple[float, float]:
+    """(lowest, highest) terrain height the world can have, metres."""
+    t = world.terrain
+    return -t.amplitude - sum(b[3] for b in t.basins), t.amplitude
+
+
+def _carve(t, x, z, h, gx=None, gz=None):
+    """Heights h (and gradients gx, gz) with the basins of TerrainSpec t
+    carved in; x, z, h, gx, gz of one shape."""
+    for bx, bz, radius, depth in t.basins:
+        dx, dz = x - bx, z - bz
+        s = np.maximum(1.0 - (dx * dx + dz * dz) / (radius * radius), 0.0)
+        h = h - depth * s * s
+        if gx is not None:
+            # d/dx of -depth * s**2 with s = 1 - d**2 / R**2
+            k = (4.0 * depth / (radius * radius)) * s
+            gx = gx + k * dx
+            gz = gz + k * dz
+    return h, gx, gz
+
+
 def height_and_gradient(world, x, z):
     """Heights and their gradients: (h, dh/dx, dh/dz), each of the broadcast shape of x, z."""
     t = world.terrain
+    x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
     if t.amplitude == 0.0:
-        x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
-        zero = np.zeros(x.shape)
-        return zero, zero.copy(), zero.copy()
-    n, gx, gz = fbm(terrain_key(world), x, z, t.wavelength, t.octaves, t.lacunarity, t.gain, grad=True)
-    a = t.amplitude
-    return n * a, gx * a, gz * a
+        h, gx, gz = np.zeros(x.shape), np.zeros(x.shape), np.zeros(x.shape)
+    else:
+        n, gx, gz = fbm(terrain_key(world), x, z, t.wavelength, t.octaves, t.lacunarity, t.gain, grad=True)
+        a = t.amplitude
+        h, gx, gz = n * a, gx * a, gz * a
+    if t.basins:
+        h, gx, gz = _carve(t, x, z, h, gx, gz)
+    return h, gx, gz
 
 
 def height(world, x, z) -> np.ndarray:
@@ -53,8 +81,13 @@ def height(world, x, z) -> np.ndarray:
     t = world.terrain
     if t.amplitude == 0.0:
         x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
-        return np.zeros(x.shape)
-    return t.amplitude * fbm(terrain_key(world), x, z, t.wavelength, t.octaves, t.lacunarity, t.gain)
+        h = np.zeros(x.shape)
+    else:
+        h = t.amplitude * fbm(terrain_key(world), x, z, t.wavelength, t.octaves, t.lacunarity, t.gain)
+    if t.basins:
+        x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
+        h = _carve(t, x, z, h)[0]
+    return h
 
 
 def _normal_from_gradient(gx, gz):

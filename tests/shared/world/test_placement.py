@@ -47,6 +47,14 @@ def block(world, tiles=BLOCK) -> TilePlants:
                         for f in ("positions", "rotation", "scale", "species")))
 
 
+def by_name(world, per_rule) -> dict:
+    """Counts per rule summed per species name, as count_plants reports them."""
+    out = {}
+    for r, n in zip(world.species, per_rule):
+        out[r.species] = out.get(r.species, 0) + int(n)
+    return out
+
+
 @pytest.fixture(scope="module")
 def blocks():
     return {w.name: block(w) for w in (MIXED, FOREST, SMALL)}
@@ -77,7 +85,7 @@ def test_tile_arrays_and_bounds():
         assert np.all((s >= np.float32(rule.scale[0])) & (s <= np.float32(rule.scale[1])))
     # sorted by species, then cell (rows of z)
     assert np.all(np.diff(p.species.astype(int)) >= 0)
-    ferns = p.positions[p.species == 4]
+    ferns = p.positions[p.species == MIXED.species_names.index("fern")]
     cell = P._plans(MIXED)[-1].cell
     row = np.floor(ferns[:, 2].astype(np.float64) / cell)
     assert np.all(np.diff(row) >= 0)
@@ -131,7 +139,7 @@ def test_cached_blocks_give_the_tiles_generated_alone():
     bit the plants of the tile generated on its own, whatever was cached."""
     for w in (FOREST, SMALL, MIXED):
         n, ox, oz = P._block_grid(w)
-        assert n > 1, w.name
+        assert n > 1 or w is MIXED, w.name  # mixed-300's dense tiles go alone
         tiles = [(ox, oz), (ox + n - 1, oz), (ox + n, oz + n - 1), (-1, -1), (0, 0), (2, -3)]
         P._tile_block.cache_clear()
         for t in tiles:
@@ -335,6 +343,10 @@ def test_mixed_300_range(counts):
     assert 2000 <= trees <= 10_000           # a few thousand trees
     assert c["fern"] + c["hazel"] > 0.9 * total   # mostly ground plants and shrubs
     assert all(v > 0 for v in c.values())
+    assert abs(total - 365_000) <= 0.05 * 365_000   # the paper's scene
+    assert c["hazel"] >= 20_000                     # tens of thousands of shrubs
+    assert c["fern"] < 0.95 * total                 # no longer a fern carpet
+    assert all(c[s] >= 500 for s in TREES)          # a real mix of trees
 
 
 def test_small_forest_is_smaller(counts):
@@ -354,12 +366,11 @@ def test_count_plants_agrees_with_tiles_and_reports_progress():
                           minlength=len(MIXED.species))
     calls = []
     c = count_plants(MIXED, region, progress=lambda done, total: calls.append((done, total)))
-    assert c == {r.species: int(n) for r, n in zip(MIXED.species, by_tile)}
+    assert c == by_name(MIXED, by_tile)
     assert calls[-1] == (9, 9) and all(a[0] <= b[0] for a, b in zip(calls, calls[1:]))
     odd = (-61.3, -17.9, 33.3, 12.1)
     p = plants_in_region(MIXED, odd)
-    assert count_plants(MIXED, odd) == {r.species: int(np.sum(p.species == i))
-                                        for i, r in enumerate(MIXED.species)}
+    assert count_plants(MIXED, odd) == by_name(MIXED, np.bincount(p.species, minlength=len(MIXED.species)))
 
 
 def test_tiles_in_region():
@@ -435,3 +446,129 @@ def test_survival_table(k):
         q = rng.random((n, 2)) + (dx, dz)
         near += ((q - c) ** 2).sum(1) < rho * rho
     assert abs(np.mean(1 / (1 + near)) - P._SURVIVAL[k]) < 0.002
+
+
+# ---------------------------------------------------------------- landscape
+
+
+def test_clearings_hold_no_plants_but_the_edge_band():
+    """In mixed-300's clearings (clearing noise below threshold - edge) no
+    plant stands; "outside" rules keep out of the whole clearing, "forest"
+    rules fringe it within the band around its border."""
+    c = P.clearing_value(MIXED, *(np.asarray(v) for v in (0.0, 0.0)))
+    assert c.shape == ()
+    _, threshold, edge = MIXED.clearings
+    p = plants_in_region(MIXED, MIXED.extent)
+    x, z = (p.positions[:, k].astype(np.float64) for k in (0, 2))
+    cv = P.clearing_value(MIXED, x, z)
+    assert np.all(cv >= threshold - edge - 1e-9)
+    for i, rule in enumerate(MIXED.species):
+        mine = cv[p.species == i]
+        assert mine.size > 0, rule
+        if rule.clearing == "outside":
+            assert np.all(mine >= threshold)
+        elif rule.clearing == "forest":
+            assert np.any(mine < threshold)  # the fringe inside the clearing's border
+        elif rule.clearing == "edge":
+            assert np.all(np.abs(mine - threshold) <= edge + 1e-9)
+    # the clearings are real: open ground over a good share of the world
+    g = np.arange(-148.0, 150.0, 4.0)
+    gx, gz = np.meshgrid(g, g)
+    share = np.mean(P.clearing_value(MIXED, gx, gz) < threshold - edge)
+    assert 0.05 < share < 0.3, share
+
+
+def test_no_plant_below_the_water_level():
+    w = MIXED
+    assert w.water_level is not None and w.terrain.basins
+    p = plants_in_region(w, w.extent)
+    assert p.positions[:, 1].min() >= np.float32(w.water_level)
+    # there is a lake: ground under water inside the basin, and it is bare
+    bx, bz, radius, _ = w.terrain.basins[0]
+    g = np.arange(-radius, radius, 2.0)
+    gx, gz = np.meshgrid(bx + g, bz + g)
+    wet = height(w, gx, gz) < w.water_level
+    assert wet.mean() > 0.15
+    lake = plants_in_region(w, (bx - 10, bz - 10, bx + 10, bz + 10))
+    assert len(lake) == 0
+
+
+def test_moisture_and_elevation_ranges_hold():
+    p = plants_in_region(MIXED, (-150.0, -150.0, 0.0, 0.0))
+    x, z = (p.positions[:, k].astype(np.float64) for k in (0, 2))
+    m = P.moisture_value(MIXED, x, z)
+    assert abs(np.mean(P.moisture_value(MIXED, *np.random.default_rng(1).uniform(-3000, 3000, (2, 20000))))
+               - 0.5) < 0.08
+    for i, rule in enumerate(MIXED.species):
+        sel = p.species == i
+        lo, hi = rule.moisture
+        assert np.all((m[sel] >= lo) & (m[sel] <= hi)), rule.species
+        y = p.positions[sel, 1]
+        assert np.all((y >= rule.elevation[0] - 1e-3) & (y <= rule.elevation[1] + 1e-3)), rule.species
+
+
+def test_landscape_filters_bind_and_stay_seamless():
+    """Clearings, moisture and water are filters, pure functions of the
+    position: a tile's plants are the same alone or within a region."""
+    base = dataclasses.replace(MIXED, name="plain", clearings=None, water_level=None,
+                               species=tuple(dataclasses.replace(r, clearing="any", moisture=(0.0, 1.0))
+                                             for r in MIXED.species))
+    region = (-100.0, -50.0, 0.0, 50.0)
+    plain = plants_in_region(base, region)
+    land = plants_in_region(MIXED, region)
+    assert len(land) < len(plain)
+    key = lambda p, i: set(map(tuple, p.positions[p.species == i][:, [0, 2]].tolist()))
+    # The top rank answers to no other rule: its plants only lose some. (Lower
+    # ranks may gain where a filtered higher plant no longer stands.)
+    top = precedence(MIXED)[0]
+    assert key(land, top) < key(plain, top)
+    tiles = block(MIXED, [(tx, tz) for tz in (-1, 0) for tx in (-2, -1)])
+    assert all(key(tiles, i) == key(land, i) for i in range(len(MIXED.species)))
+
+
+def _cylinders(world, p):
+    """Bounding trunk cylinders of plants: (height, radius), metres."""
+    from shared.plant.species import get_species
+    sp = [get_species(r.species) for r in world.species]
+    tall = np.array([s.height * (1 + s.height_var) for s in sp])[p.species] * p.scale
+    return tall, np.array([s.trunk_ratio for s in sp])[p.species] * tall
+
+
+@pytest.mark.parametrize("name", sorted(BUILTIN_WORLDS))
+def test_camera_paths_keep_clear_of_every_plant(name):
+    """Every keyframe and sampled point of a built-in path keeps 1 m from the
+    trunk cylinder (species height and trunk radius, times the plant's
+    scale, from its ground) of every plant."""
+    from client.camera_path import CameraPath
+    world = BUILTIN_WORLDS[name]
+    path = CameraPath.load(name)
+    k = len(path.positions) - 1
+    ts = np.concatenate([np.linspace(0, 1, 150 * k + 1), np.arange(k + 1) / k])
+    pts = np.array([path.camera(world, t).position for t in ts])
+    clear = 1.0
+    size = world.tile_size
+    cells = np.floor(pts[:, [0, 2]] / size).astype(np.int64)
+    tiles = {tuple(c + d) for c in np.unique(cells, axis=0) for d in ((-1, -1), (-1, 0), (-1, 1), (0, -1),
+                                                                      (0, 0), (0, 1), (1, -1), (1, 0), (1, 1))}
+    checked = 0
+    for tx, tz in sorted(tiles):
+        near = np.flatnonzero((pts[:, 0] > tx * size - 5) & (pts[:, 0] < (tx + 1) * size + 5)
+                              & (pts[:, 2] > tz * size - 5) & (pts[:, 2] < (tz + 1) * size + 5))
+        if near.size == 0:
+            continue
+        p = plants_in_tile(world, tx, tz)
+        if len(p) == 0:
+            continue
+        tall, radius = _cylinders(world, p)
+        xz = p.positions[:, [0, 2]].astype(np.float64)
+        hits = cKDTree(xz).query_ball_point(pts[near][:, [0, 2]], float(radius.max()) + clear)
+        for i, js in zip(near, hits):
+            if not js:
+                continue
+            js = np.array(js)
+            d = np.hypot(*(xz[js] - pts[i, [0, 2]]).T)
+            base = p.positions[js, 1]
+            inside = (d < radius[js] + clear) & (pts[i, 1] > base - clear) & (pts[i, 1] < base + tall[js] + clear)
+            assert not inside.any(), (name, ts[i], pts[i], world.species[p.species[js[inside][0]]].species)
+            checked += len(js)
+    assert checked > 0 or name in ("forest-1000", "endless")  # high paths meet no plant at all

@@ -1,6 +1,7 @@
 """World spec (ids, files, validation) and the procedural terrain."""
 import dataclasses
 import json
+import re
 
 import numpy as np
 import pytest
@@ -75,6 +76,13 @@ def _variants():
         yield dataclasses.replace(w, species=(dataclasses.replace(r, **{f: v}),))
     yield dataclasses.replace(w, species=())
     yield dataclasses.replace(w, species=(r, r))
+    yield dataclasses.replace(w, terrain=dataclasses.replace(t, basins=((0, 0, 30, 5),)))
+    yield dataclasses.replace(w, terrain=dataclasses.replace(t, basins=((0, 0, 30, 6),)))
+    yield dataclasses.replace(w, water_level=-3.0)
+    yield dataclasses.replace(w, moisture_scale=300.0)
+    yield dataclasses.replace(w, clearings=(100.0, 0.2, 0.05))
+    yield dataclasses.replace(w, species=(dataclasses.replace(r, moisture=(0.2, 1.0)),))
+    yield dataclasses.replace(w, species=(dataclasses.replace(r, clearing="outside"),))
 
 
 def test_id_changes_with_any_field():
@@ -179,9 +187,24 @@ def _world_dict(**over):
     (dict(t_gain=0), "gain"),
     (dict(t_roughness=1), "roughness"),
     (dict(colour="red"), "colour"),
+    (dict(sp_moisture=[0.8, 0.2]), "moisture"),
+    (dict(sp_moisture=[0.0, 1.5]), "moisture"),
+    (dict(sp_clearing="meadow"), "clearing"),
+    (dict(sp_clearing="edge"), "species[0].clearing"),   # edge rules need the world's clearings
+    (dict(water_level="low"), "water_level"),
+    (dict(water_level=float("nan")), "water_level"),
+    (dict(moisture_scale=0), "moisture_scale"),
+    (dict(clearings=[100, 0.2]), "clearings"),
+    (dict(clearings=[0, 0.2, 0.05]), "clearings.scale_m"),
+    (dict(clearings=[100, 1.2, 0.05]), "clearings.threshold"),
+    (dict(clearings=[100, 0.2, 0.9]), "clearings.edge"),
+    (dict(t_basins=[[0, 0, 10]]), "basins"),
+    (dict(t_basins=[[0, 0, 0, 5]]), "basins[0].radius"),
+    (dict(t_basins=[[0, 0, 10, -5]]), "basins[0].depth"),
+    (dict(t_basins=[[0, 0, 10, 5]] * 17), "basins"),
 ])
 def test_validation_names_the_field(over, field):
-    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+    with pytest.raises(ValueError, match=re.escape(field)):
         WorldSpec.from_dict(_world_dict(**over))
 
 
@@ -223,8 +246,12 @@ def test_height_bounded_by_amplitude():
     rng = np.random.default_rng(0)
     x, z = rng.uniform(-1e6, 1e6, (2, 20000))
     h = terrain.height(W, x, z)
-    assert np.all(np.abs(h) <= W.terrain.amplitude)
+    lo, hi = terrain.height_bounds(W)
+    assert lo == -W.terrain.amplitude - sum(b[3] for b in W.terrain.basins) and hi == W.terrain.amplitude
+    assert np.all((h >= lo) & (h <= hi))
     assert h.std() > 0.05 * W.terrain.amplitude
+    plain = dataclasses.replace(W, terrain=dataclasses.replace(W.terrain, basins=()))
+    assert np.all(np.abs(terrain.height(plain, x, z)) <= W.terrain.amplitude)
 
 
 def test_normals_and_slopes_match_finite_differences():
@@ -291,5 +318,54 @@ def test_terrain_tile_mesh_rejects():
 @given(st.floats(-1e8, 1e8), st.floats(-1e8, 1e8))
 def test_height_anywhere_is_finite_and_deterministic(x, z):
     h = terrain.height(W, x, z)
-    assert np.isfinite(h) and abs(h) <= W.terrain.amplitude
+    lo, hi = terrain.height_bounds(W)
+    assert np.isfinite(h) and lo <= h <= hi
     assert terrain.height(W, np.array([x, 0.0]), np.array([z, 0.0]))[0] == h
+
+
+# ---------------------------------------------------------------- landscape fields
+
+
+def test_landscape_fields_round_trip_and_keep_old_ids():
+    w = BUILTIN_WORLDS["mixed-300"]
+    d = w.to_dict()
+    assert d["water_level"] == -6.0 and d["clearings"] == list(w.clearings)
+    assert d["terrain"]["basins"] == [list(b) for b in w.terrain.basins]
+    assert {r.get("clearing") for r in d["species"]} >= {"outside", "forest"}
+    # unset landscape fields stay out of the canonical JSON: older worlds keep their ids
+    plain = small_world().to_dict()
+    assert not {"water_level", "moisture_scale", "clearings"} & set(plain)
+    assert "basins" not in plain["terrain"]
+    assert not {"moisture", "clearing"} & set(plain["species"][0])
+    assert BUILTIN_WORLDS["forest-1000"].id == "b9f0c738a44743cb"  # as before the landscape fields
+
+
+def test_landscape_fields_from_toml(tmp_path):
+    toml = tmp_path / "lake.toml"
+    toml.write_text(
+        'name = "lake"\nseed = 3\nextent = [-100, -100, 100, 100]\n'
+        "water_level = -4.0\nclearings = [80, 0.2, 0.05]\nmoisture_scale = 150\n"
+        "[terrain]\namplitude = 5.0\nbasins = [[10, 20, 40, 8]]\n"
+        "[[species]]\n"
+        'species = "hazel"\ndensity = 500\nmin_distance = 1.5\nclearing = "edge"\nmoisture = [0.3, 1.0]\n'
+    )
+    w = load_world(toml)
+    assert w.water_level == -4.0 and w.clearings == (80.0, 0.2, 0.05) and w.moisture_scale == 150.0
+    assert w.terrain.basins == ((10.0, 20.0, 40.0, 8.0),)
+    assert w.species[0].clearing == "edge" and w.species[0].moisture == (0.3, 1.0)
+    assert WorldSpec.from_json(w.to_json()) == w
+
+
+def test_basins_carve_smooth_bowls():
+    flat = dataclasses.replace(W, terrain=TerrainSpec(amplitude=0.0, basins=((10.0, -20.0, 40.0, 8.0),)))
+    assert terrain.height(flat, 10.0, -20.0) == -8.0
+    assert terrain.height(flat, 10.0 + 40.0, -20.0) == 0.0 and terrain.height(flat, 200.0, 0.0) == 0.0
+    assert terrain.height_bounds(flat) == (-8.0, 0.0)
+    r = np.linspace(0, 39, 40)
+    h = terrain.height(flat, 10.0 + r, -20.0)
+    assert np.all(np.diff(h) > 0)  # rising from the centre to the rim
+    _, gx, gz = terrain.height_and_gradient(flat, 10.0 + r, -20.0 + 0 * r)
+    e = 1e-4
+    fd = (terrain.height(flat, 10.0 + r + e, -20.0) - terrain.height(flat, 10.0 + r - e, -20.0)) / (2 * e)
+    np.testing.assert_allclose(gx, fd, atol=1e-6)
+    np.testing.assert_allclose(gz, 0.0, atol=1e-12)
