@@ -7,6 +7,7 @@ import platform
 import resource
 import time
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -44,6 +45,7 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
     tile the server selected for this camera is on hand, so pictures are repeatable."""
     out.mkdir(parents=True, exist_ok=True)
     options = options or RenderOptions()
+    fixed_light = light is not None  # a caller's light wins over the path's sun
     light = light or Light()
     w, h = size
     aspect = w / h
@@ -57,6 +59,9 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
     for i in bar:
         t = i / max(frames - 1, 1)
         cam = path.camera(world, t)
+        sun = path.sun(t) if not fixed_light else None
+        if sun is not None:  # the path's own sun: low over the canopy, high in the clearing, ...
+            light = replace(light, sun_dir=sun)
         focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
         t0 = time.perf_counter()
         client.update(cam, (w, h), path.far)
