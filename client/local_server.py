@@ -41,14 +41,15 @@ class LocalServer:
     """A running ``cloudforest-server serve`` child process; started by the constructor.
 
     ``world``, ``cache`` and ``workers`` are passed on when given (else the
-    server's defaults); ``port`` defaults to a free one. ``cwd`` is the child's
+    server's defaults), then ``args`` (more ``serve`` options); ``port`` defaults to a free one. ``cwd`` is the child's
     working folder (where ``server`` must be importable when not installed).
     Use as a context manager, or call :meth:`stop`.
     """
 
     def __init__(self, log_path: str | Path, *, world: str | None = None, cache: str | Path | None = None,
                  port: int | None = None, workers: int | None = None, log_level: str = "warning",
-                 start_timeout: float = 60.0, stop_timeout: float = 10.0, cwd: str | Path | None = None):
+                 start_timeout: float = 60.0, stop_timeout: float = 10.0, cwd: str | Path | None = None,
+                 args: tuple[str, ...] = ()):
         self.port = port or free_port()
         self.url = f"http://{HOST}:{self.port}"
         self.ws_url = f"ws://{HOST}:{self.port}/ws"
@@ -61,6 +62,7 @@ class LocalServer:
             cmd += ["--cache", str(cache)]
         if workers is not None:
             cmd += ["--workers", str(workers)]
+        cmd += list(args)
         self.log_path.parent.mkdir(parents=True, exist_ok=True)
         self._log = open(self.log_path, "w")
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, cwd=cwd)

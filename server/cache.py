@@ -1,45 +1,84 @@
 """The server's bake cache: a :class:`shared.wire.blobstore.BlobStore` whose misses
 are baked, once, however many requests wait for the same asset (single-flight).
+
+Each bake is a task of the cache's own, not of the request that started it:
+waiters await it shielded, so a waiter that is cancelled (a websocket camera
+that moved, a client that hung up) leaves the bake to the others. The bake is
+abandoned only when no waiter remains, and its result is stored whoever asked.
 """
 from __future__ import annotations
 
 import asyncio
+import logging
 from pathlib import Path
 from typing import Awaitable, Callable
 
 from shared.wire.blobstore import BlobStore, InvalidId, check_id
 
 InvalidAssetId = InvalidId
-__all__ = ["AssetCache", "InvalidAssetId", "check_id"]
+__all__ = ["AssetCache", "Busy", "InvalidAssetId", "check_id"]
+
+log = logging.getLogger("cloudforest.cache")
+
+
+class Busy(RuntimeError):
+    """Too many bakes are pending; asking again later may succeed (a 503 ``busy``)."""
+
+
+class _Flight:
+    """One bake in flight: its task and how many requests await it."""
+
+    __slots__ = ("task", "waiters")
+
+    def __init__(self, task: asyncio.Task):
+        self.task, self.waiters = task, 0
 
 
 class AssetCache(BlobStore):
-    """The disk store of baked assets by content id, bounded to ``max_bytes``, that bakes its misses once."""
+    """The disk store of baked assets by content id, bounded to ``max_bytes``, that bakes its misses once.
 
-    def __init__(self, root: str | Path | None = None, max_bytes: int = 2 << 30):
+    At most ``max_pending`` bakes are in flight at once; a miss beyond that raises :class:`Busy`."""
+
+    def __init__(self, root: str | Path | None = None, max_bytes: int = 2 << 30, max_pending: int = 64):
         super().__init__(root, max_bytes)
         self.bakes = 0  # bakes run through get_or_bake, for tests and stats
-        self._inflight: dict[str, asyncio.Future] = {}
+        self.max_pending = max_pending
+        self._inflight: dict[str, _Flight] = {}
+
+    @property
+    def pending(self) -> int:
+        """Bakes in flight now."""
+        return len(self._inflight)
 
     async def get_or_bake(self, asset_id: str, bake: Callable[[], Awaitable[bytes]]) -> bytes:
         """Cached payload, or the result of exactly one ``bake()`` shared by all waiters."""
         data = await asyncio.to_thread(self.get, asset_id)
         if data is not None:
             return data
-        pending = self._inflight.get(asset_id)
-        if pending is not None:
-            return await asyncio.shield(pending)
-        fut = asyncio.get_running_loop().create_future()
-        self._inflight[asset_id] = fut
-        try:
+        flight = self._inflight.get(asset_id)
+        if flight is None:
+            if len(self._inflight) >= self.max_pending:
+                raise Busy(f"{len(self._inflight)} bakes are pending (the limit); try again later")
             self.bakes += 1
-            data = await bake()
-            await asyncio.to_thread(self.put, asset_id, data)
-            fut.set_result(data)
-            return data
-        except BaseException as err:
-            fut.set_exception(err)
-            fut.exception()  # mark retrieved: waiters re-raise it, nobody else must
-            raise
+            flight = self._inflight[asset_id] = _Flight(asyncio.create_task(self._bake(asset_id, bake)))
+            flight.task.add_done_callback(lambda t, f=flight: self._landed(asset_id, f))
+        flight.waiters += 1
+        try:
+            return await asyncio.shield(flight.task)
         finally:
-            self._inflight.pop(asset_id, None)
+            flight.waiters -= 1
+            if flight.waiters == 0 and not flight.task.done():
+                # Nobody wants it any more: stop it, and let a later request start afresh.
+                self._inflight.pop(asset_id, None)
+                flight.task.cancel()
+
+    async def _bake(self, asset_id: str, bake: Callable[[], Awaitable[bytes]]) -> bytes:
+        data = await bake()
+        await asyncio.to_thread(self.put, asset_id, data)
+        return data
+
+    def _landed(self, asset_id: str, flight: _Flight) -> None:
+        if self._inflight.get(asset_id) is flight:
+            del self._inflight[asset_id]
+        if not flight.task.cancelled():
+            flight.task.exception()  # retrieved: its waiters re-raise it, nobody else must

@@ -25,6 +25,13 @@ def main(argv=None) -> int:
     s.add_argument("--host", default="127.0.0.1")
     s.add_argument("--port", type=int, default=8750)
     s.add_argument("--log-level", default="info")
+    s.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="an Origin /ws accepts besides none and the server's own host (repeatable; * for any)")
+    s.add_argument("--max-connections", type=int, default=256, help="websocket sessions at once (default 256)")
+    s.add_argument("--idle-timeout", type=float, default=600.0,
+                   help="seconds without a client frame before a session is closed (default 600)")
+    s.add_argument("--max-pending-bakes", type=int, default=64, help="bakes queued or running at once (default 64)")
+    s.add_argument("--log-rate", type=float, default=50.0, help="log records per second before lines are dropped")
     b = sub.add_parser("prebake", help="bake a region's assets into the cache")
     _common(b)
     b.add_argument("--region", default=None, help="x0,z0,x1,z1 in metres (default: the world's extent)")
@@ -48,13 +55,25 @@ def main(argv=None) -> int:
 
         from .app import create_app
         from .bakery import Bakery
+        from .limits import Limits
+        from .lograte import limit_log_rate
+        try:
+            limits = Limits(max_connections=args.max_connections, idle_timeout=args.idle_timeout,
+                            max_pending_bakes=args.max_pending_bakes, log_rate=args.log_rate,
+                            origins=tuple(args.allow_origin))
+        except ValueError as err:
+            print(f"cloudforest-server: error: {err}", file=sys.stderr)
+            return 2
         logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-        app = create_app(world, cache, Bakery(args.workers))
+        app = create_app(world, cache, Bakery(args.workers), limits)
+        # Tiles are already compact binary; per-message deflate cut throughput 12-15x (bench_server).
+        # limit_concurrency bounds open connections (503 past it), so file descriptors never run out.
+        config = uvicorn.Config(app, host=args.host, port=args.port, log_level=args.log_level, ws_max_size=1 << 20,
+                                ws_per_message_deflate=False, limit_concurrency=limits.max_connections + 256)
+        limit_log_rate(limits.log_rate, limits.log_burst)
         print(f"serving world {world.name} ({world.id}) on http://{args.host}:{args.port} "
               f"(API docs at /docs, cache {cache.root})", flush=True)
-        # Tiles are already compact binary; per-message deflate cut throughput 12-15x (bench_server).
-        uvicorn.run(app, host=args.host, port=args.port, log_level=args.log_level, ws_max_size=1 << 20,
-                    ws_per_message_deflate=False)
+        uvicorn.Server(config).run()
         return 0
     from .prebake import prebake
     try:

@@ -1,8 +1,9 @@
 """The server's view of the implicit forest: worlds, their assets, and tile payloads.
 
-Knows every asset's recipe by id (species assets when a world is served,
-tile assets when a tile is asked for), fetches from the cache or bakes
-through the bakery, and computes instance tiles on the fly (cheap, never stored).
+Knows every asset's recipe by id (species assets of every world from the start,
+tile assets when a tile is asked for, in a bounded memory), fetches from a
+bounded memory of hot payloads, the cache, or bakes through the bakery, and
+computes instance tiles on the fly (cheap, never stored on disk).
 """
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import asyncio
 from collections import OrderedDict
 from dataclasses import dataclass
 
-from shared.wire.instances import encode_instances
+from shared.wire.instances import MAX_ABS_COORD, encode_instances
+from shared.wire.protocol import MAX_BAKE_LEVEL
 from shared.world.placement import plants_in_tile
 from shared.world.spec import BUILTIN_WORLDS, WorldSpec, load_world
 from shared.world.tiles import MAX_LEVEL, LodConfig, TileKey
@@ -18,6 +20,10 @@ from shared.world.tiles import MAX_LEVEL, LodConfig, TileKey
 from . import recipes
 from .bakery import Bakery
 from .cache import AssetCache, check_id
+
+TILE_IDS = 100_000          # tile asset ids remembered (about 200 bytes each), least recent forgotten first
+HOT_BYTES = 256 << 20       # streamed tile payloads kept in memory, shared by every session
+INPUT_BYTES = 32 << 20      # coarse clouds kept in memory as bake inputs, shared by every pending bake
 
 
 class NotFound(LookupError):
@@ -51,13 +57,24 @@ class Forest:
         self.bakery = bakery
         self.worlds: dict[str, WorldSpec] = {w.id: w for w in BUILTIN_WORLDS.values()}
         self.worlds[world.id] = world
-        self.recipes: dict[str, dict] = {}
+        self.recipes: dict[str, dict] = {}  # species assets: a few per world, kept for good
         self._species: dict[str, list[SpeciesAssets]] = {}
+        # Tile assets by id and back, bounded: a tile's recipe (3.5 KB, the world spec)
+        # is rebuilt from (world id, key, kind) when it is baked.
+        self._tile_ids: "OrderedDict[tuple, str]" = OrderedDict()
+        self._tile_refs: dict[str, tuple] = {}
+        self.tile_id_memory = TILE_IDS
+        self._hot: "OrderedDict[str, bytes]" = OrderedDict()
+        self._hot_bytes = 0
+        self.hot_bytes = HOT_BYTES
+        self._inputs: "OrderedDict[str, bytes]" = OrderedDict()
         # Instance tiles are cheap but not free (5-20 ms) and every viewer nearby
         # asks for the same ones: keep the most recent encoded tiles in memory.
         self._instances: "OrderedDict[tuple, bytes]" = OrderedDict()
         self._instances_bytes = 0
         self.instance_cache_bytes = 64 << 20
+        for w in self.worlds.values():  # every species id is known from the start, restarts included
+            self.species(w)
 
     # ---- worlds ------------------------------------------------------------------
     def world(self, ref: str | None) -> WorldSpec:
@@ -89,16 +106,20 @@ class Forest:
         return out
 
     # ---- tiles -------------------------------------------------------------------
-    def check_tile(self, world: WorldSpec, level: int, x: int, z: int) -> TileKey:
+    def check_tile(self, world: WorldSpec, level: int, x: int, z: int, kind: str = "instances") -> TileKey:
         """The :class:`TileKey` of a tile in ``world``: BadRequest for a bad level or index,
-        NotFound for a tile outside a bounded world."""
-        if not 0 <= level <= MAX_LEVEL:
-            raise BadRequest(f"level {level} must be within 0..{MAX_LEVEL}")
+        or a far/horizon ``kind`` above MAX_BAKE_LEVEL; NotFound for a tile outside a bounded
+        world or beyond the coordinate range plants are placed in (+-MAX_ABS_COORD)."""
+        top = MAX_LEVEL if kind == "instances" else MAX_BAKE_LEVEL
+        if not 0 <= level <= top:
+            raise BadRequest(f"level {level} must be within 0..{top} for {kind} tiles")
         try:
             key = TileKey(level, x, z)
             x0, z0, x1, z1 = key.bounds(world.tile_size)
         except ValueError as err:
             raise BadRequest(str(err)) from None
+        if max(abs(x0), abs(z0), abs(x1), abs(z1)) > MAX_ABS_COORD:
+            raise NotFound(f"tile {level}/{x}/{z} lies beyond the +-{MAX_ABS_COORD:g} m where plants are placed")
         if world.extent is not None:
             ex0, ez0, ex1, ez1 = world.extent
             if x1 <= ex0 or x0 >= ex1 or z1 <= ez0 or z0 >= ez1:
@@ -128,40 +149,93 @@ class Forest:
             self._instances_bytes -= len(old)
         return data
 
-    def tile_asset_id(self, world: WorldSpec, key: TileKey, kind: str) -> str:
-        """The asset id of a tile's ``kind`` (``far`` or ``horizon``) asset, its recipe recorded."""
+    def _tile_recipe(self, world: WorldSpec, key: tuple, kind: str) -> dict:
         coarse = [s.coarse for s in self.species(world)]
         make = recipes.far_recipe if kind == "far" else recipes.horizon_recipe
-        recipe = make(world.to_dict(), tuple(key), coarse)
-        aid = recipes.asset_id(recipe)
-        self.recipes[aid] = recipe
+        return make(world.to_dict(), tuple(key), coarse)
+
+    def tile_asset_id(self, world: WorldSpec, key: TileKey, kind: str) -> str:
+        """The asset id of a tile's ``kind`` (``far`` or ``horizon``) asset, remembered (bounded) so it can be baked."""
+        ref = (world.id, *key, kind)
+        aid = self._tile_ids.get(ref)
+        if aid is not None:
+            self._tile_ids.move_to_end(ref)
+            return aid
+        aid = recipes.asset_id(self._tile_recipe(world, key, kind))
+        self._tile_ids[ref] = aid
+        self._tile_refs[aid] = ref
+        while len(self._tile_ids) > self.tile_id_memory:
+            _, old = self._tile_ids.popitem(last=False)
+            self._tile_refs.pop(old, None)
         return aid
 
     # ---- assets ------------------------------------------------------------------
+    def recipe(self, asset_id: str) -> dict | None:
+        """The recipe of an asset id handed out (and still remembered), or None."""
+        r = self.recipes.get(asset_id)
+        if r is not None:
+            return r
+        ref = self._tile_refs.get(asset_id)
+        if ref is None:
+            return None
+        world_id, level, x, z, kind = ref
+        return self._tile_recipe(self.worlds.get(world_id) or self.world(world_id), (level, x, z), kind)
+
     def kind(self, asset_id: str) -> str | None:
         """The recipe kind of an asset id handed out (model, cloud, far, horizon), or None when unknown."""
         r = self.recipes.get(asset_id)
-        return r["kind"] if r else None
+        if r is not None:
+            return r["kind"]
+        ref = self._tile_refs.get(asset_id)
+        return ref[-1] if ref else None
+
+    def _remember(self, asset_id: str, data: bytes) -> bytes:
+        """Keep a streamed tile's payload in memory. Other kinds are read from the disk each
+        time, so a corrupt file is caught (and rebaked) when it is asked for."""
+        if self.kind(asset_id) in ("far", "horizon") and len(data) <= self.hot_bytes // 16:
+            if asset_id not in self._hot:
+                self._hot_bytes += len(data)
+            self._hot[asset_id] = data
+            while self._hot_bytes > self.hot_bytes:
+                _, old = self._hot.popitem(last=False)
+                self._hot_bytes -= len(old)
+        return data
 
     async def asset(self, asset_id: str) -> bytes:
         """An asset's payload: from the cache, or baked (its coarse-cloud inputs first) when its recipe is known.
 
-        NotFound for an id neither cached nor known."""
+        NotFound for an id neither cached nor known; :class:`server.cache.Busy` when too many
+        bakes are pending."""
         check_id(asset_id)
-        recipe = self.recipes.get(asset_id)
+        data = self._hot.get(asset_id)
+        if data is not None:
+            self._hot.move_to_end(asset_id)
+            return data
+        recipe = self.recipe(asset_id)
         if recipe is None:
             data = await asyncio.to_thread(self.cache.get, asset_id)
             if data is None:
                 raise NotFound(f"unknown asset {asset_id}")
-            return data
+            return self._remember(asset_id, data)
 
         async def bake() -> bytes:
             inputs = {}
             for dep in recipe.get("coarse", []):
-                inputs[dep] = await self.asset(dep)
+                inputs[dep] = await self._input(dep)
             return await self.bakery.bake(recipe, inputs)
 
-        return await self.cache.get_or_bake(asset_id, bake)
+        return self._remember(asset_id, await self.cache.get_or_bake(asset_id, bake))
+
+    async def _input(self, asset_id: str) -> bytes:
+        """A bake input's payload: one copy in memory however many pending bakes need it."""
+        data = self._inputs.get(asset_id)
+        if data is None:
+            data = self._inputs[asset_id] = await self.asset(asset_id)
+            while sum(map(len, self._inputs.values())) > INPUT_BYTES and len(self._inputs) > 1:
+                self._inputs.popitem(last=False)
+        else:
+            self._inputs.move_to_end(asset_id)
+        return data
 
 
 def resolve_world(ref: str | None) -> WorldSpec:

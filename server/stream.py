@@ -1,9 +1,15 @@
 """One websocket client: hello, then camera updates; tiles streamed nearest first.
 
-Per connection: the set of tiles the client holds, a bounded send queue (a
-slow client blocks its own producer, never grows the server's memory), and a
-producer task that a newer camera update cancels, so stale tiles are never
+Per connection: the set of tiles the client holds (bounded), a bounded send
+queue (a slow client blocks its own producer, never grows the server's memory),
+and a producer task that a newer camera update cancels, so stale tiles are never
 sent. Bad frames get an error frame; the connection and everyone else carry on.
+
+Every task of a session is supervised: the receiver, the sender and the
+producer run side by side, and the end or failure of any of them (a client
+gone, a send that fails, an idle timeout, a bug) ends the session, cancels and
+awaits the others and frees its state. Nothing the receiver does waits on the
+send queue, so a client that stops reading cannot wedge its own session.
 """
 from __future__ import annotations
 
@@ -18,7 +24,9 @@ from shared.wire.messages import TileRef
 from shared.world.tiles import Lod, select_tiles
 
 from .bakery import BakeError
+from .cache import Busy
 from .forest import Forest, NotFound
+from .limits import Limits
 
 log = logging.getLogger("cloudforest.stream")
 
@@ -31,10 +39,11 @@ KIND_OF = {Lod.NEAR: "instances", Lod.MIDDLE: "instances", Lod.FAR: "far", Lod.H
 class Session:
     """One client connection: validates its frames and streams the tiles its camera needs."""
 
-    def __init__(self, ws: WebSocket, forest: Forest, stats: dict):
+    def __init__(self, ws: WebSocket, forest: Forest, stats: dict, limits: Limits = Limits()):
         self.ws = ws
         self.forest = forest
         self.stats = stats
+        self.limits = limits
         self.queue: asyncio.Queue[bytes] = asyncio.Queue(SEND_QUEUE)
         self.have: set[TileRef] = set()
         self.world = None
@@ -46,13 +55,17 @@ class Session:
         """Queue an error frame (dropped when the client is not reading)."""
         self.errors += 1
         self.stats["errors"] = self.stats.get("errors", 0) + 1
+        self.offer(P.make_error(code, message))
+
+    def offer(self, frame: bytes) -> None:
+        """Queue a frame the client may miss (an error, a pong): dropped when it is not reading."""
         try:
-            self.queue.put_nowait(P.make_error(code, message))
+            self.queue.put_nowait(frame)
         except asyncio.QueueFull:
             pass  # the client is not reading; it will see the close instead
 
     async def sender(self) -> None:
-        """Send queued frames in order, forever (cancelled when the session ends)."""
+        """Send queued frames in order until a send fails (the client has gone)."""
         while True:
             frame = await self.queue.get()
             await self.ws.send_bytes(frame)
@@ -66,46 +79,96 @@ class Session:
             hello = await asyncio.wait_for(self.receive(), HELLO_TIMEOUT)
         except (asyncio.TimeoutError, P.ProtocolError, WebSocketDisconnect) as err:
             if isinstance(err, P.ProtocolError):
-                await self.ws.send_bytes(P.make_error(err.code, str(err)))
+                await self.send_now(P.make_error(err.code, str(err)))
             await self.close(P.CLOSE_BAD_HELLO)
             return
         if hello["type"] != "hello":
-            await self.ws.send_bytes(P.make_error("expected_hello", "the first frame must be a hello"))
+            await self.send_now(P.make_error("expected_hello", "the first frame must be a hello"))
             await self.close(P.CLOSE_BAD_HELLO)
             return
         try:
             self.world = self.forest.world(hello["world"])
         except NotFound as err:
-            await self.ws.send_bytes(P.make_error("unknown_world", str(err)))
+            await self.send_now(P.make_error("unknown_world", str(err)))
             await self.close(P.CLOSE_UNKNOWN_WORLD)
             return
-        self.have = set(hello["have"])
+        self.hold(hello["have"])
         species = self.forest.species(self.world)
-        await self.ws.send_bytes(P.pack({
-            "type": "welcome", "version": P.PROTOCOL_VERSION, "world_id": self.world.id,
-            "world": self.world.to_dict(), "species": [s.__dict__ for s in species],
-            "far_layers": [s.coarse for s in species], "lod": self.forest.lod.to_dict()}))
-        sender = asyncio.create_task(self.sender())
+        if not await self.send_now(P.pack({
+                "type": "welcome", "version": P.PROTOCOL_VERSION, "world_id": self.world.id,
+                "world": self.world.to_dict(), "species": [s.__dict__ for s in species],
+                "far_layers": [s.coarse for s in species], "lod": self.forest.lod.to_dict()})):
+            return
+        await self.supervise()
+
+    async def supervise(self) -> None:
+        """Run the receiver and the sender until either ends; then end everything."""
+        self.failed = asyncio.get_running_loop().create_future()
+        tasks = [asyncio.create_task(self.receiver(), name="ws-receiver"),
+                 asyncio.create_task(self.sender(), name="ws-sender")]
         try:
-            while True:
-                try:
-                    msg = await self.receive()
-                except P.ProtocolError as err:
-                    if err.code == "too_big":
-                        await self.close(P.CLOSE_TOO_BIG)
-                        return
-                    await self.error(err.code, str(err))
-                    if self.errors > MAX_ERRORS:
-                        await self.close(P.CLOSE_PROTOCOL_ERROR)
-                        return
-                    continue
-                await self.handle(msg)
-        except WebSocketDisconnect:
-            pass
+            done, _ = await asyncio.wait([*tasks, self.failed], return_when=asyncio.FIRST_COMPLETED)
+            for t in done:
+                if t is not self.failed and not t.cancelled() and t.exception() is not None \
+                        and not isinstance(t.exception(), (WebSocketDisconnect, OSError, RuntimeError)):
+                    log.error("session task %s failed", t.get_name(), exc_info=t.exception())
+            code = self.failed.result() if self.failed.done() and not self.failed.cancelled() else None
         finally:
-            for task in (self.producer, sender):
-                if task is not None:
-                    task.cancel()
+            if self.producer is not None:
+                tasks.append(self.producer)
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            if not self.failed.done():
+                self.failed.cancel()
+            self.have.clear()
+            self.selection = None
+        await self.close(code or 1000)
+
+    def end(self, code: int) -> None:
+        """End the session with close ``code`` (from any of its tasks)."""
+        if not self.failed.done():
+            self.failed.set_result(code)
+
+    async def receiver(self) -> None:
+        """Validate and act on client frames until the client goes or idles too long."""
+        while True:
+            try:
+                msg = await asyncio.wait_for(self.receive(), self.limits.idle_timeout)
+            except asyncio.TimeoutError:
+                self.offer(P.make_error("idle", f"no frame for {self.limits.idle_timeout:g} s"))
+                self.end(P.CLOSE_IDLE)
+                return
+            except WebSocketDisconnect:
+                return
+            except P.ProtocolError as err:
+                if err.code == "too_big":
+                    self.end(P.CLOSE_TOO_BIG)
+                    return
+                await self.error(err.code, str(err))
+                if self.errors > MAX_ERRORS:
+                    self.end(P.CLOSE_PROTOCOL_ERROR)
+                    return
+                continue
+            await self.handle(msg)
+
+    def hold(self, tiles) -> None:
+        """Record ``tiles`` as held by the client, up to MAX_HAVE; an error frame past that."""
+        room = P.MAX_HAVE - len(self.have)
+        tiles = [t for t in tiles if t not in self.have]
+        if len(tiles) > room:
+            self.offer(P.make_error("have_full", f"the server tracks at most {P.MAX_HAVE} held tiles per "
+                                                 f"connection; {len(tiles) - room} not recorded (send release)"))
+            tiles = tiles[:max(room, 0)]
+        self.have.update(tiles)
+
+    async def send_now(self, frame: bytes) -> bool:
+        """Send one frame before the sender runs; False when the client has gone."""
+        try:
+            await self.ws.send_bytes(frame)
+            return True
+        except Exception:
+            return False
 
     async def receive(self) -> dict:
         """The next client frame, validated (ProtocolError) and normalised."""
@@ -123,15 +186,21 @@ class Session:
         if kind == "camera":
             if self.producer is not None:
                 self.producer.cancel()  # stale tiles of the old view are not sent
-            self.producer = asyncio.create_task(self.produce(msg))
+            self.producer = asyncio.create_task(self.produce(msg), name="ws-producer")
+            self.producer.add_done_callback(self._produced)
         elif kind == "have":
-            self.have.update(msg["tiles"])
+            self.hold(msg["tiles"])
         elif kind == "release":
             self.have.difference_update(msg["tiles"])
         elif kind == "ping":
-            await self.queue.put(P.pack({"type": "pong", "time": time.time()}))
+            self.offer(P.pack({"type": "pong", "time": time.time()}))
         elif kind == "hello":
             await self.error("unexpected_hello", "hello was already received")
+
+    def _produced(self, task: asyncio.Task) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            log.error("tile producer failed", exc_info=task.exception())
+            self.end(P.CLOSE_INTERNAL)
 
     async def produce(self, cam: dict) -> None:
         """Send the tile set of one camera, then its tiles nearest first (cancelled by the next camera)."""
@@ -156,6 +225,9 @@ class Session:
                 else:
                     asset = self.forest.tile_asset_id(self.world, key, kind)
                     data = await self.forest.asset(asset)
+            except Busy as err:
+                await self.error("busy", f"tile {key.level}/{key.x}/{key.z} {kind}: {err}")
+                continue
             except (BakeError, NotFound) as err:
                 await self.error("bake_failed", f"tile {key.level}/{key.x}/{key.z} {kind}: {err}")
                 continue

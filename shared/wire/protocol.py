@@ -15,13 +15,20 @@ from shared.wire.messages import MAX_COORD, TILE_KINDS, CameraView, TileRef
 PROTOCOL_VERSION = 1
 MAX_CLIENT_FRAME = 64 * 1024        # bytes; larger frames close the socket (1009)
 MAX_TILES_PER_MESSAGE = 4096
+MAX_HAVE = 65536                    # tiles the server tracks as held per connection; more: error have_full
+MAX_BAKE_LEVEL = 8                  # far and horizon tiles above this level are never baked (4x cost per level)
+MAX_TILE_INDEX = 2**24              # |x|, |z| of a tile named over REST stay below this
 
 # Close codes (RFC 6455 and the private range).
 CLOSE_PROTOCOL_ERROR = 1002
 CLOSE_UNSUPPORTED = 1003
+CLOSE_POLICY = 1008                 # the handshake's Origin is not allowed
 CLOSE_TOO_BIG = 1009
+CLOSE_INTERNAL = 1011               # the server failed (a bug); reconnecting is fine
+CLOSE_TRY_LATER = 1013              # the server has its maximum of connections
 CLOSE_BAD_HELLO = 4000
 CLOSE_UNKNOWN_WORLD = 4004
+CLOSE_IDLE = 4008                   # no frame from the client within the idle timeout
 
 CLIENT_TYPES = ("hello", "camera", "have", "release", "ping")
 
