@@ -8,11 +8,12 @@ computes instance tiles on the fly (cheap, never stored on disk).
 from __future__ import annotations
 
 import asyncio
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
 from shared.wire.instances import MAX_ABS_COORD, encode_instances
-from shared.wire.protocol import MAX_BAKE_LEVEL
+from shared.wire.protocol import MAX_BAKE_LEVEL, MAX_TILE_INDEX
 from shared.world.placement import plants_in_tile
 from shared.world.spec import BUILTIN_WORLDS, WorldSpec, load_world
 from shared.world.tiles import MAX_LEVEL, LodConfig, TileKey
@@ -108,16 +109,18 @@ class Forest:
     # ---- tiles -------------------------------------------------------------------
     def check_tile(self, world: WorldSpec, level: int, x: int, z: int, kind: str = "instances") -> TileKey:
         """The :class:`TileKey` of a tile in ``world``: BadRequest for a bad level or index,
-        or a far/horizon ``kind`` above MAX_BAKE_LEVEL; NotFound for a tile outside a bounded
+        (beyond +-MAX_TILE_INDEX) or a far/horizon ``kind`` above MAX_BAKE_LEVEL; NotFound for a tile outside a bounded
         world or beyond the coordinate range plants are placed in (+-MAX_ABS_COORD)."""
         top = MAX_LEVEL if kind == "instances" else MAX_BAKE_LEVEL
         if not 0 <= level <= top:
             raise BadRequest(f"level {level} must be within 0..{top} for {kind} tiles")
+        if not all(-MAX_TILE_INDEX <= v < MAX_TILE_INDEX for v in (x, z)):
+            raise BadRequest(f"tile index ({x}, {z}) must be within [-{MAX_TILE_INDEX}, {MAX_TILE_INDEX})")
         try:
             key = TileKey(level, x, z)
             x0, z0, x1, z1 = key.bounds(world.tile_size)
-        except ValueError as err:
-            raise BadRequest(str(err)) from None
+        except ValueError:
+            x0 = z0 = x1 = z1 = math.inf  # beyond the quadtree's index range at this level
         if max(abs(x0), abs(z0), abs(x1), abs(z1)) > MAX_ABS_COORD:
             raise NotFound(f"tile {level}/{x}/{z} lies beyond the +-{MAX_ABS_COORD:g} m where plants are placed")
         if world.extent is not None:
