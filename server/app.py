@@ -73,13 +73,19 @@ async def lifespan(app: FastAPI):
 
 
 def _openapi(app: FastAPI):
-    """FastAPI's document, less the 422 it adds to every operation: validation errors are 400s here."""
+    """FastAPI's document, less the 422 it adds to every operation (validation errors are 400s
+    here), with a real asset id (the default world's first coarse cloud) as the asset example."""
     def make() -> dict:
         if app.openapi_schema is None:
             doc = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+            forest = app.state.forest
+            example = forest.species(forest.default)[0].coarse
             for ops in doc["paths"].values():
                 for op in ops.values():
                     op.get("responses", {}).pop("422", None)
+                    for p in op.get("parameters", []):
+                        if p["name"] == "asset_id":
+                            p["schema"]["examples"] = [example]
             for name in ("HTTPValidationError", "ValidationError"):
                 doc.get("components", {}).get("schemas", {}).pop(name, None)
             app.openapi_schema = doc

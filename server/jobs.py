@@ -6,6 +6,8 @@ or Ray cluster. Each worker makes its GL context on first use.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import recipes
@@ -38,9 +40,15 @@ def tile_plants(world, key: tuple[int, int, int], keep: np.ndarray | None = None
     from shared.world.placement import plants_in_tile
     level, x, z = key
     n = 1 << level
+    xs, zs = range(x * n, (x + 1) * n), range(z * n, (z + 1) * n)
+    if world.extent is not None:  # base tiles outside a bounded world hold no plants: skip them
+        ex0, ez0, ex1, ez1 = world.extent
+        s = world.tile_size
+        xs = range(max(xs.start, math.floor(ex0 / s)), min(xs.stop, math.ceil(ex1 / s)))
+        zs = range(max(zs.start, math.floor(ez0 / s)), min(zs.stop, math.ceil(ez1 / s)))
     parts = []
-    for bx in range(x * n, (x + 1) * n):
-        for bz in range(z * n, (z + 1) * n):
+    for bx in xs:
+        for bz in zs:
             p = plants_in_tile(world, bx, bz)
             sel = np.ones(len(p.species), bool) if keep is None else keep[p.species]
             parts.append((p.positions[sel], p.rotation[sel], p.scale[sel], p.species[sel]))

@@ -28,9 +28,10 @@ from .forest import Forest
 def plan(forest: Forest, world: WorldSpec, region, levels) -> list[tuple[str, dict]]:
     """(asset id, recipe) pairs in dependency order: species assets first."""
     items = []
+    forest.tile_id_memory = max(forest.tile_id_memory, 1 << 62)  # the plan's tiles must stay known until baked
     for s in forest.species(world):
         for aid in (s.model, s.cloud, s.coarse):
-            items.append((aid, forest.recipes[aid]))
+            items.append((aid, forest.recipe(aid)))
     x0, z0, x1, z1 = region
     for level in levels:
         side = world.tile_size * (1 << level)
@@ -39,7 +40,7 @@ def plan(forest: Forest, world: WorldSpec, region, levels) -> list[tuple[str, di
                 key = TileKey(level, tx, tz)
                 for kind in ("far", "horizon"):
                     aid = forest.tile_asset_id(world, key, kind)
-                    items.append((aid, forest.recipes[aid]))
+                    items.append((aid, forest.recipe(aid)))
     return items
 
 

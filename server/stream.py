@@ -211,9 +211,13 @@ class Session:
             await self.error("bad_camera", str(err))
             return
         self.selection = sel
+        tiles = [t for t in sel.tiles if t[0].level <= P.MAX_BAKE_LEVEL]
+        if len(tiles) < len(sel.tiles):  # only an extreme viewport or fov selects such coarse tiles
+            await self.error("level_too_high", f"{len(sel.tiles) - len(tiles)} tiles above level "
+                                               f"{P.MAX_BAKE_LEVEL} left out of the tileset")
         await self.queue.put(P.pack({"type": "tileset", "seq": cam["seq"], "tiles": [
-            [k.level, k.x, k.z, KIND_OF[lod], int(lod), round(float(d), 2)] for k, lod, d in sel.tiles]}))
-        for key, lod, dist in sel.tiles:  # nearest first
+            [k.level, k.x, k.z, KIND_OF[lod], int(lod), round(float(d), 2)] for k, lod, d in tiles]}))
+        for key, lod, dist in tiles:  # nearest first
             kind = KIND_OF[lod]
             tag = TileRef(key.level, key.x, key.z, kind)
             if tag in self.have:

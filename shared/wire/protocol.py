@@ -16,7 +16,7 @@ PROTOCOL_VERSION = 1
 MAX_CLIENT_FRAME = 64 * 1024        # bytes; larger frames close the socket (1009)
 MAX_TILES_PER_MESSAGE = 4096
 MAX_HAVE = 65536                    # tiles the server tracks as held per connection; more: error have_full
-MAX_BAKE_LEVEL = 8                  # far and horizon tiles above this level are never baked (4x cost per level)
+MAX_BAKE_LEVEL = 4                  # far and horizon tiles above this level are never baked (4x cost per level)
 MAX_TILE_INDEX = 2**24              # |x|, |z| of a tile named over REST stay below this
 
 # Close codes (RFC 6455 and the private range).

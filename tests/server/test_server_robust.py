@@ -150,7 +150,7 @@ def test_session_that_stops_reading_pings_and_leaves_is_freed(server):
     assert server.health()["connections"] == before, "the session outlived its client"
 
 
-@pytest.mark.parametrize("path", ["/api/worlds/mixed-300/tiles/16/0/0/far", "/api/worlds/endless/tiles/9/0/0/horizon",
+@pytest.mark.parametrize("path", ["/api/worlds/mixed-300/tiles/16/0/0/far", "/api/worlds/endless/tiles/5/0/0/horizon",
                                   "/api/worlds/endless/tiles/0/20000000/0",
                                   "/api/worlds/endless/tiles/0/20000000/0/far"])
 def test_levels_and_coordinates_beyond_the_bounds_are_400_at_once(server, path):
@@ -162,7 +162,7 @@ def test_levels_and_coordinates_beyond_the_bounds_are_400_at_once(server, path):
 
 
 def test_coordinates_in_range_but_beyond_placement_are_404(server):
-    r = httpx.get(server.url + "/api/worlds/endless/tiles/8/16000000/0/far", timeout=10)
+    r = httpx.get(server.url + "/api/worlds/endless/tiles/4/16000000/0/far", timeout=10)
     assert r.status_code == 404 and r.json()["error"] == "not_found"
 
 
