@@ -20,7 +20,8 @@ process on a free loopback port with a fresh temporary cache, and measures:
    horizon tiles within 600 m). Before each camera update after the first, a client sends
    ``release`` for every tile it holds, so the server streams the whole set again
    (otherwise it skips what the client has): each update measures a full set from the
-   cache. The next update is sent as soon as a set is complete (no think time), so the
+   cache. The next update is sent as soon as a set is complete (no think time; ``--think S``
+   makes each client wait S seconds after each complete set, a viewer that moves on less often), so the
    server is saturated: the numbers are a capacity, not a frame budget.
    Tile latency = camera update sent -> that tile received (every tile); set latency =
    camera update sent -> the last tile of its set received. Throughput counts tile frames
@@ -195,7 +196,7 @@ class ClientStats:
 
 
 async def fly(url: str, path, far: float, stats: ClientStats, start: asyncio.Event, ready: list,
-              deadline: list, update_timeout: float, compression: str | None) -> None:
+              deadline: list, update_timeout: float, compression: str | None, think: float = 0.0) -> None:
     """One client: hello, wait for the barrier, then one camera update per path point.
 
     ``deadline`` is a one-element list, set when the barrier opens.
@@ -246,14 +247,16 @@ async def fly(url: str, path, far: float, stats: ClientStats, start: asyncio.Eve
             stats.set_lat.append(time.perf_counter() - t0)
             stats.updates += 1
             held = set(got)
+            if think:  # a viewer that moves on only so often: latency without saturation
+                await asyncio.sleep(think)
 
 
 async def stream_run(url: str, n_clients: int, path, far: float, budget: float, update_timeout: float,
-                     compression: str | None) -> tuple[list[ClientStats], float]:
+                     compression: str | None, think: float = 0.0) -> tuple[list[ClientStats], float]:
     """``n_clients`` clients fly ``path`` together; returns their stats and the run's wall time."""
     start, ready, deadline = asyncio.Event(), [], [0.0]
     stats = [ClientStats() for _ in range(n_clients)]
-    tasks = [asyncio.create_task(fly(url, path, far, s, start, ready, deadline, update_timeout, compression))
+    tasks = [asyncio.create_task(fly(url, path, far, s, start, ready, deadline, update_timeout, compression, think))
              for s in stats]
     t_connect = time.perf_counter()
     while len(ready) < n_clients and time.perf_counter() - t_connect < 60 and not any(t.done() for t in tasks):
@@ -285,6 +288,8 @@ def main() -> int:
     ap.add_argument("--update-timeout", type=float, default=60.0)
     ap.add_argument("--scenarios", default="inside,far-only")
     ap.add_argument("--compression", choices=("none", "deflate"), default="none")
+    ap.add_argument("--think", type=float, default=0.0,
+                    help="seconds each client waits after a complete set before its next update (default 0: saturate)")
     ap.add_argument("--keep-cache", action="store_true", help="leave the temporary cache folder in place")
     args = ap.parse_args()
     updates = args.updates or (8 if args.quick else 20)
@@ -352,7 +357,7 @@ def main() -> int:
                 bakes0 = server.health()["bakes"]
                 t0, cpu0 = time.perf_counter(), cpu_seconds(server.pid)
                 stats, wall = asyncio.run(stream_run(server.ws_url, n, paths[name], args.far, budget,
-                                                     args.update_timeout, compression))
+                                                     args.update_timeout, compression, args.think))
                 cpu = (cpu_seconds(server.pid) - cpu0) / (time.perf_counter() - t0)
                 peak = sampler.peak(t0, time.perf_counter())
                 mem_rows.append((f"peak during {name}, {n} client{'s' if n > 1 else ''}", *peak))

@@ -50,6 +50,7 @@ class Session:
         self.selection = None
         self.producer: asyncio.Task | None = None
         self.errors = 0
+        self.failed: asyncio.Future | None = None  # set by supervise(): a close code ends the session
 
     async def error(self, code: str, message: str) -> None:
         """Queue an error frame (dropped when the client is not reading)."""
