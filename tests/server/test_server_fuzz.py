@@ -13,6 +13,7 @@ import msgpack
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
+from server_factory import fresh_server, start  # noqa: F401 (fixtures)
 from shared.wire import protocol as P
 from shared.wire.messages import CameraView
 

@@ -11,11 +11,12 @@ import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
+from server_factory import fresh_server, start  # noqa: F401 (fixtures)
 from shared.wire import protocol as P
 from shared.wire.messages import CameraView, TileRef
 
 
-FAR_VIEW = ((0.0, 2.0, -140.0), (0.0, -0.1, 1.0), 600.0)  # far tiles: bakes on a fresh cache
+FAR_VIEW = ((0.0, 2.0, -310.0), (0.0, -0.1, 1.0), 600.0)  # outside the world: far tiles only, bakes at once
 NEAR_VIEW = ((100.0, 2.0, 100.0), (0.0, -0.2, 1.0), 100.0)  # instance tiles only
 
 
@@ -134,13 +135,16 @@ def test_bake_workers_exit_when_the_server_is_killed(start):
 def test_session_that_stops_reading_pings_and_leaves_is_freed(server):
     """Issue 12.3: a full send queue, a ping, a vanished client: the session ends."""
     before = server.health()["connections"]
-    ws = connect(server.ws_url, max_size=None, max_queue=1)
+    sock = socket.create_connection(("127.0.0.1", server.port))
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # a tiny window: the server's sends block soon
+    ws = connect(server.ws_url, sock=sock, max_size=None, max_queue=1)
     hello(ws, world="forest-1000")
-    ws.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
-    for seq in range(1, 6):
-        camera(ws, seq, ((10.0 * seq, 2.0, 0.0), (0.0, -0.2, 1.0), 150.0))
-    time.sleep(3)  # the server fills its queue of 16 frames and the socket buffers
-    ws.send(P.pack({"type": "ping"}))
+    for seq in range(1, 41):  # each camera queues a tileset and a few tiles before the next cancels them
+        camera(ws, seq, ((5.0 * seq, 2.0, 0.0), (0.0, -0.2, 1.0), 150.0))
+        time.sleep(0.05)
+    time.sleep(2)  # the server fills its queue of 16 frames and the socket buffers
+    for _ in range(2000):  # pongs the client never reads: the queue is full by the last of them
+        ws.send(P.pack({"type": "ping"}))
     time.sleep(0.5)
     ws.socket.shutdown(socket.SHUT_RDWR)
     ws.socket.close()
@@ -320,3 +324,47 @@ def test_ws_checks_origin(start):
     with pytest.raises(InvalidStatus) as err:
         connect(s.ws_url, origin="http://evil.example")
     assert err.value.response.status_code == 403
+
+
+def test_a_session_whose_client_stopped_reading_ends_when_it_goes():
+    """Issue 12.3, deterministic: sends that never finish (a client not reading), 40 pings
+    (more than the send queue holds), then the client goes: the session ends and frees its state."""
+    import tempfile
+
+    from server.bakery import Bakery
+    from server.cache import AssetCache
+    from server.forest import Forest
+    from server.stream import Session
+    from shared.world.spec import load_world
+
+    class StuckSocket:
+        def __init__(self):
+            self.inbox = asyncio.Queue()
+            self.sent = 0
+
+        async def accept(self):
+            pass
+
+        async def send_bytes(self, data):
+            self.sent += 1
+            if self.sent > 1:  # the welcome goes out; then the client's window is full for good
+                await asyncio.Event().wait()
+
+        async def receive(self):
+            return await self.inbox.get()
+
+        async def close(self, code=1000):
+            pass
+
+    async def main():
+        w = load_world("mixed-300")
+        ws = StuckSocket()
+        session = Session(ws, Forest(w, AssetCache(tempfile.mkdtemp()), Bakery(1)), {"connections": 1})
+        for frame in [P.make_hello("mixed-300")] + [P.pack({"type": "ping"})] * 40:
+            ws.inbox.put_nowait({"type": "websocket.receive", "bytes": frame})
+        ws.inbox.put_nowait({"type": "websocket.disconnect", "code": 1006})
+        await asyncio.wait_for(session.run(), 10)
+        return session
+
+    session = asyncio.run(main())
+    assert not session.have and session.producer is None

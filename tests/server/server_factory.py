@@ -1,3 +1,5 @@
+"""Fixtures for servers started with their own options; import them into a test module (not a conftest:
+another conftest would shadow the suite's for `from conftest import ...`)."""
 import pytest
 
 from client.local_server import LocalServer
