@@ -8,14 +8,15 @@ import sys
 import pytest
 
 
-def test_schemathesis_all_operations_all_checks(server):
+def test_schemathesis_all_operations_all_checks(server, tmp_path):
     """Every operation (GET and HEAD), every check, bounded in examples and time: no failure, no 5xx."""
     pytest.importorskip("schemathesis")
     out = subprocess.run(
         [sys.executable, "-m", "schemathesis.cli", "run", server.url + "/openapi.json", "--checks", "all",
          "--phases", "examples,coverage,fuzzing", "--max-examples", "6", "--workers", "1",
          "--request-timeout", "60", "--seed", "12", "--no-color", "--suppress-health-check", "all"],
-        capture_output=True, text=True, timeout=240, env={**os.environ, "SCHEMATHESIS_HOOKS": ""})
+        capture_output=True, text=True, timeout=240, cwd=tmp_path,  # its cache folder goes there
+        env={**os.environ, "SCHEMATHESIS_HOOKS": "", "PYTHONPATH": os.pathsep.join(sys.path)})
     summary = re.search(r"(\d+) generated, (\d+) passed", out.stdout)
     assert out.returncode == 0 and summary, out.stdout[-4000:]
     print(f"schemathesis: {summary.group(0)}")
