@@ -15,7 +15,7 @@ void main() {
     // around the sun (forward scattering) and the sun's disc
     vec3 c = mix(fog_color, zenith_color, pow(up, 0.6));
     c = mix(c, fog_color * 1.08, exp(-12.0 * up) * 0.5);
-    c += vec3(0.22, 0.17, 0.09) * pow(mu, 6.0) * (1.0 - 0.6 * up);
-    c += vec3(1.0, 0.9, 0.7) * pow(mu, 200.0) * 0.6;
+    c += vec3(0.16, 0.12, 0.06) * pow(mu, 8.0) * (1.0 - 0.6 * up);
+    c += vec3(1.0, 0.9, 0.7) * pow(mu, 900.0) * 0.8;
     f_color = vec4(clamp(c, 0.0, 1.0), 1.0);
 }

@@ -1,8 +1,10 @@
-// Forest floor: moss and litter by slope and a cheap procedural variation.
+// Forest floor: moss and litter by slope and a cheap procedural variation;
+// lakes where the vertex shader found the ground under water.
 #include "lighting.glsl"
 uniform vec4 debug_color;
 in vec3 v_world;
 in vec3 v_normal;
+in float v_depth;
 out vec4 f_color;
 
 float hash(vec2 p) { return fract(sin(dot(p, vec2(127.1, 311.7))) * 43758.5453); }
@@ -13,14 +15,28 @@ float noise(vec2 p) {
 }
 
 void main() {
-    vec3 n = normalize(v_normal);
-    float v = 0.6 * noise(v_world.xz * 0.15) + 0.4 * noise(v_world.xz * 1.3);
-    vec3 moss = mix(vec3(0.20, 0.27, 0.10), vec3(0.30, 0.33, 0.14), v);
-    vec3 litter = vec3(0.33, 0.26, 0.17);
-    float steep = smoothstep(0.85, 0.65, n.y);
-    vec3 albedo = mix(moss, litter, max(steep, 0.35 * v));
     vec3 view_dir = normalize(fog_origin - v_world);
-    vec3 c = shade(srgb_to_linear(albedo), n, view_dir, 0.0, 1.0, 0.0, false, 1.0);
+    vec3 c;
+    if (v_depth > 0.0) {
+        // Water: the sky's colour by Fresnel (Schlick), the lake bed's dark green-blue
+        // through it, the sun's glint, and a shore that shades into the bed.
+        vec3 n = vec3(0.0, 1.0, 0.0);
+        float cos_v = max(dot(n, view_dir), 0.0);
+        float fresnel = 0.02 + 0.98 * pow(1.0 - cos_v, 5.0);
+        vec3 deep = mix(vec3(0.09, 0.13, 0.11), vec3(0.03, 0.07, 0.10), clamp(v_depth / 3.0, 0.0, 1.0));
+        vec3 sky = mix(fog_color, sky_color * 1.6, 0.35);
+        vec3 h = normalize(sun_dir + view_dir);
+        vec3 glint = sun_color * pow(max(dot(n, h), 0.0), 400.0) * 2.0;
+        c = srgb_to_linear(mix(deep, sky, fresnel)) + glint;
+    } else {
+        vec3 n = normalize(v_normal);
+        float v = 0.6 * noise(v_world.xz * 0.15) + 0.4 * noise(v_world.xz * 1.3);
+        vec3 moss = mix(vec3(0.20, 0.27, 0.10), vec3(0.30, 0.33, 0.14), v);
+        vec3 litter = vec3(0.33, 0.26, 0.17);
+        float steep = smoothstep(0.85, 0.65, n.y);
+        vec3 albedo = mix(moss, litter, max(steep, 0.35 * v));
+        c = shade(srgb_to_linear(albedo), n, view_dir, 0.0, 1.0, 0.0, false, 1.0);
+    }
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
 }

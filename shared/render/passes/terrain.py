@@ -1,4 +1,8 @@
-"""Draw terrain tiles: one height-field grid mesh per tile, one draw call each."""
+"""Draw terrain tiles: one height-field grid mesh per tile, one draw call each.
+
+Where a world has a water level, ground below it is drawn as the lake's flat
+surface (the vertex shader lifts it; the fragment shader shades water).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -32,9 +36,11 @@ class TerrainPass:
         self.ctx = ctx
         self.prog = load_program(ctx, "terrain.vert", "terrain.frag")
         self._uploaded: list[GpuTerrainTile] = []
+        self.water_level: float | None = None  # of the world last uploaded from
 
     def upload(self, world, level: int, x: int, z: int) -> GpuTerrainTile:
         """The mesh of pyramid tile (level, x, z); coarser grids for coarser (farther) tiles."""
+        self.water_level = getattr(world, "water_level", None)
         pos, nrm, tris = terrain_tile_mesh(world, x, z, level=level, resolution=16 if level else 24)
         vbo = self.ctx.buffer(np.hstack([pos, nrm]).astype("f4").tobytes())
         ibo = self.ctx.buffer(tris.astype("u4").tobytes())
@@ -45,7 +51,9 @@ class TerrainPass:
 
     def begin(self, frame_uniforms: dict) -> None:
         """Set the view uniforms (:func:`shared.render.passes.view.view_uniforms`) for the tiles that follow."""
-        set_uniforms(self.prog, frame_uniforms)
+        # below the water level the ground is drawn as the lake's surface
+        set_uniforms(self.prog, {**frame_uniforms,
+                                 "water_level": -1e9 if self.water_level is None else float(self.water_level)})
 
     def draw(self, gpu: GpuTerrainTile) -> int:
         """One draw call for the tile."""
