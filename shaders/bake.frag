@@ -1,5 +1,8 @@
 // Bakes one billboard: albedo + coverage, normal (flipped toward the plane's
 // front), and the pre-lit colour with shadows, into three attachments.
+// The camera looks along -plane_normal; a surface facing away from it is pushed
+// back in depth, so of two coincident leaf sides the facing one is baked (the
+// upper side from above, the lower from below) while a lone leaf still shows.
 #include "lighting.glsl"
 
 uniform sampler2D texture0;
@@ -35,7 +38,9 @@ void main() {
     vec4 tex = texture(texture0, v_uv);
     if (is_leaf && tex.a < 0.5) discard;
     vec3 n = normalize(v_normal);
-    if (dot(n, plane_normal) < 0.0) n = -n;
+    bool facing = dot(n, plane_normal) >= 0.0;
+    gl_FragDepth = facing ? gl_FragCoord.z : min(gl_FragCoord.z + 1e-3, 1.0);
+    if (!facing) n = -n;
     f_albedo = vec4(tex.rgb, 1.0);
     f_normal = vec4(n * 0.5 + 0.5, is_leaf ? 1.0 : 0.0);
     vec3 lit = shade(srgb_to_linear(tex.rgb), n, plane_normal, specular, shininess,

@@ -1,7 +1,8 @@
 """Atlas layout and post-processing (pure numpy).
 
 Texel density is the same for every billboard, so a rectangle's area is
-proportional to its billboard's. Shelf packing, power-of-two atlas.
+proportional to its billboard's. Shelf packing; the power-of-two atlas is as
+small as holds the billboards at the texel target (:func:`atlas_size_for`).
 """
 from __future__ import annotations
 
@@ -31,11 +32,29 @@ def shelf_pack(sizes: np.ndarray, width: int, padding: int) -> np.ndarray | None
     return pos
 
 
-def layout(extents: np.ndarray, atlas_size: int = 1024, padding: int = 4, min_texels: int = 4):
+def atlas_size_for(extents: np.ndarray, density: float, min_size: int, max_size: int, padding: int = 4,
+                   fill: float = 0.8) -> int:
+    """The smallest power-of-two atlas side, within [min_size, max_size], that holds
+    billboards of (N, 2) metric extents at ``density`` texels per metre, assuming the
+    packer fills ``fill`` of it: the atlas follows the budget and the texel target."""
+    ext = np.asarray(extents, np.float64)
+    if not density > 0:
+        raise ValueError(f"density {density!r} must be > 0")
+    if min_size > max_size:
+        raise ValueError(f"min_size {min_size!r} must be <= max_size {max_size!r}")
+    texels = float(np.prod(ext * density + 2 * padding, axis=1).sum())
+    size = min_size
+    while size < max_size and size * size * fill < texels:
+        size *= 2
+    return size
+
+
+def layout(extents: np.ndarray, atlas_size: int = 1024, padding: int = 4, min_texels: int = 4,
+           max_density: float | None = None):
     """Rectangles for billboards of the given (N, 2) metric extents in a square atlas.
 
     Returns (rects_px (N, 4) int x, y, w, h with origin bottom-left, texels_per_metre).
-    The density is the largest that fits (within 3 %).
+    The density is the largest that fits (within 3 %), at most ``max_density``.
     """
     ext = np.asarray(extents, np.float64)
     if ext.ndim != 2 or ext.shape[1] != 2 or np.any(~np.isfinite(ext)) or np.any(ext <= 0):
@@ -44,6 +63,8 @@ def layout(extents: np.ndarray, atlas_size: int = 1024, padding: int = 4, min_te
         raise ValueError(f"atlas_size {atlas_size!r} must be a power of two >= 16")
     area = float((ext[:, 0] * ext[:, 1]).sum())
     density = np.sqrt(0.85 * atlas_size ** 2 / area)  # start optimistic, shrink until it fits
+    if max_density is not None:
+        density = min(density, float(max_density))
     for _ in range(200):
         sizes = np.maximum(np.ceil(ext * density).astype(np.int64), min_texels)
         pos = shelf_pack(sizes, atlas_size, padding)

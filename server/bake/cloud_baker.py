@@ -20,7 +20,7 @@ from shared.plant.model import PlantModel
 from shared.render.camera import look_at, orthographic
 from shared.render.lighting import Light, sun_direction
 
-from .atlas import dilate, dither_alpha, layout, nearest_inside
+from .atlas import atlas_size_for, dilate, dither_alpha, layout, nearest_inside
 from .gl_objects import GLObjects
 
 def _shadow_map(ctx, gl: GLObjects, prog, vao_parts, model: PlantModel, sun: np.ndarray, size: int = 2048):
@@ -67,12 +67,15 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     normals = np.array([pl.normal for pl in plans])
     ext = np.stack([np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1),
                     np.linalg.norm(corners[:, 3] - corners[:, 0], axis=1)], 1)
-    size = p["atlas_size"]
-    rects_px, density = layout(np.maximum(ext, 1e-3), atlas_size=size)
+    lo, hi = model.bounds()
+    target = p["texels_across"] / max(float(np.linalg.norm(hi - lo)), 1e-6)
+    size = atlas_size_for(np.maximum(ext, 1e-3), target, p["min_atlas_size"], p["atlas_size"])
+    rects_px, density = layout(np.maximum(ext, 1e-3), atlas_size=size, max_density=target)
 
     t0 = time.perf_counter()
     ctx = ctx or create_context(window=False)
-    color, normal, prelit = _bake(ctx, model, plans, rects_px, size, sun_direction(*p["prelit_sun"]), progress)
+    color, normal, prelit, back = _bake(ctx, model, plans, rects_px, size, sun_direction(*p["prelit_sun"]),
+                                        p["turn_leaves"], progress)
     timings["bake_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -81,6 +84,9 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     near = nearest_inside(mask)
     color = np.dstack([dilate(color[..., :3], mask, near), alpha])
     prelit = np.dstack([dilate(prelit[..., :3], mask, near), alpha])
+    # The back shows where the front does: same coverage, its own colour.
+    back_mask = back[..., 3] > 0
+    back = np.dstack([dilate(back[..., :3], back_mask, nearest_inside(back_mask)), alpha])
     normal = dilate(normal, mask, near)
     timings["post_s"] = time.perf_counter() - t0
 
@@ -96,42 +102,75 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
         "n_billboards": len(plans),
         "bounds": model.bounds().tolist(),
         "texels_per_metre": density,
+        "texel_target": target,
+        "atlas_fill": float(mask.mean()),
+        "rect_fill": float((rects_px[:, 2] * rects_px[:, 3]).sum() / size ** 2),
         "materials": mats,
         **info,
     }
     cloud = BillboardCloud(corners=corners, normals=normals, clusters=[pl.cluster for pl in plans],
-                           rects=rects, color=color, normal=normal, prelit=prelit, meta=meta)
+                           rects=rects, color=color, normal=normal, prelit=prelit, back=back, meta=meta)
     # Timings are not part of the asset: its bytes must not change from bake to bake.
     cloud.timings = {k: round(v, 4) for k, v in timings.items()}
     return cloud
 
 
-def _bake(ctx, model, plans, rects_px, size, sun, progress):
-    """Render every plan into its atlas rectangle: [colour, normal, pre-lit], each (size, size, 4) uint8."""
+def _bake(ctx, model, plans, rects_px, size, sun, turn_leaves, progress):
+    """Render every plan into its atlas rectangle from the front and from behind:
+    [colour, normal, pre-lit, back colour], each (size, size, 4) uint8."""
     with GLObjects() as gl:
-        return _bake_into(ctx, gl, model, plans, rects_px, size, sun, progress)
+        return _bake_into(ctx, gl, model, plans, rects_px, size, sun, turn_leaves, progress)
 
 
-def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, progress):
+def bake_vertices(model: PlantModel, plans, turn_leaves: bool):
+    """Unindexed (3M, 8) float32 position, normal, uv of every plan's triangles, grouped by plan
+    and material, with [(plan, material, first, count)] draws and each plan's slab half depth.
+
+    With ``turn_leaves`` each leaf is turned parallel to its plane about its centre
+    (:func:`shared.cloud.planes.turn_onto_planes`); its normals are kept, so the normal
+    texture still shades it as it was.
+    """
+    from shared.cloud.planes import leaf_groups, turn_onto_planes
+
+    order = np.concatenate([pl.triangles for pl in plans])
+    plan_of = np.repeat(np.arange(len(plans)), [len(pl.triangles) for pl in plans])
+    mats = model.material[order]
+    tri = model.triangles[order]
+    pos = model.positions[tri].astype(np.float64)
+    leaf = np.array([model.materials[m].is_leaf for m in range(len(model.materials))])[mats]
+    if turn_leaves and leaf.any():
+        # A leaf split over two planes turns as two pieces, each onto its own plane.
+        pieces = leaf_groups(tri[leaf], len(model.positions)) * len(plans) + plan_of[leaf]
+        _, pieces = np.unique(pieces, return_inverse=True)
+        plane_n = np.array([pl.normal for pl in plans])[plan_of[leaf]]
+        pos[leaf] = turn_onto_planes(pos[leaf], pieces, plane_n)
+    depth = np.zeros(len(plans))
+    for i, pl in enumerate(plans):
+        sel = plan_of == i
+        n = pl.normal / np.linalg.norm(pl.normal)
+        depth[i] = max(float(np.abs((pos[sel] - pl.corners.mean(0)) @ n).max()), 1e-4)
+    key = plan_of * len(model.materials) + mats  # sorted by plan already; stable within
+    idx = np.argsort(key, kind="stable")
+    verts = np.concatenate([pos[idx].reshape(-1, 3), model.normals[tri[idx]].reshape(-1, 3),
+                            model.uvs[tri[idx]].reshape(-1, 2)], 1).astype("f4")
+    draws = []
+    bounds = np.flatnonzero(np.diff(key[idx])) + 1
+    for start, end in zip(np.r_[0, bounds], np.r_[bounds, len(idx)]):
+        draws.append((int(plan_of[idx[start]]), int(mats[idx[start]]), int(start) * 3, int(end - start) * 3))
+    return verts, draws, depth
+
+
+def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, turn_leaves, progress):
     bake = load_program(ctx, "plant.vert", "bake.frag")
     shadow = load_program(ctx, "shadow.vert", "shadow.frag")
     vbo = gl.own(ctx.buffer(np.hstack([model.positions, model.normals, model.uvs]).astype("f4").tobytes()))
     textures = [gl.own(upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None))
                 for m in model.materials]
-    # One index buffer: every plan's triangles, grouped by material, back to back.
-    chunks, draws, first = [], [], 0
-    for i, pl in enumerate(plans):
-        tris = pl.triangles
-        mats = model.material[tris]
-        for mi in np.unique(mats):
-            sel = model.triangles[tris[mats == mi]]
-            chunks.append(sel.reshape(-1))
-            draws.append((i, int(mi), first, sel.size))
-            first += sel.size
-    ibo = gl.own(ctx.buffer(np.concatenate(chunks).astype("u4").tobytes()))
-    vao_bake = gl.own(ctx.vertex_array(bake, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")], ibo,
+    verts, draws, depth = bake_vertices(model, plans, turn_leaves)
+    bake_vbo = gl.own(ctx.buffer(verts.tobytes()))
+    vao_bake = gl.own(ctx.vertex_array(bake, [(bake_vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")],
                                        skip_errors=True))
-    # The shadow map needs every triangle once, not once per crossed plane.
+    # The shadow map needs every triangle once, where it is in the plant.
     all_tris = gl.own(ctx.buffer(model.triangles.astype("u4").tobytes()))
     vao_all = gl.own(ctx.vertex_array(shadow, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0")], all_tris,
                                       skip_errors=True))
@@ -146,39 +185,50 @@ def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, progress):
     ctx.disable(moderngl.CULL_FACE)
     depth_tex, m_light = _shadow_map(ctx, gl, shadow, parts_all, model, sun)
 
-    atts = [gl.own(ctx.texture((size, size), 4)) for _ in range(3)]
-    depth_rb = gl.own(ctx.depth_renderbuffer((size, size)))
-    fbo = gl.own(ctx.framebuffer(atts, depth_rb))
-    fbo.use()
-    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
     light = Light(sun_dir=sun)
     depth_tex.use(1)
     set_uniforms(bake, {"texture0": 0, "shadow_map": 1, "m_light": m_light, "m_model": np.eye(4), **light.uniforms()})
     by_plan: dict[int, list] = {}
     for d in draws:
         by_plan.setdefault(d[0], []).append(d)
-    for i, pl in enumerate(plans):
-        x, y, w, h = (int(v) for v in rects_px[i])
-        c = pl.corners
-        centre = c.mean(0)
-        u = c[1] - c[0]
-        v = c[3] - c[0]
-        hu, hv = 0.5 * np.linalg.norm(u), 0.5 * np.linalg.norm(v)
-        n = pl.normal / np.linalg.norm(pl.normal)
-        reach = pl.depth * 1.05 + 1e-3
-        view = look_at(centre + n * reach, centre, up=v / max(np.linalg.norm(v), 1e-12))
-        ctx.viewport = (x, y, w, h)
-        set_uniforms(bake, {"m_proj": orthographic(hu, hv, 0.0, 2 * reach), "m_view": view, "plane_normal": n})
-        for _, mi, first, count in by_plan.get(i, []):
-            mat = model.materials[mi]
-            textures[mi].use(0)
-            set_uniforms(bake, {"is_leaf": mat.is_leaf, "specular": mat.specular, "shininess": mat.shininess,
-                                "translucency": mat.translucency})
-            vao_bake.render(moderngl.TRIANGLES, vertices=count, first=first)
-        if progress:
-            progress("bake", i + 1, len(plans))
     images = []
-    for att in atts:
-        data = np.frombuffer(att.read(alignment=1), np.uint8).reshape(size, size, 4)
-        images.append(data[::-1].copy())  # GL rows bottom-up -> image rows top-down
+    # Front: colour, normal, pre-lit. Back: the same rectangles seen from behind, mirrored
+    # so that a texel holds what lies behind the front's texel; only its colour is kept.
+    for side in (1.0, -1.0):
+        atts = [gl.own(ctx.texture((size, size), 4)) for _ in range(3)]
+        fbo = gl.own(ctx.framebuffer(atts, gl.own(ctx.depth_renderbuffer((size, size)))))
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        for i, pl in enumerate(plans):
+            x, y, w, h = (int(v) for v in rects_px[i])
+            c = pl.corners
+            centre = c.mean(0)
+            u = c[1] - c[0]
+            v = c[3] - c[0]
+            hu, hv = 0.5 * np.linalg.norm(u), 0.5 * np.linalg.norm(v)
+            n = side * pl.normal / np.linalg.norm(pl.normal)
+            reach = depth[i] * 1.05 + 1e-3
+            view = look_at(centre + n * reach, centre, up=v / max(np.linalg.norm(v), 1e-12))
+            ctx.viewport = (x, y, w, h)
+            proj = orthographic(hu, hv, 0.0, 2 * reach)
+            set_uniforms(bake, {"m_proj": proj if side > 0 else _mirrored(proj), "m_view": view, "plane_normal": n})
+            for _, mi, first, count in by_plan.get(i, []):
+                mat = model.materials[mi]
+                textures[mi].use(0)
+                set_uniforms(bake, {"is_leaf": mat.is_leaf, "specular": mat.specular, "shininess": mat.shininess,
+                                    "translucency": mat.translucency})
+                vao_bake.render(moderngl.TRIANGLES, vertices=count, first=first)
+            if progress:
+                progress("bake" if side > 0 else "bake back", i + 1, len(plans))
+        atts_read = atts if side > 0 else atts[:1]
+        for att in atts_read:
+            data = np.frombuffer(att.read(alignment=1), np.uint8).reshape(size, size, 4)
+            images.append(data[::-1].copy())  # GL rows bottom-up -> image rows top-down
     return images
+
+
+def _mirrored(proj: np.ndarray) -> np.ndarray:
+    """``proj`` with screen x flipped: seen from behind, left and right swap."""
+    m = proj.copy()
+    m[0] *= -1.0
+    return m

@@ -15,7 +15,8 @@ import numpy as np
 
 from shared.wire import npzio
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # version 1 had no back atlas
 LIGHTING_MODES = ("normal", "prelit", "color")
 
 
@@ -37,6 +38,9 @@ class BillboardCloud:
     normal   (H, W, 4) uint8    object-space normal * 0.5 + 0.5, alpha 255 for leaf texels, 0 for bark
     prelit   (H, W, 4) uint8    lit colour with shadows for ``meta['prelit_sun']``, alpha as ``color``;
                                 (1, 1, 4) when the asset has no pre-lit variant (horizon tiles)
+    back     (H, W, 4) uint8    albedo seen from behind the quad (the side of each leaf that faces
+                                that way), same uv and alpha as ``color``; (1, 1, 4) when the asset
+                                has one colour for both sides. Format version 2.
     """
 
     corners: np.ndarray
@@ -46,9 +50,10 @@ class BillboardCloud:
     color: np.ndarray
     normal: np.ndarray
     prelit: np.ndarray
+    back: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
-    _ARRAYS = ("corners", "normals", "clusters", "rects", "color", "normal", "prelit")
+    _ARRAYS = ("corners", "normals", "clusters", "rects", "color", "normal", "prelit", "back")
 
     def __post_init__(self):
         self.corners = np.ascontiguousarray(self.corners, np.float32)
@@ -58,7 +63,9 @@ class BillboardCloud:
         self.normals = np.ascontiguousarray(self.normals, np.float32).reshape(n, 3)
         self.clusters = np.ascontiguousarray(self.clusters, np.int32).reshape(n)
         self.rects = np.ascontiguousarray(self.rects, np.float32).reshape(n, 4)
-        for name in ("color", "normal", "prelit"):
+        if self.back is None:
+            self.back = np.zeros((1, 1, 4), np.uint8)
+        for name in ("color", "normal", "prelit", "back"):
             img = np.ascontiguousarray(getattr(self, name), np.uint8)
             if img.ndim != 3 or img.shape[2] != 4:
                 raise ValueError(f"{name} atlas must be (H, W, 4) uint8, got {img.shape}")
@@ -67,6 +74,8 @@ class BillboardCloud:
             raise ValueError("color and normal atlases must have the same size")
         if self.prelit.shape != self.color.shape and self.prelit.shape[:2] != (1, 1):
             raise ValueError("the prelit atlas must match the colour atlas, or be 1x1 (no pre-lit variant)")
+        if self.back.shape != self.color.shape and self.back.shape[:2] != (1, 1):
+            raise ValueError("the back atlas must match the colour atlas, or be 1x1 (one colour for both sides)")
         if n and (self.rects.min() < 0 or self.rects.max() > 1):
             raise ValueError("atlas rects must lie within [0, 1]")
 
@@ -79,12 +88,17 @@ class BillboardCloud:
         return self.color.shape[1], self.color.shape[0]
 
     @property
+    def two_sided(self) -> bool:
+        """True when the asset has a back colour atlas."""
+        return self.back.shape == self.color.shape
+
+    @property
     def id(self) -> str:
         return self.meta.get("id", "")
 
     def atlas_bytes(self) -> int:
         """GPU memory of the atlases with full mip chains (x 4/3)."""
-        return int((self.color.nbytes + self.normal.nbytes + self.prelit.nbytes) * 4 / 3)
+        return int((self.color.nbytes + self.normal.nbytes + self.prelit.nbytes + self.back.nbytes) * 4 / 3)
 
     def quad_uvs(self) -> np.ndarray:
         """(N, 4, 2) atlas uv of each corner."""
@@ -102,10 +116,10 @@ class BillboardCloud:
         try:
             z = npzio.loads(data)
             header = json.loads(bytes(z["header"]).decode())
-            arrays = {k: z[k] for k in cls._ARRAYS}
+            arrays = {k: z[k] for k in cls._ARRAYS if k != "back" or k in z.files}
         except Exception as err:
             raise ValueError(f"not a cloudforest billboard-cloud file: {err}") from err
-        if header.get("format") != "cloudforest.cloud" or header.get("version") != FORMAT_VERSION:
+        if header.get("format") != "cloudforest.cloud" or header.get("version") not in READABLE_VERSIONS:
             raise ValueError(f"unsupported cloud file (format {header.get('format')!r}, version {header.get('version')})")
         return cls(**arrays, meta=header["meta"])
 

@@ -5,8 +5,12 @@ A billboard is a quad (4, 3) with corners in the order of uv (0,0), (1,0),
 texture. Methods:
 
 - cluster-based (kmeans / isodata / hierarchy): a minimum-volume box per
-  cluster; a flat box gives one billboard in its mid-plane, a chunky one three
-  mutually perpendicular crossed billboards through its centre (paper, 2.1);
+  cluster; by default (``crossed_triangles="best"``) each triangle goes to the
+  best of the box's 1 to 3 planes and the planes per cluster are chosen by
+  their measured error (:mod:`shared.cloud.planes`); the paper's variant gives
+  a flat box one billboard in its mid-plane and a chunky one three mutually
+  perpendicular crossed billboards through its centre, each baking the whole
+  cluster (paper, 2.1);
 - ``crossed2``: two crossed vertical planes for the whole plant (Fig. 1b);
 - ``decoret``: greedy plane-space selection after Decoret et al. 2003.
 """
@@ -46,8 +50,9 @@ def billboards_for_box(box, cluster: int, triangles: np.ndarray, centroids: np.n
 
     box : shared.cloud.boxes.OrientedBox, axes sorted by decreasing half extent.
     triangles : (k,) indices of the cluster's triangles; centroids : (T, 3) of all triangles.
-    crossed_triangles : "all" bakes the whole cluster into each crossed plane,
-        "nearest" only the triangles nearest to that plane.
+    crossed_triangles : "all" bakes the whole cluster into each crossed plane (the paper's
+        variant), "nearest" only the triangles nearest to that plane. (The default planner,
+        "best", is :func:`best_plane_billboards`.)
     """
     if not 0.0 <= flat_threshold <= 1.0:
         raise ValueError(f"flat_threshold {flat_threshold!r} must be in [0, 1]")
@@ -195,6 +200,8 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
         plans = decoret_planes(model, n_billboards, random_state=random_state)
         return plans, {"n_clusters": len(plans)}
 
+    if crossed_triangles == "best":
+        return best_plane_billboards(model, method, n_billboards, random_state, box_method)
     from shared.cloud.boxes import fit_boxes
     from shared.cloud.clustering import make_clusterer
 
@@ -222,3 +229,60 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
     if best is None:  # even one cluster per group overshoots; keep the smallest
         best = (plans, {"n_clusters": int(est.n_clusters_)})
     return best
+
+
+def _cluster_fits(vertices, tris, labels, box_method):
+    """(per-cluster triangle indices, per-cluster plane options) for one labelling."""
+    from shared.cloud.boxes import fit_boxes
+    from shared.cloud.planes import cluster_options
+
+    boxes = fit_boxes(vertices.reshape(-1, 3), np.repeat(labels, 3), method=box_method)
+    members = [np.flatnonzero(labels == c) for c in range(len(boxes))]
+    return members, [cluster_options(tris[m], box) for m, box in zip(members, boxes)]
+
+
+def plans_from_fits(vertices, members, fits) -> list[BillboardPlan]:
+    """One billboard per plane of each cluster's chosen :class:`PlaneFit`, baking only its own triangles."""
+    from shared.cloud.boxes import plane_rectangle
+
+    plans = []
+    for c, (idx, fit) in enumerate(zip(members, fits)):
+        for p in range(fit.n_planes):
+            own = fit.owner == p
+            tris = idx[own]
+            pts = vertices[tris].reshape(-1, 3)
+            center, u, v, hu, hv = plane_rectangle(pts, fit.normals[p], fit.offsets[p])
+            depth = float(np.abs(pts @ fit.normals[p] - fit.offsets[p]).max())
+            plans.append(BillboardPlan(quad(center, u, v, max(hu, 1e-4), max(hv, 1e-4)), np.cross(u, v), c, tris,
+                                       max(depth, 1e-4)))
+    return plans
+
+
+def best_plane_billboards(model, method: str, n_billboards: int, random_state=0, box_method: str = "jitter",
+                          cluster_fractions=(1 / 3, 1 / 2, 2 / 3, 1.0)):
+    """Cluster, then put every triangle on the best of its cluster's 1 to 3 planes
+    (:mod:`shared.cloud.planes`), the planes per cluster chosen by the error they
+    save. Tried with as many clusters as each of ``cluster_fractions`` of the
+    budget; the labelling whose allocation has the least error wins."""
+    from shared.cloud.clustering import make_clusterer
+    from shared.cloud.planes import allocate, leaf_groups, triangles_of
+
+    vertices = model.positions[model.triangles].astype(np.float64)
+    tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)))
+    best = None
+    for k in sorted({max(1, int(round(f * n_billboards))) for f in cluster_fractions}):
+        est = make_clusterer(method, n_clusters=k, random_state=random_state).fit(model)
+        if est.n_clusters_ > n_billboards:
+            continue
+        members, options = _cluster_fits(vertices, tris, est.labels_, box_method)
+        choice = allocate(options, n_billboards)
+        fits = [opts[j] for opts, j in zip(options, choice)]
+        error = sum(f.error for f in fits)
+        if best is None or error < best[0]:
+            info = {"n_clusters": int(est.n_clusters_), "plane_error": float(error / tris.area.sum()),
+                    **({"level": int(est.level_)} if hasattr(est, "level_") else {})}
+            best = (error, members, fits, info)
+    if best is None:
+        raise ValueError(f"method {method!r} makes more clusters than the budget of {n_billboards}")
+    _, members, fits, info = best
+    return plans_from_fits(vertices, members, fits), info

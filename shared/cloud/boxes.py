@@ -621,3 +621,22 @@ def fit_boxes(points, labels, method: str = "jitter", **jitter_options) -> list[
         for i, c in enumerate(np.split(ps, starts[1:])):
             frames[i] = _in_plane_min_rect(c, frames[i])
     return _boxes_batched(ps, starts, counts, mu, frames)[0]
+
+
+def plane_rectangle(points, normal, offset: float):
+    """Minimum-area rectangle of (N, 3) ``points`` projected on the plane normal . x = offset.
+
+    Returns (center (3,), u (3,), v (3,), hu, hv): unit in-plane axes with
+    u x v = normal and half sizes; the quad's corners are center +- hu u +- hv v.
+    """
+    p = _as_points(points)
+    n = _as_vec(normal, "normal", (3,))
+    n = n / np.linalg.norm(n)
+    seed = np.array([0.0, 1.0, 0.0]) if abs(n[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(seed, n)
+    u /= np.linalg.norm(u)
+    frame = _in_plane_min_rect(p, np.stack([u, np.cross(n, u), n]))
+    a, b = p @ frame[0], p @ frame[1]
+    ca, cb = 0.5 * (a.max() + a.min()), 0.5 * (b.max() + b.min())
+    center = n * offset + ca * frame[0] + cb * frame[1]
+    return center, frame[0], frame[1], 0.5 * float(np.ptp(a)), 0.5 * float(np.ptp(b))

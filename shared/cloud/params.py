@@ -15,10 +15,13 @@ COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
 DEFAULTS = {
     "method": "hierarchy",
     "n_billboards": BILLBOARD_BUDGET,
-    "atlas_size": 1024,
+    "atlas_size": 1024,         # the largest atlas: its side follows the budget up to this
+    "min_atlas_size": COARSE_ATLAS,  # the smallest (coarse clouds share one size: min = max)
+    "texels_across": 512,       # texel target: texels over the plant's bounding diagonal
+    "turn_leaves": True,        # leaves turned parallel to their plane keep their whole area
     "random_state": 0,
     "flat_threshold": 0.25,
-    "crossed_triangles": "all",
+    "crossed_triangles": "best",  # each triangle on its best plane; "all": the paper's crossed planes
     "box_method": "jitter",
     "prelit_sun": (35.0, 50.0),  # azimuth, elevation in degrees
 }
@@ -34,5 +37,13 @@ def build_params(**overrides) -> dict:
         raise ValueError(f"method {p['method']!r} must be one of {METHODS}")
     if not isinstance(p["n_billboards"], int) or not 1 <= p["n_billboards"] <= 4096:
         raise ValueError(f"n_billboards {p['n_billboards']!r} must be an int in 1..4096")
+    for key in ("atlas_size", "min_atlas_size"):
+        v = p[key]
+        if not isinstance(v, int) or v < 16 or v & (v - 1):
+            raise ValueError(f"{key} {v!r} must be a power of two >= 16")
+    p["min_atlas_size"] = min(p["min_atlas_size"], p["atlas_size"])
+    if not p["texels_across"] > 0:
+        raise ValueError(f"texels_across {p['texels_across']!r} must be > 0")
+    p["turn_leaves"] = bool(p["turn_leaves"])
     p["prelit_sun"] = [float(x) for x in p["prelit_sun"]]
     return p

@@ -108,7 +108,7 @@ def test_billboard_matches_geometry_from_front_and_back(gl_ctx):
 
 def test_normal_texture_encodes_left_and_right(gl_ctx):
     cloud = build_cloud(sphere_model(), ctx=gl_ctx, method="kmeans", n_billboards=3, atlas_size=256,
-                        flat_threshold=0.0)
+                        flat_threshold=0.0, crossed_triangles="all")
     assert cloud.n_billboards == 3
     # The billboard facing +Z or -Z: its u axis decides which side is "left".
     i = int(np.argmax(np.abs(cloud.normals[:, 2])))
@@ -128,7 +128,8 @@ def test_normal_texture_encodes_left_and_right(gl_ctx):
 
 def test_moving_light_shades_normal_mapped_billboards_like_geometry(gl_ctx):
     model = sphere_model()
-    cloud = build_cloud(model, ctx=gl_ctx, method="kmeans", n_billboards=3, atlas_size=256, flat_threshold=0.0)
+    cloud = build_cloud(model, ctx=gl_ctx, method="kmeans", n_billboards=3, atlas_size=256, flat_threshold=0.0,
+                        crossed_triangles="all")
     cam = Camera(position=(0, 0, 6), target=(0, 0, 0), fov=30)
 
     def sides(img):
