@@ -7,6 +7,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 
 def _plant_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("plant", help="species preset (oak, spruce, birch, hazel, fern) or a model file (.obj/.gltf/.glb/.npz)")
@@ -55,7 +57,7 @@ class _Progress:
     def __call__(self, stage: str, done: int, total: int) -> None:
         bar = self._bars.get(stage)
         if bar is None:
-            bar = self._bars[stage] = self._tqdm(total=total, desc=stage, unit="billboard" if stage == "bake" else "step",
+            bar = self._bars[stage] = self._tqdm(total=total, desc=stage, unit="billboard" if stage.startswith("bake") else "step",
                                                  leave=False)
         bar.n = done
         bar.refresh()
@@ -63,47 +65,94 @@ class _Progress:
             bar.close()
 
 
+def _labelled(columns: list[tuple[str, np.ndarray]]):
+    """(H + 18, sum W, 3) uint8: the pictures side by side, each with its label above it."""
+    from PIL import Image, ImageDraw
+
+    row = np.hstack([img for _, img in columns])
+    canvas = Image.new("RGB", (row.shape[1], row.shape[0] + 18), (255, 255, 255))
+    canvas.paste(Image.fromarray(row), (0, 18))
+    draw = ImageDraw.Draw(canvas)
+    x = 0
+    for label, img in columns:
+        draw.text((x + 4, 3), label, fill=(0, 0, 0))
+        x += img.shape[1]
+    return np.asarray(canvas)
+
+
+class _FreshFolder:
+    """An output folder that is removed again if the command fails before writing into it
+    (or while it holds only what the command wrote): a failed bake leaves no empty folder."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.created = not path.exists()
+
+    def __enter__(self) -> Path:
+        self.path.mkdir(parents=True, exist_ok=True)
+        return self.path
+
+    def __exit__(self, exc_type, *rest) -> None:
+        if exc_type is not None and self.created and self.path.is_dir():
+            import shutil
+            shutil.rmtree(self.path, ignore_errors=True)
+
+
 def cmd_cloud(args) -> int:
     """``cloud``: bake a plant's billboard cloud; write the asset, GLB, atlas PNGs, previews and quality numbers."""
-    import numpy as np
     from PIL import Image
 
     from server.bake.cloud_baker import build_cloud
-    from server.evaluate import Evaluator
+    from server.metric import AlbedoMetric
     from shared.gl.context import create_context
     from shared.plant.sources import load_plant
-    from shared.render.reference import composite
+    from tqdm import tqdm
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    if args.billboards < 1:
+        raise ValueError(f"--billboards {args.billboards} must be at least 1")
+    if args.views < 0:
+        raise ValueError(f"--views {args.views} must be 0 (no quality numbers) or more")
     model = load_plant(args.plant, seed=args.seed, detail=args.detail, up=args.up, scale=args.scale)
-    ctx = create_context(window=False)
-    t0 = time.perf_counter()
-    cloud = build_cloud(model, ctx=ctx, progress=_Progress(), method=args.method, n_billboards=args.billboards,
-                        atlas_size=args.atlas, random_state=args.seed)
-    t_build = time.perf_counter() - t0
-    stem = model.name if args.plant == model.name else Path(args.plant).stem
-    asset = cloud.save(out / f"{stem}_{args.method}_{args.billboards}.cloud.npz")
-    glb = out / f"{stem}_{args.method}_{args.billboards}.glb"
-    glb.write_bytes(cloud.to_glb())
-    Image.fromarray(cloud.color).save(out / f"{stem}_atlas_color.png")
-    Image.fromarray(cloud.normal[..., :3]).save(out / f"{stem}_atlas_normal.png")
-    with Evaluator(ctx, model, n_views=args.views) as ev:
-        metrics = ev.evaluate(cloud)
-        # Preview: geometry | normal-mapped billboards | colour only, side and top.
-        rows = []
-        for view in (0, int(np.argmax([c.position[1] for c in ev.cameras]))):
-            ref, img = ev.render_pair(cloud, view)
-            _, flat = ev.render_pair(cloud, view, mode="color")
-            rows.append(np.hstack([composite(ref), composite(img), composite(flat)]))
-    Image.fromarray(np.vstack(rows)).save(out / f"{stem}_preview.png")
-    (out / f"{stem}_metrics.json").write_text(json.dumps({"meta": cloud.meta, "metrics": metrics}, indent=2))
-    print(f"{stem}: {cloud.n_billboards} billboards ({cloud.meta.get('n_clusters')} clusters, method {args.method}), "
-          f"atlas {cloud.atlas_size[0]}x{cloud.atlas_size[1]}, built in {t_build:.2f} s")
-    m = metrics["normal"]
-    print(f"quality over {len(ev.cameras)} views x {len(ev.lights)} lights: IoU {m['iou']:.3f}, "
-          f"RMSE {m['rmse']:.3f}, SSIM {m['ssim']:.3f}")
-    print(f"asset {asset} (id {cloud.id}), GLB {glb}, previews in {out}/")
+    with _FreshFolder(Path(args.out)) as out:
+        ctx = create_context(window=False)
+        t0 = time.perf_counter()
+        cloud = build_cloud(model, ctx=ctx, progress=_Progress(), method=args.method, n_billboards=args.billboards,
+                            atlas_size=args.atlas, random_state=args.seed)
+        t_build = time.perf_counter() - t0
+        stem = model.name if args.plant == model.name else Path(args.plant).stem
+        asset = cloud.save(out / f"{stem}_{args.method}_{args.billboards}.cloud.npz")
+        glb = out / f"{stem}_{args.method}_{args.billboards}.glb"
+        glb.write_bytes(cloud.to_glb())
+        Image.fromarray(cloud.color).save(out / f"{stem}_atlas_color.png")
+        Image.fromarray(cloud.back).save(out / f"{stem}_atlas_back.png")
+        Image.fromarray(cloud.normal[..., :3]).save(out / f"{stem}_atlas_normal.png")
+        print(f"{stem}: {cloud.n_billboards} billboards ({cloud.meta.get('n_clusters')} clusters, method {args.method}), "
+              f"atlas {cloud.atlas_size[0]}x{cloud.atlas_size[1]} ({cloud.meta['atlas_fill']:.0%} of texels used), "
+              f"built in {t_build:.2f} s")
+        metrics = None
+        if args.views:
+            with tqdm(total=2, desc="quality", unit="pass", leave=False) as bar:
+                bar.set_postfix_str(f"geometry, {args.views} views")
+                metric = AlbedoMetric(ctx, model, n_views=args.views)
+                bar.update(1)
+                bar.set_postfix_str(f"cloud, {args.views} views")
+                renders = metric.render_cloud(cloud)
+                metrics = metric.score(cloud, renders=renders)
+                bar.update(1)
+            rows = []
+            top = int(np.argmax(metric.directions[:, 1]))
+            for label, view in (("side", int(np.argmin(np.abs(metric.directions[:, 1])))), ("top", top),
+                                ("worst", metrics["worst_view"])):
+                ref, img = metric.reference[view], renders[view]
+                rows.append(_labelled([(f"geometry ({label} view {view})", metric.picture(ref)),
+                                       ("billboard cloud", metric.picture(img)),
+                                       ("difference: red geometry only, blue cloud only", metric.difference(ref, img))]))
+            Image.fromarray(np.vstack(rows)).save(out / f"{stem}_preview.png")
+            print(f"quality over {args.views} views (unlit albedo, 4x4 supersampled): IoU {metrics['iou']:.3f}, "
+                  f"SSIM {metrics['ssim']:.3f}, RMSE {metrics['rmse']:.3f}, colour diff {metrics['color_diff']:.1f}; "
+                  f"floor IoU {metric.floor['iou']:.3f}, SSIM {metric.floor['ssim']:.3f}")
+        (out / f"{stem}_metrics.json").write_text(json.dumps({"meta": cloud.meta, "metrics": metrics}, indent=2))
+        print(f"asset {asset} (id {cloud.id}), GLB {glb}, previews in {out}/")
     return 0
 
 
@@ -134,6 +183,9 @@ def cmd_evaluate(args) -> int:
 
 def main(argv=None) -> int:
     """Entry point of ``cloudforest-bake``; returns the exit status (2 on bad input)."""
+    from server.quality_report import QUICK
+    from shared.cloud.billboards import METHODS
+    QUICK_HELP = ', '.join(f'{k} {v}' for k, v in QUICK.items())
     parser = argparse.ArgumentParser(prog="cloudforest-bake", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plant", help="write a plant's model file and PNG views, print its counts")
@@ -144,10 +196,11 @@ def main(argv=None) -> int:
 
     p = sub.add_parser("cloud", help="build and bake a billboard cloud: asset, GLB, atlas and preview PNGs")
     _plant_args(p)
-    p.add_argument("--method", default="hierarchy", choices=("hierarchy", "kmeans", "isodata", "decoret", "crossed2"))
+    p.add_argument("--method", default="hierarchy", choices=METHODS)
     p.add_argument("--billboards", type=int, default=64, help="billboard budget (default 64)")
-    p.add_argument("--atlas", type=int, default=1024, help="atlas size in texels, a power of two (default 1024)")
-    p.add_argument("--views", type=int, default=32, help="views for the quality numbers (default 32)")
+    p.add_argument("--atlas", type=int, default=1024,
+                   help="largest atlas side in texels, a power of two; it shrinks to what the budget needs (default 1024)")
+    p.add_argument("--views", type=int, default=16, help="views for the quality numbers, 0 for none (default 16)")
     p.add_argument("--out", default="out/cloud")
     p.set_defaults(func=cmd_cloud)
 
@@ -159,12 +212,17 @@ def main(argv=None) -> int:
     p.set_defaults(func=cmd_world)
 
     p = sub.add_parser("evaluate", help="quality report: billboard clouds against geometry, per method and budget")
-    p.add_argument("--models", default="all", help="comma-separated presets / model files, or 'all' (presets + ez-tree)")
-    p.add_argument("--methods", default="hierarchy,kmeans,isodata,decoret,crossed2")
-    p.add_argument("--budgets", default="8,16,32,64,128")
-    p.add_argument("--views", type=int, default=32)
-    p.add_argument("--span", type=int, default=256, help="pixels the plant spans (default 256)")
-    p.add_argument("--ez-scale", type=float, default=0.2, help="scale for ez-tree models (their units are not metres)")
+    p.add_argument("--models", default=None,
+                   help="comma-separated presets, model names in --models-dir or files, or 'all' (default all)")
+    p.add_argument("--models-dir", default=None, help="folder of model files for 'all' (default ../shared/models)")
+    p.add_argument("--methods", default=None, help="default hierarchy,kmeans,isodata,decoret (the baseline always runs)")
+    p.add_argument("--budgets", default=None, help="billboard budgets (default 8,16,32,64,128,256)")
+    p.add_argument("--views", type=int, default=None, help="views per model (default 32)")
+    p.add_argument("--span", type=int, default=256, help="picture size in pixels (default 256)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"a quick run: {QUICK_HELP} unless given")
+    p.add_argument("--file-scale", "--ez-scale", type=float, default=0.2,
+                   help="scale for model files (ez-tree units are not metres; default 0.2)")
     p.add_argument("--out", default="out/quality")
     p.set_defaults(func=cmd_evaluate)
     from server.cli_args import glue_negative_values

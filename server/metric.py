@@ -169,9 +169,11 @@ class AlbedoMetric:
             parts = [(vao, front, 0.5, back, has_back)]
             return [self._render(fbo, px, self._cloud, parts, d) for d in self.directions]
 
-    def score(self, cloud: BillboardCloud, per_view: bool = False) -> dict:
-        """Mean metrics over the views (and ``views``: one row per view when ``per_view``)."""
-        rows = [compare(ref, img) for ref, img in zip(self.reference, self.render_cloud(cloud))]
+    def score(self, cloud: BillboardCloud, per_view: bool = False, renders: list | None = None) -> dict:
+        """Mean metrics over the views (and ``views``: one row per view when ``per_view``);
+        ``renders``: the cloud's :meth:`render_cloud`, when the caller has them already."""
+        renders = self.render_cloud(cloud) if renders is None else renders
+        rows = [compare(ref, img) for ref, img in zip(self.reference, renders)]
         out = mean_rows(rows)
         if per_view:
             out["views"] = rows

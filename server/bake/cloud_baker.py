@@ -75,7 +75,7 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     t0 = time.perf_counter()
     ctx = ctx or create_context(window=False)
     color, normal, prelit, back = _bake(ctx, model, plans, rects_px, size, sun_direction(*p["prelit_sun"]),
-                                        p["turn_leaves"], progress)
+                                        p["turn_leaves"] and p["leaf_grow"], progress)
     timings["bake_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -115,20 +115,21 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     return cloud
 
 
-def _bake(ctx, model, plans, rects_px, size, sun, turn_leaves, progress):
+def _bake(ctx, model, plans, rects_px, size, sun, turn_leaves: float, progress):
     """Render every plan into its atlas rectangle from the front and from behind:
-    [colour, normal, pre-lit, back colour], each (size, size, 4) uint8."""
+    [colour, normal, pre-lit, back colour], each (size, size, 4) uint8. ``turn_leaves``:
+    0 to bake leaves where they are, else the factor turned leaves grow by."""
     with GLObjects() as gl:
         return _bake_into(ctx, gl, model, plans, rects_px, size, sun, turn_leaves, progress)
 
 
-def bake_vertices(model: PlantModel, plans, turn_leaves: bool):
+def bake_vertices(model: PlantModel, plans, turn_leaves: bool, grow: float = 1.0):
     """Unindexed (3M, 8) float32 position, normal, uv of every plan's triangles, grouped by plan
     and material, with [(plan, material, first, count)] draws and each plan's slab half depth.
 
     With ``turn_leaves`` each leaf is turned parallel to its plane about its centre
     (:func:`shared.cloud.planes.turn_onto_planes`); its normals are kept, so the normal
-    texture still shades it as it was.
+    texture still shades it as it was, and scaled by ``grow`` about its centre.
     """
     from shared.cloud.planes import leaf_groups, turn_onto_planes
 
@@ -143,7 +144,14 @@ def bake_vertices(model: PlantModel, plans, turn_leaves: bool):
         pieces = leaf_groups(tri[leaf], len(model.positions)) * len(plans) + plan_of[leaf]
         _, pieces = np.unique(pieces, return_inverse=True)
         plane_n = np.array([pl.normal for pl in plans])[plan_of[leaf]]
-        pos[leaf] = turn_onto_planes(pos[leaf], pieces, plane_n)
+        # Growing makes up for the gaps that leaves at many depths fill for each other:
+        # a leaf that fills its billboard alone has none, and keeps its size.
+        quad_area = np.array([np.linalg.norm(np.cross(pl.corners[1] - pl.corners[0], pl.corners[3] - pl.corners[0]))
+                              for pl in plans])
+        v = pos[leaf]
+        piece_area = np.bincount(pieces, weights=0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1))
+        alone = np.clip(piece_area[pieces] / quad_area[plan_of[leaf]], 0.0, 1.0)
+        pos[leaf] = turn_onto_planes(v, pieces, plane_n, 1.0 + (grow - 1.0) * (1.0 - alone)[:, None, None])
     depth = np.zeros(len(plans))
     for i, pl in enumerate(plans):
         sel = plan_of == i
@@ -166,7 +174,7 @@ def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, turn_leave
     vbo = gl.own(ctx.buffer(np.hstack([model.positions, model.normals, model.uvs]).astype("f4").tobytes()))
     textures = [gl.own(upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None))
                 for m in model.materials]
-    verts, draws, depth = bake_vertices(model, plans, turn_leaves)
+    verts, draws, depth = bake_vertices(model, plans, bool(turn_leaves), float(turn_leaves or 1.0))
     bake_vbo = gl.own(ctx.buffer(verts.tobytes()))
     vao_bake = gl.own(ctx.vertex_array(bake, [(bake_vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")],
                                        skip_errors=True))

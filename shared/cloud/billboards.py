@@ -12,7 +12,10 @@ texture. Methods:
   perpendicular crossed billboards through its centre, each baking the whole
   cluster (paper, 2.1);
 - ``crossed2``: two crossed vertical planes for the whole plant (Fig. 1b);
-- ``decoret``: greedy plane-space selection after Decoret et al. 2003.
+- ``decoret``: greedy plane-space selection after Decoret et al. 2003;
+- ``baseline``: the crude comparison of the quality report: seeded k-means of
+  vertex positions into budget / 3 clusters, three PCA-aligned crossed quads
+  each, every quad baking its whole cluster.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 CLUSTER_METHODS = ("kmeans", "isodata", "hierarchy")
-PLANE_METHODS = ("crossed2", "decoret")
+PLANE_METHODS = ("crossed2", "decoret", "baseline")
 METHODS = CLUSTER_METHODS + PLANE_METHODS
 
 
@@ -185,8 +188,35 @@ def decoret_planes(model, n_billboards: int, epsilon: float | None = None, n_dir
     return plans
 
 
+def baseline_planes(model, n_clusters: int, random_state=0) -> list[BillboardPlan]:
+    """Three PCA-aligned crossed quads per k-means cluster of the vertices, each baking the whole cluster."""
+    from scipy.cluster.vq import kmeans2
+
+    pts = model.positions.astype(np.float64)
+    k = min(n_clusters, len(pts))
+    centres, vlabel = kmeans2(pts, k, minit="++", seed=random_state)
+    labels = vlabel[model.triangles[:, 0]]
+    plans = []
+    for c in range(k):
+        tris = np.flatnonzero(labels == c)
+        if len(tris) == 0:
+            continue
+        p = pts[model.triangles[tris]].reshape(-1, 3)
+        mu = p.mean(0)
+        axes = np.linalg.eigh(np.cov((p - mu).T) + 1e-12 * np.eye(3))[1][:, ::-1].T
+        axes[2] = np.cross(axes[0], axes[1])
+        local = (p - mu) @ axes.T
+        lo, hi = local.min(0), local.max(0)
+        centre = mu + 0.5 * (lo + hi) @ axes
+        h = np.maximum(0.5 * (hi - lo), 1e-4)
+        for iu, iv, ino in ((0, 1, 2), (0, 2, 1), (1, 2, 0)):
+            plans.append(BillboardPlan(quad(centre, axes[iu], axes[iv], h[iu], h[iv]),
+                                       np.cross(axes[iu], axes[iv]), c, tris, float(h[ino])))
+    return plans
+
+
 def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_threshold: float = 0.25,
-                    crossed_triangles: str = "all", box_method: str = "jitter") -> tuple[list[BillboardPlan], dict]:
+                    crossed_triangles: str = "best", box_method: str = "jitter") -> tuple[list[BillboardPlan], dict]:
     """Billboards for ``model`` within a budget of ``n_billboards``; returns (plans, info)."""
     if method not in METHODS:
         raise ValueError(f"method {method!r} must be one of {METHODS}")
@@ -196,6 +226,9 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
         raise ValueError("model has no triangles")
     if method == "crossed2":
         return crossed_planes(model), {"n_clusters": 1}
+    if method == "baseline":
+        plans = baseline_planes(model, max(1, n_billboards // 3), random_state)
+        return plans, {"n_clusters": len(plans) // 3}
     if method == "decoret":
         plans = decoret_planes(model, n_billboards, random_state=random_state)
         return plans, {"n_clusters": len(plans)}
@@ -268,7 +301,9 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
     from shared.cloud.planes import allocate, leaf_groups, triangles_of
 
     vertices = model.positions[model.triangles].astype(np.float64)
-    tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)))
+    is_leaf = np.array([m.is_leaf for m in model.materials])[model.material]
+    axis = np.where(is_leaf[:, None], 0.0, model.axis[model.branch])
+    tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)), axis)
     best = None
     for k in sorted({max(1, int(round(f * n_billboards))) for f in cluster_fractions}):
         est = make_clusterer(method, n_clusters=k, random_state=random_state).fit(model)

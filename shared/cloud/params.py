@@ -19,6 +19,7 @@ DEFAULTS = {
     "min_atlas_size": COARSE_ATLAS,  # the smallest (coarse clouds share one size: min = max)
     "texels_across": 512,       # texel target: texels over the plant's bounding diagonal
     "turn_leaves": True,        # leaves turned parallel to their plane keep their whole area
+    "leaf_grow": 1.3,           # and grow a little (IoU +0.025 on two trees at 64 quads, 1.15: +0.015)
     "random_state": 0,
     "flat_threshold": 0.25,
     "crossed_triangles": "best",  # each triangle on its best plane; "all": the paper's crossed planes
@@ -45,5 +46,8 @@ def build_params(**overrides) -> dict:
     if not p["texels_across"] > 0:
         raise ValueError(f"texels_across {p['texels_across']!r} must be > 0")
     p["turn_leaves"] = bool(p["turn_leaves"])
+    if not 0.5 <= p["leaf_grow"] <= 2.0:
+        raise ValueError(f"leaf_grow {p['leaf_grow']!r} must be within 0.5..2")
+    p["leaf_grow"] = float(p["leaf_grow"])
     p["prelit_sun"] = [float(x) for x in p["prelit_sun"]]
     return p

@@ -9,7 +9,9 @@ the part of its picture a viewer from all around sees wrong, as a fraction of A:
     A * [(1 - |n . m|) + pi * |m . c - o| / L]
 
 the first term the area that projecting onto a tilted plane takes away (and a
-plane that sees t edge-on shows none of it), the second the area moved out of
+plane that sees t edge-on shows none of it; for bark, |a . m| with a the
+branch's axis: a cylinder keeps its width on any plane that holds its axis),
+the second the area moved out of
 place by the depth offset (perimeter ~ 4L times the offset's mean sideways
 shift, pi/4 of it, over the area). The second term is not capped at 1 (all of
 the area) although a lone leaf cannot lose more: in a crown a leaf moved far
@@ -56,15 +58,17 @@ class PlaneFit:
 @dataclass
 class Triangles:
     """What the plane error needs of T triangles: area (T,), unit normal (T, 3),
-    centroid (T, 3), size (T,) of the connected piece each belongs to."""
+    centroid (T, 3), size (T,) of the connected piece each belongs to, and
+    axis (T, 3): for bark, its branch's axis, zero for leaves."""
 
     area: np.ndarray
     normal: np.ndarray
     centroid: np.ndarray
     size: np.ndarray
+    axis: np.ndarray
 
     def __getitem__(self, idx) -> "Triangles":
-        return Triangles(self.area[idx], self.normal[idx], self.centroid[idx], self.size[idx])
+        return Triangles(self.area[idx], self.normal[idx], self.centroid[idx], self.size[idx], self.axis[idx])
 
     def __len__(self) -> int:
         return len(self.area)
@@ -78,19 +82,25 @@ def triangle_areas(vertices: np.ndarray) -> np.ndarray:
     return 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
 
 
-def triangles_of(vertices: np.ndarray, groups: np.ndarray) -> Triangles:
-    """:class:`Triangles` of (T, 3, 3) vertices with (T,) connected-piece ids."""
+def triangles_of(vertices: np.ndarray, groups: np.ndarray, axis: np.ndarray | None = None) -> Triangles:
+    """:class:`Triangles` of (T, 3, 3) vertices with (T,) connected-piece ids and (T, 3)
+    branch axes (zero rows for leaves; None: all leaves)."""
     v = np.asarray(vertices, np.float64)
     area = triangle_areas(v)
     n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
     n /= np.maximum(np.linalg.norm(n, axis=1), 1e-30)[:, None]
     piece = np.bincount(groups, weights=area)
-    return Triangles(area, n, v.mean(axis=1), np.sqrt(np.maximum(piece[groups], 1e-30)))
+    a = np.zeros_like(n) if axis is None else np.asarray(axis, np.float64)
+    a = a / np.maximum(np.linalg.norm(a, axis=1), 1e-30)[:, None]
+    return Triangles(area, n, v.mean(axis=1), np.sqrt(np.maximum(piece[groups], 1e-30)), a)
 
 
 def plane_errors(tris: Triangles, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """(T, P) error of each triangle on each plane (P, 3), (P,), as the module docstring defines it."""
-    tilt = 1.0 - np.abs(tris.normal @ normals.T)
+    # A leaf wants a plane parallel to it; bark (a cylinder) one that holds its branch's
+    # axis, where the projection keeps the branch's full width whatever way its facets face.
+    bark = np.any(tris.axis != 0, axis=1)[:, None]
+    tilt = np.where(bark, np.abs(tris.axis @ normals.T), 1.0 - np.abs(tris.normal @ normals.T))
     depth = np.abs(tris.centroid @ normals.T - np.asarray(offsets)[None])
     return tris.area[:, None] * (tilt + np.pi * depth / tris.size[:, None])
 
@@ -199,13 +209,17 @@ def leaf_groups(triangles: np.ndarray, n_vertices: int) -> np.ndarray:
     return labels
 
 
-def turn_onto_planes(vertices: np.ndarray, groups: np.ndarray, plane_normals: np.ndarray) -> np.ndarray:
+def turn_onto_planes(vertices: np.ndarray, groups: np.ndarray, plane_normals: np.ndarray,
+                     grow: float | np.ndarray = 1.0) -> np.ndarray:
     """(T, 3, 3) vertices with every group (a leaf) turned about its centroid until it lies
     parallel to its triangles' plane (plane_normals (T, 3), one per triangle, equal within a group).
 
     Orthographic projection on a plane shrinks a leaf tilted by phi to cos(phi) of its
     area, so seen from all around the flattened cloud covers less than the plant;
     a leaf turned parallel keeps its whole area, and its centre stays where it was.
+    ``grow`` (a number, or (T, 1, 1) per triangle) scales each leaf about its centre: leaves at many depths fill each other's
+    gaps when seen obliquely, leaves on one plane cannot, and slightly larger leaves
+    make up for it.
     """
     v = np.asarray(vertices, np.float64)
     n_groups = int(groups.max()) + 1 if len(groups) else 0
@@ -228,4 +242,4 @@ def turn_onto_planes(vertices: np.ndarray, groups: np.ndarray, plane_normals: np
     q = v - cents[groups][:, None]
     kg, sg, cg = k[groups][:, None], s[groups][:, None, None], c[groups][:, None, None]
     turned = q * cg + np.cross(kg, q) * sg + kg * (q * kg).sum(-1, keepdims=True) * (1 - cg)
-    return turned + cents[groups][:, None]
+    return turned * grow + cents[groups][:, None]

@@ -36,3 +36,20 @@ def test_plant_command_errors_cleanly(tmp_path, capsys):
     bad.write_text("this is not an obj file\n")
     assert main(["plant", str(bad), "--out", str(tmp_path)]) == 2
     assert "bad.obj" in capsys.readouterr().err
+
+
+def test_cloud_command_names_the_option_and_leaves_no_folder(tmp_path, capsys):
+    out = tmp_path / "never"
+    assert main(["cloud", "fern", "--billboards", "0", "--out", str(out)]) == 2
+    assert "--billboards" in capsys.readouterr().err
+    assert main(["cloud", "no-such-tree", "--out", str(out)]) == 2
+    assert not out.exists()
+
+
+def test_cloud_command_writes_a_labelled_preview(tmp_path, capsys):
+    assert main(["cloud", "fern", "--detail", "0.3", "--billboards", "4", "--views", "2", "--out", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "IoU" in text and "floor" in text
+    preview = np.asarray(Image.open(tmp_path / "fern_preview.png"))
+    assert preview.shape[1] == 3 * 256 and preview.shape[0] == 3 * (256 + 18)
+    assert json.loads((tmp_path / "fern_metrics.json").read_text())["metrics"]["iou"] > 0

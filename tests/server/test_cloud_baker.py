@@ -205,3 +205,54 @@ def test_bad_parameters():
         build_params(colour="red")
     with pytest.raises(ValueError, match="method"):
         plan_billboards(generate("fern"), "nope", 8)
+
+
+def two_sided_card() -> PlantModel:
+    """A leaf card with an upper side (red, facing +z) and a lower side (blue, facing -z) in one place."""
+    pos = np.array([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], float)
+    red, blue = (np.zeros((8, 8, 4), np.uint8) for _ in range(2))
+    red[...] = (220, 30, 30, 255)
+    blue[...] = (30, 30, 220, 255)
+    return PlantModel(positions=np.vstack([pos, pos]),
+                      normals=np.vstack([np.tile([0, 0, 1.0], (4, 1)), np.tile([0, 0, -1.0], (4, 1))]),
+                      uvs=np.tile([[0, 0], [1, 0], [1, 1], [0, 1]], (2, 1)),
+                      triangles=[[0, 1, 2], [0, 2, 3], [4, 6, 5], [4, 7, 6]], material=[0, 0, 1, 1],
+                      branch=[0] * 4, parent=[-1], level=[0], base=[[0, 0, 0]], axis=[[0, 1, 0]],
+                      materials=(Material("upper", LEAF, red), Material("lower", LEAF, blue)))
+
+
+def test_two_sided_colour_shows_the_side_that_faces_the_viewer(gl_ctx):
+    cloud = build_cloud(two_sided_card(), ctx=gl_ctx, method="kmeans", n_billboards=1, atlas_size=64)
+    assert cloud.two_sided and cloud.n_billboards == 1
+    cov = cloud.color[..., 3] > 0
+    front, back = cloud.color[..., :3][cov].mean(0), cloud.back[..., :3][cov].mean(0)
+    up_is_front = cloud.normals[0][2] > 0
+    seen_from_above, seen_from_below = (front, back) if up_is_front else (back, front)
+    assert seen_from_above[0] > 150 > seen_from_above[2], "from above, the red upper side"
+    assert seen_from_below[2] > 150 > seen_from_below[0], "from below, the blue lower side"
+    assert np.array_equal(cloud.back[..., 3], cloud.color[..., 3]), "one coverage for both sides"
+
+
+def test_atlas_size_follows_the_budget(gl_ctx):
+    m = generate("hazel", seed=1, detail=0.5)
+    small = build_cloud(m, ctx=gl_ctx, n_billboards=2, atlas_size=1024, min_atlas_size=16, texels_across=128)
+    big = build_cloud(m, ctx=gl_ctx, n_billboards=48, atlas_size=1024, min_atlas_size=16, texels_across=512)
+    assert small.atlas_size[0] < big.atlas_size[0] <= 1024
+    assert 0 < small.meta["atlas_fill"] <= small.meta["rect_fill"] <= 1
+    # the target is met wherever the largest atlas allows it
+    assert small.meta["texels_per_metre"] == pytest.approx(small.meta["texel_target"], rel=0.05)
+    coarse = build_cloud(m, ctx=gl_ctx, n_billboards=2, atlas_size=256)
+    assert coarse.atlas_size == (256, 256), "coarse clouds keep one common size (min = max)"
+
+
+def test_format_1_clouds_still_load(gl_ctx):
+    import json
+    from shared.wire import npzio
+    cloud = build_cloud(generate("fern"), ctx=gl_ctx, n_billboards=4, atlas_size=64)
+    z = dict(npzio.loads(cloud.to_bytes()))
+    header = json.loads(bytes(z.pop("header")).decode())
+    header["version"] = 1
+    z.pop("back")
+    old = npzio.dumps({"header": np.frombuffer(json.dumps(header).encode(), np.uint8), **z})
+    back = BillboardCloud.from_bytes(old)
+    assert not back.two_sided and back.color.tobytes() == cloud.color.tobytes()
