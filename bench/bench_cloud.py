@@ -17,7 +17,7 @@ from server.bake.cloud_baker import build_cloud
 from shared.plant.generator import generate
 from shared.gl.context import create_context, describe
 
-METHODS = ("hierarchy", "kmeans", "isodata", "decoret", "crossed2")
+METHODS = ("hierarchy", "kmeans", "isodata", "decoret", "crossed2", "baseline")
 
 
 def main() -> None:

@@ -1,4 +1,8 @@
-"""How close a billboard cloud looks to its geometry, in numbers.
+"""How close a billboard cloud looks to its geometry under the project's lighting.
+
+The standard, unlit metric that the quality report and ``cloudforest-bake cloud``
+print is :mod:`server.metric`; this lit comparison is for the lighting modes
+(``bench/bench_lighting.py``).
 
 Both are rendered with the same lighting from directions spread over the
 sphere (more on the upper hemisphere, where viewers are), at a distance where
