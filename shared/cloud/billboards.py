@@ -234,7 +234,7 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
         return plans, {"n_clusters": len(plans)}
 
     if crossed_triangles == "best":
-        return best_plane_billboards(model, method, n_billboards, random_state, box_method)
+        return best_plane_billboards(model, method, n_billboards, random_state, box_method, flat_threshold)
     from shared.cloud.boxes import fit_boxes
     from shared.cloud.clustering import make_clusterer
 
@@ -264,14 +264,25 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
     return best
 
 
-def _cluster_fits(vertices, tris, labels, box_method):
-    """(per-cluster triangle indices, per-cluster plane options) for one labelling."""
+def _cluster_fits(vertices, tris, labels, box_method, flat_threshold):
+    """(per-cluster triangle indices, per-cluster plane options) for one labelling.
+
+    A single plane is offered only to a box flatter than ``flat_threshold``: a chunky
+    cluster on one plane vanishes when seen along it, which the per-triangle error
+    (measured against the planes on offer) does not see.
+    """
     from shared.cloud.boxes import fit_boxes
     from shared.cloud.planes import cluster_options
 
     boxes = fit_boxes(vertices.reshape(-1, 3), np.repeat(labels, 3), method=box_method)
     members = [np.flatnonzero(labels == c) for c in range(len(boxes))]
-    return members, [cluster_options(tris[m], box) for m, box in zip(members, boxes)]
+    options = []
+    for m, box in zip(members, boxes):
+        opts = cluster_options(tris[m], box)
+        if box.flatness >= flat_threshold and len(opts) > 1:
+            opts = opts[1:]
+        options.append(opts)
+    return members, options
 
 
 def plans_from_fits(vertices, members, fits) -> list[BillboardPlan]:
@@ -292,10 +303,10 @@ def plans_from_fits(vertices, members, fits) -> list[BillboardPlan]:
 
 
 def best_plane_billboards(model, method: str, n_billboards: int, random_state=0, box_method: str = "jitter",
-                          cluster_fractions=(1 / 3, 1 / 2, 2 / 3, 1.0)):
+                          flat_threshold: float = 0.25, cluster_fractions=(1 / 3, 1 / 2, 2 / 3, 1.0)):
     """Cluster, then put every triangle on the best of its cluster's 1 to 3 planes
     (:mod:`shared.cloud.planes`), the planes per cluster chosen by the error they
-    save. Tried with as many clusters as each of ``cluster_fractions`` of the
+    save (one plane only for a box flatter than ``flat_threshold``). Tried with as many clusters as each of ``cluster_fractions`` of the
     budget; the labelling whose allocation has the least error wins."""
     from shared.cloud.clustering import make_clusterer
     from shared.cloud.planes import allocate, leaf_groups, triangles_of
@@ -309,7 +320,9 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
         est = make_clusterer(method, n_clusters=k, random_state=random_state).fit(model)
         if est.n_clusters_ > n_billboards:
             continue
-        members, options = _cluster_fits(vertices, tris, est.labels_, box_method)
+        members, options = _cluster_fits(vertices, tris, est.labels_, box_method, flat_threshold)
+        if sum(o[0].n_planes for o in options) > n_billboards:
+            continue
         choice = allocate(options, n_billboards)
         fits = [opts[j] for opts, j in zip(options, choice)]
         error = sum(f.error for f in fits)
