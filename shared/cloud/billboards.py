@@ -5,10 +5,17 @@ A billboard is a quad (4, 3) with corners in the order of uv (0,0), (1,0),
 texture. Methods:
 
 - cluster-based (kmeans / isodata / hierarchy): a minimum-volume box per
-  cluster; a flat box gives one billboard in its mid-plane, a chunky one three
-  mutually perpendicular crossed billboards through its centre (paper, 2.1);
+  cluster; by default (``crossed_triangles="best"``) each triangle goes to the
+  best of the box's 1 to 3 planes and the planes per cluster are chosen by
+  their measured error (:mod:`shared.cloud.planes`); the paper's variant gives
+  a flat box one billboard in its mid-plane and a chunky one three mutually
+  perpendicular crossed billboards through its centre, each baking the whole
+  cluster (paper, 2.1);
 - ``crossed2``: two crossed vertical planes for the whole plant (Fig. 1b);
-- ``decoret``: greedy plane-space selection after Decoret et al. 2003.
+- ``decoret``: greedy plane-space selection after Decoret et al. 2003;
+- ``baseline``: the crude comparison of the quality report: seeded k-means of
+  vertex positions into budget / 3 clusters, three PCA-aligned crossed quads
+  each, every quad baking its whole cluster.
 """
 from __future__ import annotations
 
@@ -17,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 CLUSTER_METHODS = ("kmeans", "isodata", "hierarchy")
-PLANE_METHODS = ("crossed2", "decoret")
+PLANE_METHODS = ("crossed2", "decoret", "baseline")
 METHODS = CLUSTER_METHODS + PLANE_METHODS
 
 
@@ -46,8 +53,9 @@ def billboards_for_box(box, cluster: int, triangles: np.ndarray, centroids: np.n
 
     box : shared.cloud.boxes.OrientedBox, axes sorted by decreasing half extent.
     triangles : (k,) indices of the cluster's triangles; centroids : (T, 3) of all triangles.
-    crossed_triangles : "all" bakes the whole cluster into each crossed plane,
-        "nearest" only the triangles nearest to that plane.
+    crossed_triangles : "all" bakes the whole cluster into each crossed plane (the paper's
+        variant), "nearest" only the triangles nearest to that plane. (The default planner,
+        "best", is :func:`best_plane_billboards`.)
     """
     if not 0.0 <= flat_threshold <= 1.0:
         raise ValueError(f"flat_threshold {flat_threshold!r} must be in [0, 1]")
@@ -180,8 +188,35 @@ def decoret_planes(model, n_billboards: int, epsilon: float | None = None, n_dir
     return plans
 
 
+def baseline_planes(model, n_clusters: int, random_state=0) -> list[BillboardPlan]:
+    """Three PCA-aligned crossed quads per k-means cluster of the vertices, each baking the whole cluster."""
+    from scipy.cluster.vq import kmeans2
+
+    pts = model.positions.astype(np.float64)
+    k = min(n_clusters, len(pts))
+    centres, vlabel = kmeans2(pts, k, minit="++", seed=random_state)
+    labels = vlabel[model.triangles[:, 0]]
+    plans = []
+    for c in range(k):
+        tris = np.flatnonzero(labels == c)
+        if len(tris) == 0:
+            continue
+        p = pts[model.triangles[tris]].reshape(-1, 3)
+        mu = p.mean(0)
+        axes = np.linalg.eigh(np.cov((p - mu).T) + 1e-12 * np.eye(3))[1][:, ::-1].T
+        axes[2] = np.cross(axes[0], axes[1])
+        local = (p - mu) @ axes.T
+        lo, hi = local.min(0), local.max(0)
+        centre = mu + 0.5 * (lo + hi) @ axes
+        h = np.maximum(0.5 * (hi - lo), 1e-4)
+        for iu, iv, ino in ((0, 1, 2), (0, 2, 1), (1, 2, 0)):
+            plans.append(BillboardPlan(quad(centre, axes[iu], axes[iv], h[iu], h[iv]),
+                                       np.cross(axes[iu], axes[iv]), c, tris, float(h[ino])))
+    return plans
+
+
 def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_threshold: float = 0.25,
-                    crossed_triangles: str = "all", box_method: str = "jitter") -> tuple[list[BillboardPlan], dict]:
+                    crossed_triangles: str = "best", box_method: str = "jitter") -> tuple[list[BillboardPlan], dict]:
     """Billboards for ``model`` within a budget of ``n_billboards``; returns (plans, info)."""
     if method not in METHODS:
         raise ValueError(f"method {method!r} must be one of {METHODS}")
@@ -191,10 +226,15 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
         raise ValueError("model has no triangles")
     if method == "crossed2":
         return crossed_planes(model), {"n_clusters": 1}
+    if method == "baseline":
+        plans = baseline_planes(model, max(1, n_billboards // 3), random_state)
+        return plans, {"n_clusters": len(plans) // 3}
     if method == "decoret":
         plans = decoret_planes(model, n_billboards, random_state=random_state)
         return plans, {"n_clusters": len(plans)}
 
+    if crossed_triangles == "best":
+        return best_plane_billboards(model, method, n_billboards, random_state, box_method, flat_threshold)
     from shared.cloud.boxes import fit_boxes
     from shared.cloud.clustering import make_clusterer
 
@@ -222,3 +262,75 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
     if best is None:  # even one cluster per group overshoots; keep the smallest
         best = (plans, {"n_clusters": int(est.n_clusters_)})
     return best
+
+
+def _cluster_fits(vertices, tris, labels, box_method, flat_threshold):
+    """(per-cluster triangle indices, per-cluster plane options) for one labelling.
+
+    A single plane is offered only to a box flatter than ``flat_threshold``: a chunky
+    cluster on one plane vanishes when seen along it, which the per-triangle error
+    (measured against the planes on offer) does not see.
+    """
+    from shared.cloud.boxes import fit_boxes
+    from shared.cloud.planes import cluster_options
+
+    boxes = fit_boxes(vertices.reshape(-1, 3), np.repeat(labels, 3), method=box_method)
+    members = [np.flatnonzero(labels == c) for c in range(len(boxes))]
+    options = []
+    for m, box in zip(members, boxes):
+        opts = cluster_options(tris[m], box)
+        if box.flatness >= flat_threshold and len(opts) > 1:
+            opts = opts[1:]
+        options.append(opts)
+    return members, options
+
+
+def plans_from_fits(vertices, members, fits) -> list[BillboardPlan]:
+    """One billboard per plane of each cluster's chosen :class:`PlaneFit`, baking only its own triangles."""
+    from shared.cloud.boxes import plane_rectangle
+
+    plans = []
+    for c, (idx, fit) in enumerate(zip(members, fits)):
+        for p in range(fit.n_planes):
+            own = fit.owner == p
+            tris = idx[own]
+            pts = vertices[tris].reshape(-1, 3)
+            center, u, v, hu, hv = plane_rectangle(pts, fit.normals[p], fit.offsets[p])
+            depth = float(np.abs(pts @ fit.normals[p] - fit.offsets[p]).max())
+            plans.append(BillboardPlan(quad(center, u, v, max(hu, 1e-4), max(hv, 1e-4)), np.cross(u, v), c, tris,
+                                       max(depth, 1e-4)))
+    return plans
+
+
+def best_plane_billboards(model, method: str, n_billboards: int, random_state=0, box_method: str = "jitter",
+                          flat_threshold: float = 0.25, cluster_fractions=(1 / 3, 1 / 2, 2 / 3, 1.0)):
+    """Cluster, then put every triangle on the best of its cluster's 1 to 3 planes
+    (:mod:`shared.cloud.planes`), the planes per cluster chosen by the error they
+    save (one plane only for a box flatter than ``flat_threshold``). Tried with as many clusters as each of ``cluster_fractions`` of the
+    budget; the labelling whose allocation has the least error wins."""
+    from shared.cloud.clustering import make_clusterer
+    from shared.cloud.planes import allocate, leaf_groups, triangles_of
+
+    vertices = model.positions[model.triangles].astype(np.float64)
+    is_leaf = np.array([m.is_leaf for m in model.materials])[model.material]
+    axis = np.where(is_leaf[:, None], 0.0, model.axis[model.branch])
+    tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)), axis)
+    best = None
+    for k in sorted({max(1, int(round(f * n_billboards))) for f in cluster_fractions}):
+        est = make_clusterer(method, n_clusters=k, random_state=random_state).fit(model)
+        if est.n_clusters_ > n_billboards:
+            continue
+        members, options = _cluster_fits(vertices, tris, est.labels_, box_method, flat_threshold)
+        if sum(o[0].n_planes for o in options) > n_billboards:
+            continue
+        choice = allocate(options, n_billboards)
+        fits = [opts[j] for opts, j in zip(options, choice)]
+        error = sum(f.error for f in fits)
+        if best is None or error < best[0]:
+            info = {"n_clusters": int(est.n_clusters_), "plane_error": float(error / tris.area.sum()),
+                    **({"level": int(est.level_)} if hasattr(est, "level_") else {})}
+            best = (error, members, fits, info)
+    if best is None:
+        raise ValueError(f"method {method!r} makes more clusters than the budget of {n_billboards}")
+    _, members, fits, info = best
+    return plans_from_fits(vertices, members, fits), info
