@@ -10,6 +10,8 @@
 uniform sampler2D texture0;   // albedo (sRGB texture) + dithered coverage
 uniform sampler2D texture1;   // object-space normal, alpha = leaf
 uniform sampler2D texture2;   // pre-lit colour
+uniform sampler2D texture3;   // albedo seen from behind the quad (sRGB), when has_back
+uniform bool has_back;
 uniform float alpha_cutoff;   // 0.5 shows all coverage; 1.0 shows nothing (crossfade)
 uniform vec3 camera_pos;
 uniform vec3 view_forward;
@@ -48,6 +50,8 @@ void main() {
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
     vec3 quad_n = normalize(v_normal);
     vec3 n = quad_n;
+    // Leaves whose two sides differ: from behind, the side that faces the viewer (coverage stays the front's)
+    if (has_back && dot(quad_n, view_dir) < 0.0) albedo.rgb = texture(texture3, v_uv).rgb;
 #if LIGHTING == 0
 #ifdef INSTANCED
     vec3 o = nt.xyz * 2.0 - 1.0;

@@ -37,6 +37,7 @@ class GpuCloud:
     instances: InstanceBuffer | None = None
     vaos: dict = field(default_factory=dict)
     bounds: np.ndarray | None = None  # (2, 3) box of the quads, in the cloud's frame
+    two_sided: bool = False           # a back colour atlas (texture 3) for quads seen from behind
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -84,11 +85,13 @@ class BillboardPass:
         # alpha_max 254: the dithered coverage never reaches 255, so threshold 1.0 shows nothing
         texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254, srgb=True),
                 upload_texture(self.ctx, cloud.normal, repeat=False),
-                upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254)]
+                upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254),
+                # the colour seen from behind each quad (leaves whose sides differ); 1x1 when one-sided
+                upload_texture(self.ctx, cloud.back, repeat=False, srgb=True, mipmaps=cloud.two_sided)]
         c = cloud.corners.reshape(-1, 3)
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
         gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
-                       bounds=box)
+                       bounds=box, two_sided=cloud.two_sided)
         self._uploaded.append(gpu)
         return gpu
 
@@ -137,7 +140,7 @@ class BillboardPass:
             t.use(i)
         prog = self.programs[_check_mode(mode)]
         set_uniforms(prog, {**uniforms, **cloud_material_uniforms(gpu.materials),
-                            "texture0": 0, "texture1": 1, "texture2": 2})
+                            "texture0": 0, "texture1": 1, "texture2": 2, "texture3": 3, "has_back": gpu.two_sided})
         return prog
 
     def release(self, gpu: GpuCloud) -> None:
