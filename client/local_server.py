@@ -33,8 +33,30 @@ def log_tail(path: Path, lines: int = 40) -> str:
         return f"(no log: {err})"
 
 
+def log_reason(path: Path) -> str | None:
+    """The reason a server gave for exiting: its last ``error:`` line (argparse's and the CLI's form)
+    or, after a traceback, the exception line; None when the log holds neither."""
+    try:
+        lines = [ln.strip() for ln in Path(path).read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return None
+    for ln in reversed(lines):
+        if "error:" in ln:
+            return ln.split("error:", 1)[1].strip()
+    if any(ln.startswith("Traceback") for ln in lines):
+        return lines[-1]
+    return None
+
+
 class ServerStartError(RuntimeError):
-    """The local server exited or did not answer /api/health in time; the message holds its log's tail."""
+    """The local server exited or did not answer /api/health in time.
+
+    The message's first line holds the server's own reason when its log gives one (also in
+    ``reason``, else None); the log's tail follows."""
+
+    def __init__(self, message: str, reason: str | None = None):
+        super().__init__(message)
+        self.reason = reason
 
 
 class LocalServer:
@@ -43,17 +65,21 @@ class LocalServer:
     ``world``, ``cache`` and ``workers`` are passed on when given (else the
     server's defaults); ``port`` defaults to a free one. ``cwd`` is the child's
     working folder (where ``server`` must be importable when not installed).
-    Use as a context manager, or call :meth:`stop`.
+    ``progress``, when given, is called with the seconds waited every ``progress_every`` s
+    until the server answers (so a slow start is never silent). Use as a context manager,
+    or call :meth:`stop`.
     """
 
     def __init__(self, log_path: str | Path, *, world: str | None = None, cache: str | Path | None = None,
                  port: int | None = None, workers: int | None = None, log_level: str = "warning",
-                 start_timeout: float = 60.0, stop_timeout: float = 10.0, cwd: str | Path | None = None):
+                 start_timeout: float = 60.0, stop_timeout: float = 10.0, cwd: str | Path | None = None,
+                 progress=None, progress_every: float = 3.0):
         self.port = port or free_port()
         self.url = f"http://{HOST}:{self.port}"
         self.ws_url = f"ws://{HOST}:{self.port}/ws"
         self.log_path = Path(log_path)
         self.stop_timeout = stop_timeout
+        self._progress, self._progress_every = progress, progress_every
         cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(self.port), "--log-level", log_level]
         if world:
             cmd += ["--world", world]
@@ -76,12 +102,15 @@ class LocalServer:
         return self.proc.pid
 
     def _wait_healthy(self, timeout: float) -> None:
-        deadline = time.time() + timeout
+        t0 = time.time()
+        deadline, next_report = t0 + timeout, t0 + self._progress_every
         while True:
             code = self.proc.poll()
             if code is not None:
-                raise ServerStartError(f"the local server exited with code {code}; "
-                                       f"the end of {self.log_path}:\n{log_tail(self.log_path)}")
+                reason = log_reason(self.log_path)
+                raise ServerStartError(f"the local server exited with code {code}"
+                                       f"{': ' + reason if reason else ''} (log: {self.log_path})\n"
+                                       f"the end of {self.log_path}:\n{log_tail(self.log_path)}", reason)
             try:
                 if httpx.get(self.url + "/api/health", timeout=1).status_code == 200:
                     return
@@ -90,6 +119,9 @@ class LocalServer:
             if time.time() > deadline:
                 raise ServerStartError(f"the local server did not answer /api/health within {timeout:g} s; "
                                        f"the end of {self.log_path}:\n{log_tail(self.log_path)}")
+            if self._progress is not None and time.time() >= next_report:
+                self._progress(time.time() - t0)
+                next_report += self._progress_every
             time.sleep(0.2)
 
     def health(self, timeout: float = 10.0) -> dict:

@@ -98,6 +98,8 @@ class StreamClient:
             try:
                 async with connect(self.ws_url, max_size=None, open_timeout=10, ping_interval=20) as ws:
                     self.connects += 1
+                    if self.connects > 1:
+                        log.warning("stream reconnected to %s", self.ws_url)
                     await ws.send(P.make_hello(self.world, have=list(self.have())))
                     backoff = 0.25
                     self.connected.set()
@@ -105,7 +107,9 @@ class StreamClient:
             except Exception as err:
                 if self._stop:
                     break
-                log.info("stream connection lost (%s); retrying in %.1f s", type(err).__name__, backoff)
+                # A warning, so a viewer with no logging set up still says why it stalls.
+                log.warning("stream connection to %s lost (%s: %s); retrying in %.1f s",
+                            self.ws_url, type(err).__name__, err, backoff)
                 self.inbox.put({"type": "disconnected", "reason": str(err)})
             self.connected.clear()
             if self._stop:
