@@ -4,14 +4,15 @@
 tiles of the asked levels), ``run()`` bakes what the cache lacks with a
 progress bar, skipping what is there (so a stopped run resumes), and writes a
 summary. The work item is :func:`server.jobs.run` on plain data, so the same
-plan runs on a Dask cluster with ``--dask SCHEDULER`` (dask.distributed
-installed separately).
+plan runs on a Dask cluster with ``--dask SCHEDULER`` (the ``cluster`` extra:
+``pip install -e ".[cluster]"``).
 """
 from __future__ import annotations
 
 import asyncio
 import json
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -71,34 +72,61 @@ async def run_local(forest: Forest, items, progress) -> dict:
     return {"baked": done, "skipped": skipped, "failed": failed}
 
 
-def run_dask(forest: Forest, items, scheduler: str, progress) -> dict:
-    """Bake the ``items`` the cache lacks on a Dask cluster at ``scheduler``, species before tiles.
+def run_dask(forest: Forest, items, scheduler, progress, poll: float = 1.0) -> dict:
+    """Bake the ``items`` the cache lacks on the Dask cluster at ``scheduler`` (an address such as
+    ``tcp://host:8786``, or a cluster object), species assets before tiles.
 
+    Each bake is one task of :func:`server.jobs.run` on plain data; each coarse cloud a tile needs
+    is scattered to the cluster once. Results come back to this process and go into its cache, so
+    the workers share no disk. A worker that dies mid-bake has its task run again elsewhere by the
+    scheduler (up to ``distributed.scheduler.allowed-failures`` times, then the asset is reported
+    failed); workers leaving or joining are reported as seen, every ``poll`` s at the latest.
     Returns {baked, skipped, failed}, as :func:`run_local`."""
-    from dask.distributed import Client  # optional dependency
+    from dask.distributed import Client, wait  # optional dependency: the `cluster` extra
 
     from . import jobs
-    client = Client(scheduler)
-    done = skipped = failed = 0
+    # Messages on stderr with the bar: stdout carries the command's JSON summary.
+    done = failed = 0
     pending = [(a, r) for a, r in items if a not in forest.cache]
     skipped = len(items) - len(pending)
     progress.update(skipped)
-    for stage in (("model", "cloud"), ("far", "horizon")):
-        batch = [(a, r) for a, r in pending if r["kind"] in stage]
-        futures = {}
-        for aid, r in batch:
-            inputs = {d: forest.cache.get(d) for d in r.get("coarse", [])}
-            futures[client.submit(jobs.run, r, inputs, pure=False)] = aid
-        for fut, aid in futures.items():
-            try:
-                forest.cache.put(aid, fut.result())
-                done += 1
-            except Exception as err:
-                failed += 1
-                tqdm.write(f"failed {aid}: {err}")
-            progress.update(1)
-    client.close()
+    with Client(scheduler) as client:
+        workers = set(client.nthreads())
+        tqdm.write(f"dask: {len(workers)} workers, {sum(client.nthreads().values())} threads "
+                   f"at {client.scheduler.address}", file=sys.stderr)
+        for stage in (("model", "cloud"), ("far", "horizon")):
+            batch = [(a, r) for a, r in pending if r["kind"] in stage]
+            coarse = {d for _, r in batch for d in r.get("coarse", [])}
+            scattered = {d: client.scatter(forest.cache.get(d), broadcast=True) for d in sorted(coarse)}
+            futures = {client.submit(jobs.run, r, {d: scattered[d] for d in r.get("coarse", [])},
+                                     key=f"bake-{r['kind']}-{aid}", pure=False): (aid, r) for aid, r in batch}
+            left = set(futures)
+            while left:
+                finished, left = _wait_some(wait, left, poll)
+                for fut in finished:
+                    aid, recipe = futures[fut]
+                    try:
+                        forest.cache.put(aid, fut.result())
+                        done += 1
+                    except Exception as err:  # keep going; the summary counts the failures
+                        failed += 1
+                        tqdm.write(f"failed {recipe['kind']} {aid}: {type(err).__name__}: {err}", file=sys.stderr)
+                    progress.update(1)
+                now = set(client.nthreads())
+                for w in sorted(workers - now):
+                    tqdm.write(f"dask: worker {w} left; the scheduler runs its bakes again on the others", file=sys.stderr)
+                for w in sorted(now - workers):
+                    tqdm.write(f"dask: worker {w} joined", file=sys.stderr)
+                workers = now
     return {"baked": done, "skipped": skipped, "failed": failed}
+
+
+def _wait_some(wait, futures, timeout: float):
+    """(finished, not finished) futures once one finishes or ``timeout`` s pass."""
+    try:
+        return wait(futures, timeout=timeout, return_when="FIRST_COMPLETED")
+    except TimeoutError:
+        return set(), futures
 
 
 def prebake(world: WorldSpec, cache: AssetCache, region=None, levels=(0, 1), workers: int = 1,
