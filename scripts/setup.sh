@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Set up everything cloudforest needs on a fresh Debian/Ubuntu machine:
 # Mesa EGL (headless OpenGL), a virtualenv in .venv, and the package with its
-# test and benchmark extras. Safe to run again: each step is skipped when done.
+# test, benchmark, viewer and cluster (dask.distributed) extras. Safe to run
+# again: each step is skipped when done.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -33,6 +34,9 @@ fi
 if [ ! -f .venv/.installed ] || [ pyproject.toml -nt .venv/.installed ]; then
   echo "==> installing cloudforest into .venv"
   .venv/bin/python -m pip install -q --upgrade pip 2>&1 | grep -v '^WARNING: Location' || true
-  .venv/bin/python -m pip install -q -e ".[test,bench,viewer]" 2>&1 | grep -v '^WARNING: Location' || true
+  # setuptools tells every editable install with a package-dir mapping (shaders/ is installed as
+  # cloudforest_shaders) to mind same-named folders; an informational notice, not a problem.
+  PYTHONWARNINGS="ignore:Editable installation" \
+    .venv/bin/python -m pip install -q -e ".[test,bench,viewer,cluster]" 2>&1 | grep -v '^WARNING: Location' || true
   .venv/bin/python -c "import shared, server, client, moderngl, trimesh" && touch .venv/.installed
 fi
