@@ -78,7 +78,7 @@ def main(argv=None) -> int:
                     check_world(args.server, args.world)
                 return run(args, args.server, out, beat)
             log = out / "server.log"
-            beat.phase(f"starting a local cloudforest-server (world {args.world or 'mixed-300'}, log {log})",
+            beat.phase(f"starting a local cloudforest-server (world {args.world or 'the default'}, log {log})",
                        lambda: "waiting for it to answer /api/health")
             with LocalServer(log, world=args.world, cache=args.cache, workers=1) as server:
                 beat.done(f"local server ready at {server.url}")

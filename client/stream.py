@@ -94,22 +94,30 @@ class StreamClient:
         self._loop = asyncio.get_running_loop()
         self._wake = asyncio.Event()
         backoff = 0.25
+        failures = 0   # attempts in a row that did not get as far as a session
+        warned = False
         while not self._stop:
+            in_session = False
             try:
                 async with connect(self.ws_url, max_size=None, open_timeout=10, ping_interval=20) as ws:
                     self.connects += 1
-                    if self.connects > 1:
-                        log.warning("stream reconnected to %s", self.ws_url)
                     await ws.send(P.make_hello(self.world, have=list(self.have())))
-                    backoff = 0.25
+                    backoff, failures, in_session = 0.25, 0, True
                     self.connected.set()
+                    if warned:
+                        log.warning("stream to %s connected again", self.ws_url)
+                        warned = False
                     await self._session(ws)
             except Exception as err:
                 if self._stop:
                     break
-                # A warning, so a viewer with no logging set up still says why it stalls.
-                log.warning("stream connection to %s lost (%s: %s); retrying in %.1f s",
-                            self.ws_url, type(err).__name__, err, backoff)
+                failures += 0 if in_session else 1
+                # A dropped session, or attempts failing again and again, is a warning, so a viewer
+                # with no logging set up still says why it stalls; one failed first try is not.
+                level = logging.WARNING if in_session or failures >= 2 else logging.INFO
+                warned |= level == logging.WARNING
+                log.log(level, "stream to %s %s (%s: %s); retrying in %.1f s", self.ws_url,
+                        "lost" if in_session else f"failed, attempt {failures}", type(err).__name__, err, backoff)
                 self.inbox.put({"type": "disconnected", "reason": str(err)})
             self.connected.clear()
             if self._stop:

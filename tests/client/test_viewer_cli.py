@@ -154,3 +154,16 @@ def test_a_heartbeat_reports_each_phase_while_it_lasts(capsys):
     assert lines[0] == "baking ..."
     assert sum("3 assets" in ln for ln in lines) >= 2
     assert lines[-1].startswith("baked (") and not any("3 assets" in ln for ln in lines[lines.index(lines[-1]):])
+
+
+def test_the_stream_warns_when_its_attempts_keep_failing(caplog):
+    from client.stream import StreamClient
+    caplog.set_level("INFO", logger="cloudforest.client")
+    stream = StreamClient(f"ws://127.0.0.1:{free_port()}/ws").start()
+    deadline = time.time() + 10
+    while time.time() < deadline and not any(r.levelname == "WARNING" for r in caplog.records):
+        time.sleep(0.05)
+    stream.stop()
+    first = [r for r in caplog.records if "attempt 1" in r.getMessage()]
+    assert first and first[0].levelname == "INFO", "one failed first try is no warning"
+    assert any(r.levelname == "WARNING" and "failed, attempt 2" in r.getMessage() for r in caplog.records)
