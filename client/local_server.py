@@ -65,21 +65,17 @@ class LocalServer:
     ``world``, ``cache`` and ``workers`` are passed on when given (else the
     server's defaults); ``port`` defaults to a free one. ``cwd`` is the child's
     working folder (where ``server`` must be importable when not installed).
-    ``progress``, when given, is called with the seconds waited every ``progress_every`` s
-    until the server answers (so a slow start is never silent). Use as a context manager,
-    or call :meth:`stop`.
+    Use as a context manager, or call :meth:`stop`.
     """
 
     def __init__(self, log_path: str | Path, *, world: str | None = None, cache: str | Path | None = None,
                  port: int | None = None, workers: int | None = None, log_level: str = "warning",
-                 start_timeout: float = 60.0, stop_timeout: float = 10.0, cwd: str | Path | None = None,
-                 progress=None, progress_every: float = 3.0):
+                 start_timeout: float = 60.0, stop_timeout: float = 10.0, cwd: str | Path | None = None):
         self.port = port or free_port()
         self.url = f"http://{HOST}:{self.port}"
         self.ws_url = f"ws://{HOST}:{self.port}/ws"
         self.log_path = Path(log_path)
         self.stop_timeout = stop_timeout
-        self._progress, self._progress_every = progress, progress_every
         cmd = [sys.executable, "-m", "server.cli", "serve", "--port", str(self.port), "--log-level", log_level]
         if world:
             cmd += ["--world", world]
@@ -102,8 +98,7 @@ class LocalServer:
         return self.proc.pid
 
     def _wait_healthy(self, timeout: float) -> None:
-        t0 = time.time()
-        deadline, next_report = t0 + timeout, t0 + self._progress_every
+        deadline = time.time() + timeout
         while True:
             code = self.proc.poll()
             if code is not None:
@@ -119,9 +114,6 @@ class LocalServer:
             if time.time() > deadline:
                 raise ServerStartError(f"the local server did not answer /api/health within {timeout:g} s; "
                                        f"the end of {self.log_path}:\n{log_tail(self.log_path)}")
-            if self._progress is not None and time.time() >= next_report:
-                self._progress(time.time() - t0)
-                next_report += self._progress_every
             time.sleep(0.2)
 
     def health(self, timeout: float = 10.0) -> dict:

@@ -167,3 +167,14 @@ def test_the_stream_warns_when_its_attempts_keep_failing(caplog):
     first = [r for r in caplog.records if "attempt 1" in r.getMessage()]
     assert first and first[0].levelname == "INFO", "one failed first try is no warning"
     assert any(r.levelname == "WARNING" and "failed, attempt 2" in r.getMessage() for r in caplog.records)
+
+
+def test_the_servers_reason_is_its_error_line_or_its_exception(tmp_path):
+    from client.local_server import log_reason
+    log = tmp_path / "server.log"
+    log.write_text("usage: cloudforest-server ...\ncloudforest-server: error: unknown world 'x': not a built-in name\n")
+    assert log_reason(log) == "unknown world 'x': not a built-in name"
+    log.write_text("Traceback (most recent call last):\n  File \"a.py\", line 1\nOSError: [Errno 98] Address in use\n")
+    assert log_reason(log) == "OSError: [Errno 98] Address in use"
+    log.write_text("INFO started\n")
+    assert log_reason(log) is None and log_reason(tmp_path / "missing.log") is None
