@@ -33,8 +33,30 @@ def log_tail(path: Path, lines: int = 40) -> str:
         return f"(no log: {err})"
 
 
+def log_reason(path: Path) -> str | None:
+    """The reason a server gave for exiting: its last ``error:`` line (argparse's and the CLI's form)
+    or, after a traceback, the exception line; None when the log holds neither."""
+    try:
+        lines = [ln.strip() for ln in Path(path).read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return None
+    for ln in reversed(lines):
+        if "error:" in ln:
+            return ln.split("error:", 1)[1].strip()
+    if any(ln.startswith("Traceback") for ln in lines):
+        return lines[-1]
+    return None
+
+
 class ServerStartError(RuntimeError):
-    """The local server exited or did not answer /api/health in time; the message holds its log's tail."""
+    """The local server exited or did not answer /api/health in time.
+
+    The message's first line holds the server's own reason when its log gives one (also in
+    ``reason``, else None); the log's tail follows."""
+
+    def __init__(self, message: str, reason: str | None = None):
+        super().__init__(message)
+        self.reason = reason
 
 
 class LocalServer:
@@ -82,8 +104,10 @@ class LocalServer:
         while True:
             code = self.proc.poll()
             if code is not None:
-                raise ServerStartError(f"the local server exited with code {code}; "
-                                       f"the end of {self.log_path}:\n{log_tail(self.log_path)}")
+                reason = log_reason(self.log_path)
+                raise ServerStartError(f"the local server exited with code {code}"
+                                       f"{': ' + reason if reason else ''} (log: {self.log_path})\n"
+                                       f"the end of {self.log_path}:\n{log_tail(self.log_path)}", reason)
             try:
                 if httpx.get(self.url + "/api/health", timeout=1).status_code == 200:
                     return
