@@ -37,7 +37,6 @@ class ForestClient:
         ws_url = "ws" + self.server_url[4:] + "/ws" if self.server_url.startswith("http") else self.server_url
         self.ctx = ctx
         self.assets = AssetClient(self.server_url, cache_dir)
-        self.stream = StreamClient(ws_url, world, have=self._have).start()
         self.renderer = ForestRenderer(ctx)
         self.scene: Scene | None = None
         self.memory_bytes = memory_bytes
@@ -47,6 +46,8 @@ class ForestClient:
         self.tileset_seq = 0
         self.camera_seq = 0
         self._last_cam = None
+        # last: the stream thread's first hello reads self.scene (through _have)
+        self.stream = StreamClient(ws_url, world, have=self._have).start()
 
     def _have(self):
         return self.scene.have() if self.scene is not None else ()
@@ -59,6 +60,9 @@ class ForestClient:
             if time.time() > deadline:
                 raise TimeoutError(f"no welcome from {self.server_url} within {timeout:.0f} s")
             self._drain(block=0.05)
+            fatal = [e for e in self.errors if e.get("code") in ("unknown_world", "bad_version")]
+            if fatal:  # the server said no: waiting out the timeout would change nothing
+                raise RuntimeError(f"{self.server_url}: {fatal[0].get('message', fatal[0]['code'])}")
         species = self.welcome["species"]
         models = [PlantModel.from_bytes(self.assets.get(s["model"])) for s in species]
         chains = [[BillboardCloud.from_bytes(self.assets.get(i)) for i in self._chain(s)] for s in species]
