@@ -87,22 +87,38 @@ async def probe(url, stop, stats):
 
 
 async def killer(server, stop, stats):
-    """kill -9 of the bake worker while bakes are pending, twice."""
-    async with httpx.AsyncClient(timeout=PROBE_BOUND_S) as c:
+    """kill -9 of the bake worker while bakes are pending, twice.
+
+    The moving cameras abandon their bakes within milliseconds, so the killer keeps one
+    of its own pending (a far tile over REST, a new tile each time) and kills under it;
+    that request must still be answered, with the tile or a JSON 503.
+    """
+    async with httpx.AsyncClient(timeout=60) as c:
+        n = 0
         while not stop.is_set() and stats["kills"] < 2:
-            await asyncio.sleep(0.3)
-            h = (await c.get(server.url + "/api/health")).json()
-            pids = bake_workers(server.pid)
-            if h["pending_bakes"] and pids:
-                for pid in pids:
-                    os.kill(pid, signal.SIGKILL)
-                stats["kills"] += 1
-                await asyncio.sleep(2)
+            x, z = n % 2 - 1, (n // 2) % 2 - 1
+            n += 1
+            bake = asyncio.create_task(c.get(server.url + f"/api/worlds/mixed-300/tiles/1/{x}/{z}/far"))
+            for _ in range(50):
+                await asyncio.sleep(0.1)
+                h = (await c.get(server.url + "/api/health")).json()
+                pids = bake_workers(server.pid)
+                if h["pending_bakes"] and pids:
+                    for pid in pids:
+                        os.kill(pid, signal.SIGKILL)
+                    stats["kills"] += 1
+                    break
+                if bake.done():
+                    break
+            r = await bake
+            stats["killed_bakes"].append((r.status_code, r.headers.get("content-type", "")))
+            await asyncio.sleep(1)
 
 
 def test_websocket_fuzz_with_moving_cameras_and_a_killed_worker(start):
     server = start(workers=1)
-    stats = {"sent": 0, "received": 0, "reconnects": 0, "statuses": [], "hung": 0, "slowest": 0.0, "kills": 0}
+    stats = {"sent": 0, "received": 0, "reconnects": 0, "statuses": [], "hung": 0, "slowest": 0.0, "kills": 0,
+             "killed_bakes": []}
 
     async def main():
         stop = asyncio.Event()
@@ -128,6 +144,8 @@ def test_websocket_fuzz_with_moving_cameras_and_a_killed_worker(start):
           f"{len(stats['statuses'])} probes (slowest {stats['slowest']:.2f} s), {stats['kills']} worker kills")
     assert stats["sent"] >= 10_000
     assert stats["kills"] >= 1, "no bake was pending to kill a worker under"
+    # the bakes the worker died under were answered: the tile (baked again) or a JSON 503
+    assert all(s == 200 or (s == 503 and "json" in ct) for s, ct in stats["killed_bakes"]), stats["killed_bakes"]
     assert stats["hung"] == 0 and stats["slowest"] < PROBE_BOUND_S
     assert not [s for s in stats["statuses"] if s >= 500] and set(stats["statuses"]) == {200}
     assert server.proc.poll() is None
