@@ -20,6 +20,7 @@ from shared.world.terrain import height
 
 @dataclass
 class CameraPath:
+    """A camera path of keyframes (positions and targets in metres above the ground, optional suns)."""
     world: str | None
     positions: np.ndarray   # (K, 3): x, metres above ground, z
     targets: np.ndarray     # (K, 3)

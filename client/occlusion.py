@@ -75,6 +75,7 @@ class OcclusionCuller:
         return q
 
     def recycle(self, q: moderngl.Query | None) -> None:
+        """Return a query to the pool once its result (or its conditional draw) is used."""
         if q is not None:
             self._free.append(q)
 
@@ -103,6 +104,7 @@ class OcclusionCuller:
                 self._pending.append((ref, q))
 
     def release(self) -> None:
+        """Release the cube and drop the queries (moderngl queries go with the context)."""
         for _, q in self._pending:
             self._free.append(q)
         self._pending = []

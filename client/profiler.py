@@ -98,6 +98,7 @@ class PassProfiler:
                 cost.fragments = cost.passed = -1
 
     def release(self) -> None:
+        """Delete the GL query objects."""
         if self._lib is not None and self._queries is not None:
             self._lib.glDeleteQueries(2, self._queries)
             self._queries = None
@@ -108,4 +109,5 @@ class NoProfiler:
 
     @contextmanager
     def section(self, name: str, count_passed: bool = True):
+        """A no-op section yielding a throwaway PassCost."""
         yield PassCost()

@@ -15,6 +15,7 @@ router = APIRouter(include_in_schema=False)
 
 @router.get("/docs")
 async def docs() -> HTMLResponse:
+    """Swagger UI for the OpenAPI document, its scripts served from the package (works offline)."""
     return get_swagger_ui_html(openapi_url="/openapi.json", title="cloudforest API",
                                swagger_js_url=f"{PREFIX}/swagger-ui-bundle.js",
                                swagger_css_url=f"{PREFIX}/swagger-ui.css", swagger_favicon_url=f"{PREFIX}/favicon.png")
@@ -22,6 +23,7 @@ async def docs() -> HTMLResponse:
 
 @router.get(PREFIX + "/{name}")
 async def asset(name: str) -> Response:
+    """One of Swagger UI's bundled files (404 for any other name)."""
     if name not in ASSETS:
         raise HTTPException(404, f"no docs asset {name!r}")
     data = (files("fastapi_offline") / "static" / name).read_bytes()

@@ -33,6 +33,7 @@ class Health(BaseModel):
 
 
 class WorldSummary(BaseModel):
+    """A world in the list of served worlds."""
     id: str
     name: str
     extent: Optional[list[float]]
@@ -54,10 +55,12 @@ class WorldSpecOut(BaseModel):
 
 
 class SpeciesOut(BaseModel):
+    """A species' asset ids: model, full and coarse cloud, and the whole cloud LOD chain."""
     name: str
     model: str
     cloud: str
     coarse: str
+    chain: list[str] = []
 
 
 def _binary(*media: str) -> dict:

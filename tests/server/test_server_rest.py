@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from shared.cloud.asset import BillboardCloud
-from shared.cloud.params import COARSE_BUDGET
+from shared.cloud.params import CLOUD_CHAIN, COARSE_BUDGET, COARSE_LEVEL
 from shared.wire.instances import decode_instances
 from shared.world.spec import load_world
 
@@ -27,6 +27,9 @@ def test_worlds_and_specs(server):
     spec = httpx.get(server.url + f"/api/worlds/{w.id}").json()
     assert spec["id"] == w.id and spec["seed"] == w.seed
     assert [s["name"] for s in species(server)] == list(w.species_names)
+    for s in species(server):  # the cloud LOD chain, finest first; far tiles merge its coarse level
+        assert len(s["chain"]) == len(CLOUD_CHAIN) and s["chain"][0] == s["cloud"]
+        assert s["chain"][COARSE_LEVEL] == s["coarse"]
 
 
 def test_instance_tile_matches_local_generation(server):
