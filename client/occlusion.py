@@ -18,6 +18,8 @@ at a time, so a profiled pass that issues them does not count its own.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import moderngl
 import numpy as np
 
@@ -41,9 +43,9 @@ class OcclusionCuller:
         self.vao = ctx.vertex_array(self.prog, [(self.vbo, "3f", "in_position")], self.ibo)
         self.max_move, self.min_cos = float(max_move), float(np.cos(np.radians(max_turn_deg)))
         self._free: list[moderngl.Query] = []
+        self._masked = False
         self._pending: list[tuple] = []     # (tile ref, query) issued after the last frame
         self._camera = None                 # (position, forward) of the frame the queries saw
-        self.hidden_last = 0                # instance tiles found hidden by the last queries
 
     def _query(self) -> moderngl.Query:
         return self._free.pop() if self._free else self.ctx.query(samples=True)
@@ -60,19 +62,32 @@ class OcclusionCuller:
         if np.all(eye >= lo) and np.all(eye <= hi):
             return None
         q = self._query()
+        with self._no_writes():
+            set_uniforms(self.prog, {"box_min": tuple(lo), "box_size": tuple(hi - lo)})
+            with q:
+                self.vao.render(moderngl.TRIANGLES)
+        return q
+
+    @contextmanager
+    def _no_writes(self):
+        """Colour and depth writes off inside the block (nests: only the outermost switches)."""
+        if self._masked:
+            yield
+            return
         fbo = self.ctx.fbo
         cmask, dmask, viewport = fbo.color_mask, fbo.depth_mask, self.ctx.viewport
         # moderngl applies a framebuffer's masks when it is bound: bind again after each change
         fbo.color_mask, fbo.depth_mask = (False, False, False, False), False
         fbo.use()
         self.ctx.viewport = viewport
-        set_uniforms(self.prog, {"box_min": tuple(lo), "box_size": tuple(hi - lo)})
-        with q:
-            self.vao.render(moderngl.TRIANGLES)
-        fbo.color_mask, fbo.depth_mask = cmask, dmask
-        fbo.use()
-        self.ctx.viewport = viewport
-        return q
+        self._masked = True
+        try:
+            yield
+        finally:
+            self._masked = False
+            fbo.color_mask, fbo.depth_mask = cmask, dmask
+            fbo.use()
+            self.ctx.viewport = viewport
 
     def recycle(self, q: moderngl.Query | None) -> None:
         """Return a query to the pool once its result (or its conditional draw) is used."""
@@ -91,17 +106,17 @@ class OcclusionCuller:
             if still and q.samples == 0:
                 hidden.add(ref)
             self.recycle(q)
-        self.hidden_last = len(hidden)
         return hidden
 
     def query_tiles(self, tiles: list, position, forward) -> None:
         """After the frame: queue box queries of (ref, (2, 3) bounds) tiles for the next frame."""
         eye = np.asarray(position, np.float64)
         self._camera = (eye.copy(), np.asarray(forward, np.float64).copy())
-        for ref, bounds in tiles:
-            q = self.box_query(bounds, eye)
-            if q is not None:
-                self._pending.append((ref, q))
+        with self._no_writes():  # one mask switch for all the boxes, not one per box
+            for ref, bounds in tiles:
+                q = self.box_query(bounds, eye)
+                if q is not None:
+                    self._pending.append((ref, q))
 
     def release(self) -> None:
         """Release the cube and drop the queries (moderngl queries go with the context)."""

@@ -227,8 +227,7 @@ class ForestRenderer:
             self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
             _Counter(st, cost).add(1, 1)
         if occlude:
-            with prof.section("occlusion", count_passed=False):
-                self.culler.begin(common)
+            with prof.section("occlusion", count_passed=False):  # the view was set before the far tiles
                 self.culler.query_tiles(frame.middle, camera.position, camera.forward)
         ctx.depth_func = "<"
         return st

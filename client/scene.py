@@ -68,7 +68,7 @@ class Scene:
     """The tiles on hand for one world, under a memory bound, and the per-frame LOD split.
 
     ``lod`` is the server's :class:`LodConfig` (from its welcome): the per-plant rings
-    (``plant_near``, ``plant_band_ratio``, ``coarse_after``, ``min_pixels``) come from there.
+    (``plant_near``, ``plant_band_ratio``, ``cloud_switch_px``, ``cloud_fade``, ``min_pixels``) come from there.
     """
 
     def __init__(self, world, lod: LodConfig | None = None, memory_bytes: int = 512 << 20, levels: int = 2):
@@ -80,7 +80,6 @@ class Scene:
         self.world = world
         self.lod = lod
         self.memory_bytes = int(memory_bytes)
-        self.min_pixels = float(lod.min_pixels)
         self.tiles: "OrderedDict[TileRef, Tile]" = OrderedDict()
         self.wanted: list = []          # the current tile set, nearest first: (key, lod, distance)
         self.wanted_keys: set = set()
@@ -180,7 +179,7 @@ class Scene:
                                         for f in ("pos", "scale", "cos", "sin", "species"))
             dist = np.linalg.norm(pos - cam, axis=1)
             size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
-            alive = size_px >= self.min_pixels
+            alive = size_px >= self.lod.min_pixels
             # per-species rings: the state is computed in units of each species' band
             state = band_state((dist - self.near[sp]) / self.band[sp], 0.0, 1.0)
             geo = alive & (state < 5)

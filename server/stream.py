@@ -212,7 +212,7 @@ class Session:
             return
         self.selection = sel
         streamed = [t for t in sel.streamed() if t[0].level <= P.MAX_BAKE_LEVEL]
-        dropped = len({t[0] for t in sel.streamed()}) - len({t[0] for t in streamed})
+        dropped = len(sel.tiles) - len({t[0] for t in streamed})
         if dropped:  # only an extreme viewport or fov selects such coarse tiles
             await self.error("level_too_high", f"{dropped} tiles above level "
                                                f"{P.MAX_BAKE_LEVEL} left out of the tileset")

@@ -146,14 +146,14 @@ class LodConfig:
                      "near_distance", "middle_distance", "far_distance", "horizon_distance",
                      "plant_near", "plant_band_ratio", "min_pixels"):
             as_positive(name, getattr(self, name))
+        if not 0 < self.cloud_fade < 1:
+            raise ValueError(f"cloud_fade {self.cloud_fade!r} must be in (0, 1)")
         object.__setattr__(self, "cloud_switch_px", tuple(float(h) for h in self.cloud_switch_px))
         s = self.cloud_switch_px
         if any(not (math.isfinite(v) and v > 0) for v in s) or any(a * (1 + self.cloud_fade) >= b / (1 + self.cloud_fade)
                                                                   for a, b in zip(s[1:], s[:-1])):
             raise ValueError(f"cloud_switch_px {s!r} must be positive, decreasing and apart by more than "
                              f"their fade bands (factor {(1 + self.cloud_fade) ** 2:.2f})")
-        if not 0 < self.cloud_fade < 1:
-            raise ValueError(f"cloud_fade {self.cloud_fade!r} must be in (0, 1)")
         if not isinstance(self.horizon_texels, int) or not 8 <= self.horizon_texels <= 4096:
             raise ValueError(f"horizon_texels {self.horizon_texels!r} must be an int in 8..4096")
         if not 0 <= self.slice_fade < 1:

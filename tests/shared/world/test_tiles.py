@@ -345,3 +345,21 @@ def test_slice_switch_follows_the_resolution_and_crossfades():
             assert sorted(kinds[k]) == ["far", "horizon"]
         fade = cfg.slice_fade_t([b - w, b, b + w], c.focal_px, TS)
         assert fade[0] == 0.0 and fade[1] == pytest.approx(0.5) and fade[2] == 1.0
+
+
+@pytest.mark.parametrize("kw, word", [
+    (dict(cloud_switch_px=(60.0, 200.0)), "cloud_switch_px"), (dict(cloud_switch_px=(100.0, 95.0)), "cloud_switch_px"),
+    (dict(cloud_fade=0.0), "cloud_fade"), (dict(horizon_texels=4), "horizon_texels"),
+    (dict(horizon_texels=128.0), "horizon_texels"), (dict(slice_fade=1.5), "slice_fade"),
+    (dict(plant_near=40.0), "plant_near"), (dict(min_pixels=-1.0), "min_pixels"),
+])
+def test_bad_lod_settings_name_the_field(kw, word):
+    with pytest.raises(ValueError, match=word):
+        LodConfig(**kw)
+
+
+def test_lod_config_round_trips_and_rejects_unknown_fields():
+    cfg = LodConfig(cloud_switch_px=(300.0, 100.0), horizon_texels=256)
+    assert LodConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ValueError, match="unknown LOD config fields"):
+        LodConfig.from_dict({**cfg.to_dict(), "warp": 9})
