@@ -8,16 +8,16 @@ from __future__ import annotations
 
 import time
 
-
 from shared.render.camera import Camera
 from shared.cloud.asset import BillboardCloud
 from shared.render.lighting import Light
 from shared.plant.model import PlantModel
-from shared.wire.messages import CameraView
+from shared.wire.messages import CameraView, TileRef
 from shared.world.spec import WorldSpec
 from shared.world.tiles import LodConfig
 
 from .assets import AssetClient
+from .decode import TileDecoder
 from .renderer import ForestRenderer, RenderOptions
 from .scene import Scene
 from .stream import StreamClient
@@ -46,11 +46,19 @@ class ForestClient:
         self.tileset_seq = 0
         self.camera_seq = 0
         self._last_cam = None
+        self.decoder = TileDecoder()
+        self._backlog: list[tuple[TileRef, int, bytes]] = []  # tiles that came before the species
+        self._decoder_world = None
         # last: the stream thread's first hello reads self.scene (through _have)
         self.stream = StreamClient(ws_url, world, have=self._have).start()
 
     def _have(self):
         return self.scene.have() if self.scene is not None else ()
+
+    @property
+    def tile_bytes(self) -> dict:
+        """Payload bytes received per tile kind (instances, far, horizon)."""
+        return dict(self.decoder.bytes_by_kind)
 
     # ---- setup -------------------------------------------------------------------------
     def wait_ready(self, timeout: float = 300.0) -> None:
@@ -68,6 +76,9 @@ class ForestClient:
         chains = [[BillboardCloud.from_bytes(self.assets.get(i)) for i in self._chain(s)] for s in species]
         coarse = [chain[self._chain(s).index(s["coarse"])] for s, chain in zip(species, chains)]
         self.renderer.set_species(models, chains, coarse)
+        # far tiles arrive as plant lists merged with these coarse clouds, off the render thread
+        self.decoder.configure(self.scene.world, self.scene.heights, coarse)
+        self._decoder_world = self.scene.world.id
 
     @staticmethod
     def _chain(species: dict) -> list[str]:
@@ -103,10 +114,15 @@ class ForestClient:
                 self.scene.set_tileset(m["tiles"])
                 self.tileset_seq = m["seq"]
             elif t == "tile" and self.scene is not None:
-                level, x, z = m["key"]
-                self.scene.add(level, x, z, m["kind"], m["lod"], m["data"])
+                self._backlog.append((TileRef(*m["key"], m["kind"]), m["lod"], m["data"]))
             elif t == "error":
                 self.errors.append(m)
+        if self.scene is not None and self._decoder_world == self.scene.world.id:
+            for ref, lod, data in self._backlog:
+                self.decoder.submit(ref, lod, data)
+            self._backlog.clear()
+            for d in self.decoder.take():
+                self.scene.put(d.ref, d.lod, d.payload, d.nbytes, d.bounds)
         if self.scene is not None:
             evicted = self.scene.evict()
             for ref in evicted:
@@ -150,5 +166,6 @@ class ForestClient:
     def close(self) -> None:
         """Stop the stream and release every GPU object."""
         self.stream.stop()
+        self.decoder.close()
         self.renderer.close()
         self.assets.close()

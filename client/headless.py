@@ -105,7 +105,8 @@ def fly(client: ForestClient, path: CameraPath, frames: int, size: tuple[int, in
         "draw_calls_mean": float(np.mean([r["draw_calls"] for r in rows])),
         "triangles_mean": float(np.mean([r["triangles"] for r in rows])),
         "plants_mean": {k: float(np.mean([r[k] for r in rows])) for k in ("near", "band", "middle")},
-        "bytes_received": client.stream.bytes_received, "asset_bytes_downloaded": client.assets.downloaded,
+        "bytes_received": client.stream.bytes_received, "tile_bytes": client.tile_bytes,
+        "asset_bytes_downloaded": client.assets.downloaded,
         "errors": client.errors[:10],
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

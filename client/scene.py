@@ -1,6 +1,6 @@
 """What the client has on hand, per tile and LOD class; no GL handles.
 
-Tiles arrive decoded from the stream. The scene keeps them in LRU order under
+Tiles arrive decoded (:mod:`client.decode`). The scene keeps them in LRU order under
 a memory bound (tiles of the current tile set are never evicted), and each
 frame turns the instance tiles in view into per-species instance arrays:
 geometry (near ring and band, with a keep fraction) and billboards (band and
@@ -13,12 +13,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shared.cloud.asset import BillboardCloud
 from shared.wire.messages import TileRef
 from shared.world.tiles import NEAR, LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction
-from shared.world.far_tile import FarTile
-from shared.wire.instances import decode_instances
 from shared.plant.species import get_species
 
 @dataclass
@@ -91,37 +88,14 @@ class Scene:
         self.bytes = 0
 
     # ---- tiles ---------------------------------------------------------------------
-    def add(self, level: int, x: int, z: int, kind: str, lod: int, data: bytes) -> Tile:
-        """Decode and keep one streamed tile (ValueError for a bad payload or kind)."""
-        key = TileRef(level, x, z, kind)
-        if kind == "instances":
-            p = decode_instances(self.world, x, z, data)
-            payload = {"pos": p.positions.astype(np.float32), "scale": p.scale.astype(np.float32),
-                       "cos": np.cos(p.rotation).astype(np.float32), "sin": np.sin(p.rotation).astype(np.float32),
-                       "species": p.species.astype(np.int64)}
-            # crowns reach past their base points: pad by the largest plant's reach (frustum and
-            # occlusion tests of this box must never cut a visible crown)
-            reach = float(self.heights.max()) * 0.75 * (float(p.scale.max()) if len(p) else 1.0)
-            lo = p.positions.min(0) - [reach, 0.5, reach] if len(p) else np.zeros(3)
-            hi = p.positions.max(0) + [reach, 2 * reach, reach] if len(p) else np.ones(3)
-            nbytes = sum(a.nbytes for a in payload.values())
-        elif kind == "far":
-            payload = FarTile.from_bytes(data)
-            lo, hi = payload.bounds
-            nbytes = payload.nbytes
-        elif kind == "horizon":
-            payload = BillboardCloud.from_bytes(data)
-            c = payload.corners.reshape(-1, 3)
-            lo, hi = c.min(0), c.max(0)
-            nbytes = payload.color.nbytes + payload.normal.nbytes + payload.prelit.nbytes
-        else:
-            raise ValueError(f"unknown tile kind {kind!r}")
-        old = self.tiles.pop(key, None)
+    def put(self, ref: TileRef, lod: int, payload, nbytes: int, bounds: np.ndarray) -> Tile:
+        """Keep one decoded tile (:mod:`client.decode`), replacing an older copy."""
+        old = self.tiles.pop(ref, None)
         if old is not None:
             self.bytes -= old.nbytes
-        t = Tile(key, lod, payload, nbytes, np.stack([np.asarray(lo, float), np.asarray(hi, float)]))
-        self.tiles[key] = t
-        self.bytes += nbytes
+        t = Tile(ref, int(lod), payload, int(nbytes), np.asarray(bounds, float))
+        self.tiles[ref] = t
+        self.bytes += t.nbytes
         return t
 
     def set_tileset(self, tiles: list) -> None:

@@ -93,15 +93,17 @@ def _openapi(app: FastAPI):
     return make
 
 
-def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery, limits: Limits | None = None) -> FastAPI:
-    """The app serving ``world`` (and the built-in worlds) from ``cache``, baking misses on ``bakery``."""
+def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery, limits: Limits | None = None,
+               wire: str = "compact") -> FastAPI:
+    """The app serving ``world`` (and the built-in worlds) from ``cache``, baking misses on ``bakery``;
+    ``wire`` picks the assets' encoding (:data:`server.recipes.WIRE_MODES`)."""
     limits = limits or Limits()
     app = FastAPI(title="cloudforest", version="0.1.0",
                   description="Implicit forests: baked billboard clouds and tiles, streamed. Errors are "
                               '`{"error": code, "detail": sentence}`; see docs/server.md.',
                   exception_handlers=ERRORS, lifespan=lifespan, docs_url=None, redoc_url=None)
     cache.max_pending = limits.max_pending_bakes
-    app.state.forest = Forest(world, cache, bakery)
+    app.state.forest = Forest(world, cache, bakery, wire=wire)
     app.state.limits = limits
     app.state.stats = {"connections": 0}
     app.include_router(router)

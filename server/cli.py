@@ -14,6 +14,9 @@ def _common(p):
     p.add_argument("--cache", default=None, help="cache folder (default ~/.cache/cloudforest)")
     p.add_argument("--cache-size", type=float, default=2.0, help="cache bound in GiB (default 2)")
     p.add_argument("--workers", type=int, default=1, help="bake worker processes (default 1)")
+    p.add_argument("--wire", choices=("compact", "exact"), default="compact",
+                   help="compact (default): WebP atlases and far tiles as plant lists; "
+                        "exact: lossless atlases and merged far tiles (5 to 100x more bytes)")
 
 
 def main(argv=None) -> int:
@@ -65,7 +68,7 @@ def main(argv=None) -> int:
             print(f"cloudforest-server: error: {err}", file=sys.stderr)
             return 2
         logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-        app = create_app(world, cache, Bakery(args.workers), limits)
+        app = create_app(world, cache, Bakery(args.workers), limits, wire=args.wire)
         # Tiles are already compact binary; per-message deflate cut throughput 12-15x (bench_server).
         # limit_concurrency bounds open connections (503 past it), so file descriptors never run out.
         config = uvicorn.Config(app, host=args.host, port=args.port, log_level=args.log_level, ws_max_size=1 << 20,
@@ -79,7 +82,7 @@ def main(argv=None) -> int:
     try:
         region = parse_region(args.region)
         levels = tuple(int(v) for v in args.levels.split(","))
-        summary = prebake(world, cache, region, levels, args.workers, args.dask, args.summary)
+        summary = prebake(world, cache, region, levels, args.workers, args.dask, args.summary, wire=args.wire)
     except ValueError as err:
         print(f"cloudforest-server: error: {err}", file=sys.stderr)
         return 2

@@ -52,7 +52,11 @@ class Forest:
     ``world`` is the default world; the built-in worlds are served too. ``lod`` is the one
     LOD configuration: tile selection here, the per-plant rings on the client (welcome)."""
 
-    def __init__(self, world: WorldSpec, cache: AssetCache, bakery: Bakery, lod: LodConfig | None = None):
+    def __init__(self, world: WorldSpec, cache: AssetCache, bakery: Bakery, lod: LodConfig | None = None,
+                 wire: str = "compact"):
+        if wire not in recipes.WIRE_MODES:
+            raise ValueError(f"wire {wire!r} must be one of {recipes.WIRE_MODES}")
+        self.wire = wire
         self.default = world
         self.lod = lod or LodConfig()
         self.cache = cache
@@ -98,7 +102,7 @@ class Forest:
             for rule in world.species:
                 ids = []
                 for recipe in (recipes.model_recipe(rule.species),
-                               *(recipes.cloud_recipe(rule.species, p) for p in recipes.CHAIN_PARAMS)):
+                               *(recipes.cloud_recipe(rule.species, p, wire=self.wire) for p in recipes.CHAIN_PARAMS)):
                     aid = recipes.asset_id(recipe)
                     self.recipes[aid] = recipe
                     ids.append(aid)
@@ -156,7 +160,7 @@ class Forest:
     def _tile_recipe(self, world: WorldSpec, key: tuple, kind: str) -> dict:
         coarse = [s.coarse for s in self.species(world)]
         make = recipes.far_recipe if kind == "far" else recipes.horizon_recipe
-        return make(world.to_dict(), tuple(key), coarse)
+        return make(world.to_dict(), tuple(key), coarse, wire=self.wire)
 
     def tile_asset_id(self, world: WorldSpec, key: TileKey, kind: str) -> str:
         """The asset id of a tile's ``kind`` (``far`` or ``horizon``) asset, remembered (bounded) so it can be baked."""
@@ -224,7 +228,8 @@ class Forest:
 
         async def bake() -> bytes:
             inputs = {}
-            for dep in recipe.get("coarse", []):
+            # a far tile's plant list is merged by the client: it needs no clouds to bake
+            for dep in recipe.get("coarse", []) if recipe.get("format") != "plants" else ():
                 inputs[dep] = await self._input(dep)
             return await self.bakery.bake(recipe, inputs)
 

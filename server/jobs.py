@@ -69,26 +69,33 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
         from shared.plant.generator import generate
         m = recipe["model"]
         model = generate(m["species"], seed=m["seed"], detail=m["detail"])
-        return build_cloud(model, ctx=gl(), known_id=recipes.asset_id(recipe), **recipe["params"]).to_bytes()
+        cloud = build_cloud(model, ctx=gl(), known_id=recipes.asset_id(recipe), **recipe["params"])
+        return cloud.to_bytes(recipe.get("codecs"))
     if kind in ("far", "horizon"):
         from shared.cloud.asset import BillboardCloud
-        from shared.world.far_tile import merge_far_tile
+        from shared.world.far_tile import encode_far_plants, merge_far_tile
         from shared.world.spec import WorldSpec
+        from shared.world.tiles import TileKey
         world = WorldSpec.from_dict(recipe["world"])
         level = recipe["tile"][0]
-        clouds = [BillboardCloud.from_bytes(inputs[i]) for i in recipe["coarse"]]
         pos, rot, scale, sp = tile_plants(world, tuple(recipe["tile"]), far_species_mask(world, level))
-        tile = merge_far_tile(clouds, pos, rot, scale, sp, meta={"tile": recipe["tile"], "world": world.id})
+        meta = {"tile": recipe["tile"], "world": world.id}
+        if kind == "far" and recipe.get("format") == "plants":  # the client merges: no clouds needed here
+            return encode_far_plants(TileKey(*recipe["tile"]).bounds(world.tile_size), pos, rot, scale, sp,
+                                     layers=list(recipe["coarse"]), meta=meta)
+        clouds = [BillboardCloud.from_bytes(inputs[i]) for i in recipe["coarse"]]
+        tile = merge_far_tile(clouds, pos, rot, scale, sp, meta=meta)
         if kind == "far":
             return tile.to_bytes()
         if tile.n_plants == 0 or len(tile.indices) == 0:  # a clearing or a lake: nothing to slice
             from server.bake.horizon import empty_horizon
-            return empty_horizon(level, tile).to_bytes()
+            return empty_horizon(level, tile).to_bytes(recipe.get("codecs"))
         from server.bake.horizon import bake_horizon_tile
         from shared.render.passes.far_tiles import FarTilePass
         fp = FarTilePass(gl(), clouds)
         try:
-            return bake_horizon_tile(gl(), fp, tile, level, k=recipe["k"], texels=recipe["texels"]).to_bytes()
+            horizon = bake_horizon_tile(gl(), fp, tile, level, k=recipe["k"], texels=recipe["texels"])
+            return horizon.to_bytes(recipe.get("codecs"))
         finally:
             fp.release_all()
     raise ValueError(f"unknown recipe kind {kind!r}; expected one of {recipes.KINDS}")

@@ -131,7 +131,7 @@ def _wait_some(wait, futures, timeout: float):
 
 
 def prebake(world: WorldSpec, cache: AssetCache, region=None, levels=(0, 1), workers: int = 1,
-            dask: str | None = None, summary_path: str | Path | None = None) -> dict:
+            dask: str | None = None, summary_path: str | Path | None = None, wire: str = "compact") -> dict:
     """Fill ``cache`` with the assets of ``region`` (x0, z0, x1, z1 metres; default the world's extent)
     at pyramid ``levels``; returns the summary (also written to ``summary_path`` when given).
 
@@ -159,7 +159,7 @@ def prebake(world: WorldSpec, cache: AssetCache, region=None, levels=(0, 1), wor
         raise ValueError(f"region and levels give about {n_tiles:,} tiles; pre-bake at most 100,000 per run")
     bakery = Bakery(workers)
     try:
-        forest = Forest(world, cache, bakery)
+        forest = Forest(world, cache, bakery, wire=wire)
         items = plan(forest, world, region, levels)
         t0 = time.perf_counter()
         with tqdm(total=len(items), desc=f"prebake {world.name}", unit="asset", smoothing=0.1) as bar:

@@ -9,10 +9,10 @@ from __future__ import annotations
 import hashlib
 import json
 
-from shared.cloud.params import CLOUD_CHAIN, COARSE_LEVEL, build_params
+from shared.cloud.params import CLOUD_CHAIN, CLOUD_CODECS, COARSE_LEVEL, HORIZON_CODECS, build_params
 from shared.world.tiles import LodConfig
 
-BAKE_VERSION = 4  # bump when a baker's output changes for the same recipe
+BAKE_VERSION = 5  # bump when a baker's output changes for the same recipe
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 # The full parameter sets: a cloud's recipe, and so its id, covers every parameter.
@@ -23,6 +23,11 @@ MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per
 # Slices per tile side; texels per slice from the LOD config, which places the slice switch by them.
 # (256 texels made 4 MB tiles: 855 MB streamed over forest-1000's path.)
 HORIZON = {"k": 3, "texels": LodConfig().horizon_texels}
+
+# How baked assets travel, and so their bytes and ids: "compact" (the default) sends atlases
+# as WebP with 1-bit coverage (shared.cloud.atlas_codec) and far tiles as plant lists the
+# client merges; "exact" keeps lossless atlases and merged far-tile vertices (5 to 100x more bytes).
+WIRE_MODES = ("compact", "exact")
 
 KINDS = ("model", "cloud", "far", "horizon")
 MEDIA_TYPES = {"model": "application/x-cloudforest-plant", "cloud": "application/x-cloudforest-cloud",
@@ -40,16 +45,32 @@ def model_recipe(species: str, seed: int = 0, detail: float = MODEL_DETAIL) -> d
     return {"kind": "model", "species": species, "seed": int(seed), "detail": float(detail)}
 
 
-def cloud_recipe(species: str, params: dict, seed: int = 0, detail: float = MODEL_DETAIL) -> dict:
-    """Recipe of a species' billboard cloud: its model's recipe and the full build parameters."""
-    return {"kind": "cloud", "model": model_recipe(species, seed, detail), "params": dict(params)}
+def _check_wire(wire: str) -> str:
+    if wire not in WIRE_MODES:
+        raise ValueError(f"wire {wire!r} must be one of {WIRE_MODES}")
+    return wire
 
 
-def far_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str]) -> dict:
-    """Recipe of a merged far tile: the world, the tile key and the coarse clouds it merges."""
-    return {"kind": "far", "world": world, "tile": list(key), "coarse": list(coarse_ids)}
+def _codecs(wire: str, codecs: dict):
+    return {k: dict(v) for k, v in codecs.items()} if _check_wire(wire) == "compact" else None
 
 
-def horizon_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str]) -> dict:
-    """Recipe of a horizon tile: a far tile's inputs plus the slicing settings."""
-    return {"kind": "horizon", "world": world, "tile": list(key), "coarse": list(coarse_ids), **HORIZON}
+def cloud_recipe(species: str, params: dict, seed: int = 0, detail: float = MODEL_DETAIL,
+                 wire: str = "compact") -> dict:
+    """Recipe of a species' billboard cloud: its model's recipe, the full build parameters
+    and the atlases' encoding."""
+    return {"kind": "cloud", "model": model_recipe(species, seed, detail), "params": dict(params),
+            "codecs": _codecs(wire, CLOUD_CODECS)}
+
+
+def far_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str], wire: str = "compact") -> dict:
+    """Recipe of a far tile: the world, the tile key, the coarse clouds it merges and its
+    payload (a plant list the client merges, or the merged vertices)."""
+    return {"kind": "far", "world": world, "tile": list(key), "coarse": list(coarse_ids),
+            "format": "plants" if _check_wire(wire) == "compact" else "merged"}
+
+
+def horizon_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str], wire: str = "compact") -> dict:
+    """Recipe of a horizon tile: a far tile's inputs plus the slicing settings and atlas encoding."""
+    return {"kind": "horizon", "world": world, "tile": list(key), "coarse": list(coarse_ids), **HORIZON,
+            "codecs": _codecs(wire, HORIZON_CODECS)}

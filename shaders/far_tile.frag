@@ -50,7 +50,7 @@ void main() {
     vec3 wn = normalize(vec3(v_yaw.x * o.x + v_yaw.y * o.z, o.y, -v_yaw.y * o.x + v_yaw.x * o.z));
     if (dot(wn, slice_normal) < 0.0) wn = -wn;
     f_albedo = vec4(albedo.rgb, 1.0);
-    f_normal = vec4(wn * 0.5 + 0.5, nt.a);
+    f_normal = vec4(wn * 0.5 + 0.5, step(0.5, nt.a));  // the leaf flag stays a flag: one bit a texel on the wire
     return;
 #endif
     vec3 m = leaf ? leaf_material : bark_material;

@@ -10,6 +10,7 @@ import numpy as np
 from scipy import ndimage
 
 
+
 def shelf_pack(sizes: np.ndarray, width: int, padding: int) -> np.ndarray | None:
     """Place (N, 2) integer (w, h) rectangles on shelves in a ``width``-wide strip.
 
@@ -72,24 +73,6 @@ def layout(extents: np.ndarray, atlas_size: int = 1024, padding: int = 4, min_te
             return np.hstack([pos, sizes]), float(density)
         density *= 0.97
     raise ValueError(f"{len(ext)} billboards do not fit a {atlas_size}^2 atlas")
-
-
-def interleaved_noise(h: int, w: int) -> np.ndarray:
-    """(H, W) float in [0, 1): interleaved gradient noise (Jimenez 2014).
-
-    Well spread at every threshold, so lowering the alpha test reveals a
-    billboard evenly rather than in blobs.
-    """
-    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
-    return np.mod(52.9829189 * np.mod(0.06711056 * x + 0.00583715 * y, 1.0), 1.0)
-
-
-def dither_alpha(coverage: np.ndarray) -> np.ndarray:
-    """(H, W) uint8 alpha: 0 outside, 0.5 + noise / 2 inside (128..254, never 255),
-    so an alpha test at 1.0 shows nothing and one at 0.5 shows the full coverage."""
-    noise = interleaved_noise(*coverage.shape)
-    a = np.round(128.0 + noise * 126.0).astype(np.uint8)
-    return np.where(coverage, a, 0).astype(np.uint8)
 
 
 def nearest_inside(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -12,6 +12,7 @@ import numpy as np
 
 from shared.cloud.asset import BillboardCloud, cloud_id
 from shared.cloud.billboards import plan_billboards
+from shared.cloud.dither import dither_alpha
 from shared.cloud.params import DEFAULTS, build_params  # noqa: F401  (DEFAULTS: the CLI's help)
 from shared.gl.context import create_context
 from shared.gl.shaders import load_program
@@ -20,7 +21,7 @@ from shared.plant.model import PlantModel
 from shared.render.camera import look_at, orthographic
 from shared.render.lighting import Light, sun_direction
 
-from .atlas import atlas_size_for, dilate, dither_alpha, layout, nearest_inside
+from .atlas import atlas_size_for, dilate, layout, nearest_inside
 from .gl_objects import GLObjects
 
 def _shadow_map(ctx, gl: GLObjects, prog, vao_parts, model: PlantModel, sun: np.ndarray, size: int = 2048):

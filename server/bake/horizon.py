@@ -15,13 +15,14 @@ import moderngl
 import numpy as np
 
 from shared.cloud.asset import BillboardCloud
+from shared.cloud.dither import dither_alpha
 from shared.gl.shaders import load_program
 from shared.gl.upload import set_uniforms
 from shared.render.camera import look_at, orthographic
 from shared.render.passes.far_tiles import FarTilePass
 from shared.world.far_tile import VERTEX_FORMAT, FarTile
 
-from .atlas import dilate, dither_alpha, layout, nearest_inside
+from .atlas import dilate, layout, nearest_inside
 from .gl_objects import GLObjects
 
 

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
+from shared.cloud.atlas_codec import decode_atlas, encode_atlas
 from shared.wire import npzio
 
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)  # version 1 had no back atlas
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)  # version 1 had no back atlas; 3 may hold WebP atlases
 LIGHTING_MODES = ("normal", "prelit", "color")
 
 
@@ -53,7 +54,8 @@ class BillboardCloud:
     back: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
-    _ARRAYS = ("corners", "normals", "clusters", "rects", "color", "normal", "prelit", "back")
+    _ATLASES = ("color", "normal", "prelit", "back")
+    _ARRAYS = ("corners", "normals", "clusters", "rects", *_ATLASES)
 
     def __post_init__(self):
         self.corners = np.ascontiguousarray(self.corners, np.float32)
@@ -106,21 +108,43 @@ class BillboardCloud:
         return np.stack([np.stack([u0, v0], 1), np.stack([u1, v0], 1), np.stack([u1, v1], 1), np.stack([u0, v1], 1)], 1)
 
     # ---- persistence ------------------------------------------------------------
-    def to_bytes(self) -> bytes:
-        header = {"format": "cloudforest.cloud", "version": FORMAT_VERSION, "meta": self.meta}
-        return npzio.dumps({"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8),
-                            **{k: getattr(self, k) for k in self._ARRAYS}})
+    def to_bytes(self, codecs: dict | None = None) -> bytes:
+        """The asset as one .npz. Every atlas is exact unless ``codecs`` names it: atlas name
+        -> keyword arguments of :func:`shared.cloud.atlas_codec.encode_atlas` (``quality``,
+        ``planes``), which stores it as WebP with its alpha as a coverage mask."""
+        arrays = {k: getattr(self, k) for k in self._ARRAYS}
+        entries = {}
+        for name, kwargs in (codecs or {}).items():
+            if name not in self._ATLASES:
+                raise ValueError(f"codecs name {name!r}, not one of the atlases {self._ATLASES}")
+            img = arrays[name]
+            if img.shape[:2] == (1, 1):  # an absent atlas: nothing to encode
+                continue
+            entries[name], parts = encode_atlas(img, **kwargs)
+            del arrays[name]
+            arrays.update({f"{name}.{k}": v for k, v in parts.items()})
+        header = {"format": "cloudforest.cloud", "version": FORMAT_VERSION, "meta": self.meta, "atlases": entries}
+        return npzio.dumps({"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8), **arrays})
 
     @classmethod
     def from_bytes(cls, data: bytes) -> "BillboardCloud":
         try:
             z = npzio.loads(data)
             header = json.loads(bytes(z["header"]).decode())
-            arrays = {k: z[k] for k in cls._ARRAYS if k != "back" or k in z.files}
         except Exception as err:
             raise ValueError(f"not a cloudforest billboard-cloud file: {err}") from err
         if header.get("format") != "cloudforest.cloud" or header.get("version") not in READABLE_VERSIONS:
             raise ValueError(f"unsupported cloud file (format {header.get('format')!r}, version {header.get('version')})")
+        codecs = header.get("atlases") or {}
+        try:
+            arrays = {}
+            for k in cls._ARRAYS:
+                if k in codecs:
+                    arrays[k] = decode_atlas(codecs[k], z[f"{k}.rgb"], z[f"{k}.alpha"])
+                elif k != "back" or k in z.files:
+                    arrays[k] = z[k]
+        except Exception as err:
+            raise ValueError(f"corrupt cloudforest billboard-cloud file: {err}") from err
         return cls(**arrays, meta=header["meta"])
 
     def save(self, path: str | Path) -> Path:

@@ -16,6 +16,8 @@ billboard's empty texels lie between its leaves, inside any convex outline).
 """
 from __future__ import annotations
 
+import weakref
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,8 +108,24 @@ def card_polygon(mask: np.ndarray, pad: float = 1.0, min_saving: float = 0.3) ->
     return best / np.array([w, h])
 
 
+# Cards of the clouds in use, by object: every far tile a client merges reuses its species'
+# coarse clouds, and tracing them costs 60 % of a merge. Dropped with the cloud.
+_CARDS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
 def cloud_cards(cloud, pad: float = 1.0) -> CardMesh:
-    """The tight cards of every billboard of ``cloud`` (a :class:`shared.cloud.asset.BillboardCloud`)."""
+    """The tight cards of every billboard of ``cloud`` (a :class:`shared.cloud.asset.BillboardCloud`),
+    remembered per cloud object (its atlases and rects must not change after the first call)."""
+    key = float(pad)
+    cached = _CARDS.get(cloud, {})
+    if key in cached:
+        return cached[key]
+    mesh = _trace_cards(cloud, key)
+    _CARDS.setdefault(cloud, {})[key] = mesh
+    return mesh
+
+
+def _trace_cards(cloud, pad: float) -> CardMesh:
     H, W = cloud.color.shape[:2]
     alpha = cloud.color[..., 3] > 0
     pos, nrm, uvs, tris, card = [], [], [], [], []

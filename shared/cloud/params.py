@@ -18,6 +18,14 @@ COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
 CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024), (16, 512), (COARSE_BUDGET, COARSE_ATLAS), (2, 128))
 COARSE_LEVEL = 2
 
+# How a served asset's atlases are encoded (shared.cloud.atlas_codec.encode_atlas arguments).
+# A species cloud is seen up close (band and middle ring): its normals go as grey planes, since
+# WebP's half-resolution chroma turned them by 2 to 11 degrees and cut frame SSIM to 0.91.
+# A horizon tile is seen from 600 m on: plain WebP at lower quality leaves frames at SSIM > 0.99.
+CLOUD_CODECS = {"color": {"quality": 90}, "back": {"quality": 90}, "prelit": {"quality": 90},
+                "normal": {"quality": 80, "planes": True}}
+HORIZON_CODECS = {"color": {"quality": 75}, "normal": {"quality": 50}}
+
 DEFAULTS = {
     "method": "hierarchy",
     "n_billboards": BILLBOARD_BUDGET,

@@ -10,6 +10,10 @@ Vertex layout (16 bytes), compact because far tiles dominate what streams:
     layer     uint8        texture-array layer = species slot
     rotation  2 x int8     cos, sin of the plant's yaw (normal textures are object space), / 127
 
+On the wire a far tile travels as its plant list (:func:`encode_far_plants`, 11
+bytes a plant) and the receiver merges it with the coarse clouds it already holds
+(:func:`decode_far_tile`): about 100x fewer bytes than the merged vertices.
+
 Pure numpy; holds no GL handles.
 """
 from __future__ import annotations
@@ -27,6 +31,11 @@ VERTEX_DTYPE = np.dtype([("position", "<u2", 3), ("uv", "<u2", 2), ("normal", "i
                          ("layer", "u1"), ("rotation", "i1", 2)])
 VERTEX_FORMAT = "3u2 2u2 3i1 1u1 2i1"
 FORMAT_VERSION = 1
+PLANTS_FORMAT = "cloudforest.farplants"
+# One plant of a far tile's plant list: x, z in the tile's square, y in its height range,
+# yaw over a turn, scale over the tile's scale range (all / 65535), species slot.
+PLANT_DTYPE = np.dtype([("x", "<u2"), ("y", "<u2"), ("z", "<u2"), ("yaw", "<u2"), ("scale", "<u2"),
+                        ("species", "u1")])
 
 
 def far_species_mask(heights: np.ndarray, level: int) -> np.ndarray:
@@ -122,9 +131,10 @@ def merge_far_tile(clouds: list[BillboardCloud], positions: np.ndarray, rotation
         cards = cloud_cards(cloud)                                        # tight polygons, not rectangles
         nv = len(cards.positions)
         rot = yaw_matrices(rotation[sel])                                  # (P, 3, 3)
-        world = (np.einsum("pij,vj->pvi", rot, cards.positions.astype(np.float64)) * scale[sel, None, None]
+        # (P, 3, 3) @ (3, V) as one BLAS-shaped product: einsum took a third of a merge
+        world = (np.matmul(rot, cards.positions.astype(np.float64).T).transpose(0, 2, 1) * scale[sel, None, None]
                  + positions[sel, None, :])
-        nrm = np.einsum("pij,vj->pvi", rot, cards.normals.astype(np.float64))
+        nrm = np.matmul(rot, cards.normals.astype(np.float64).T).transpose(0, 2, 1)
         parts_pos.append(world.reshape(-1, 3))
         parts_uv.append(np.broadcast_to(cards.uvs[None], (len(sel), nv, 2)).reshape(-1, 2))
         parts_nrm.append(nrm.reshape(-1, 3))
@@ -150,3 +160,86 @@ def merge_far_tile(clouds: list[BillboardCloud], positions: np.ndarray, rotation
         v["rotation"] = np.round(np.concatenate(parts_rot) * 127.0).astype(np.int8)
     idx = np.concatenate(parts_idx).astype(np.uint32) if parts_idx else np.zeros(0, np.uint32)
     return FarTile(v, idx, np.stack([lo, hi]).astype(np.float32), n, [c.id for c in clouds], meta or {})
+
+
+def encode_far_plants(bounds_xz, positions: np.ndarray, rotation: np.ndarray, scale: np.ndarray,
+                      species: np.ndarray, layers: list, meta: dict | None = None) -> bytes:
+    """A far tile as its plant list: quantised plants and the coarse clouds they merge.
+
+    bounds_xz : (x0, z0, x1, z1) the tile's square, metres; every plant lies inside
+    positions (N, 3), rotation (N,) yaw radians, scale (N,), species (N,) slot into ``layers``
+    layers    : the coarse cloud id of every species slot (what :func:`decode_far_tile` merges)
+    Quantisation: x, z to side / 65535 (12 mm on an 800 m level-4 tile), y to its range / 65535,
+    yaw to 2 pi / 65536, scale to its range / 65535.
+    """
+    x0, z0, x1, z1 = (float(v) for v in bounds_xz)
+    if not (x1 > x0 and z1 > z0) or not np.all(np.isfinite([x0, z0, x1, z1])):
+        raise ValueError(f"bounds_xz {bounds_xz!r} must be a finite (x0, z0, x1, z1) with x1 > x0, z1 > z0")
+    pos = np.asarray(positions, np.float64).reshape(-1, 3)
+    n = len(pos)
+    rot = np.asarray(rotation, np.float64).reshape(n)
+    sc = np.asarray(scale, np.float64).reshape(n)
+    sp = np.asarray(species, np.int64).reshape(n)
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(rot)) and np.all(np.isfinite(sc))):
+        raise ValueError("positions, rotation and scale must be finite")
+    if n and (sp.min() < 0 or sp.max() >= min(len(layers), 256)):
+        raise ValueError(f"species slots must be in [0, {len(layers)}), got [{sp.min()}, {sp.max()}]")
+    side = np.array([x1 - x0, z1 - z0])
+    rel = (pos[:, [0, 2]] - [x0, z0]) / side
+    if n and (rel.min() < -1e-6 or rel.max() > 1 + 1e-6):
+        raise ValueError(f"plants lie outside the tile {bounds_xz!r}")
+    y_lo, y_hi = (float(pos[:, 1].min()), float(pos[:, 1].max())) if n else (0.0, 0.0)
+    s_lo, s_hi = (float(sc.min()), float(sc.max())) if n else (1.0, 1.0)
+    rec = np.zeros(n, PLANT_DTYPE)
+    q = lambda v: np.round(np.clip(v, 0.0, 1.0) * 65535.0).astype(np.uint16)  # noqa: E731
+    rec["x"], rec["z"] = q(rel[:, 0]), q(rel[:, 1])
+    rec["y"] = q((pos[:, 1] - y_lo) / max(y_hi - y_lo, 1e-9))
+    rec["yaw"] = np.round(np.mod(rot, 2 * np.pi) / (2 * np.pi) * 65536.0).astype(np.int64) % 65536
+    rec["scale"] = q((sc - s_lo) / max(s_hi - s_lo, 1e-9))
+    rec["species"] = sp
+    header = {"format": PLANTS_FORMAT, "version": FORMAT_VERSION, "n_plants": n, "layers": list(layers),
+              "bounds_xz": [x0, z0, x1, z1], "y": [y_lo, y_hi], "scale": [s_lo, s_hi], "meta": meta or {}}
+    return npzio.dumps({"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8),
+                        "plants": rec.view(np.uint8)})
+
+
+def decode_far_plants(data: bytes) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Inverse of :func:`encode_far_plants`: (header, positions (N, 3) float64, rotation (N,),
+    scale (N,), species (N,) int64). ValueError for anything malformed."""
+    try:
+        z = npzio.loads(data)
+        header = json.loads(bytes(z["header"]).decode())
+        raw = z["plants"]
+        if header.get("format") != PLANTS_FORMAT or header.get("version") != FORMAT_VERSION:
+            raise ValueError(f"format {header.get('format')!r} version {header.get('version')!r}")
+        if raw.size != PLANT_DTYPE.itemsize * int(header["n_plants"]):
+            raise ValueError(f"{raw.size} bytes of plants, header says {header['n_plants']}")
+        rec = raw.view(PLANT_DTYPE).reshape(-1)
+        x0, z0, x1, z1 = (float(v) for v in header["bounds_xz"])
+        y_lo, y_hi = (float(v) for v in header["y"])
+        s_lo, s_hi = (float(v) for v in header["scale"])
+        layers = list(header["layers"])
+    except Exception as err:
+        raise ValueError(f"not a cloudforest far-tile plant list: {err}") from err
+    if len(rec) and int(rec["species"].max()) >= len(layers):
+        raise ValueError(f"far-tile plant list names species slot {int(rec['species'].max())} of {len(layers)}")
+    u = lambda v: v.astype(np.float64) / 65535.0  # noqa: E731
+    pos = np.stack([x0 + u(rec["x"]) * (x1 - x0), y_lo + u(rec["y"]) * (y_hi - y_lo),
+                    z0 + u(rec["z"]) * (z1 - z0)], 1)
+    rot = rec["yaw"].astype(np.float64) * (2 * np.pi / 65536.0)
+    return header, pos, rot, s_lo + u(rec["scale"]) * (s_hi - s_lo), rec["species"].astype(np.int64)
+
+
+def decode_far_tile(data: bytes, clouds: list[BillboardCloud]) -> FarTile:
+    """A far tile from either payload: merged vertices, or a plant list merged here with
+    ``clouds`` (the coarse cloud of every species slot, which must be the list's layers)."""
+    try:
+        fmt = json.loads(bytes(npzio.loads(data)["header"]).decode()).get("format")
+    except Exception as err:
+        raise ValueError(f"not a cloudforest far-tile payload: {err}") from err
+    if fmt != PLANTS_FORMAT:
+        return FarTile.from_bytes(data)
+    header, pos, rot, scale, species = decode_far_plants(data)
+    if header["layers"] != [c.id for c in clouds]:
+        raise ValueError("far-tile plant list merges other coarse clouds than the ones on hand")
+    return merge_far_tile(clouds, pos, rot, scale, species, meta=header["meta"])

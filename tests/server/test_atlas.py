@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from server.bake.atlas import dilate, dither_alpha, layout
+from server.bake.atlas import dilate, layout
+from shared.cloud.dither import dither_alpha
 
 
 def test_layout_rects_fit_do_not_overlap_and_keep_density():

@@ -256,3 +256,29 @@ def test_format_1_clouds_still_load(gl_ctx):
     old = npzio.dumps({"header": np.frombuffer(json.dumps(header).encode(), np.uint8), **z})
     back = BillboardCloud.from_bytes(old)
     assert not back.two_sided and back.color.tobytes() == cloud.color.tobytes()
+
+
+def test_compact_atlases_round_trip(gl_ctx):
+    """A cloud stored with WebP atlases: same quads, exact alpha, close colour, fewer bytes;
+    a corrupt atlas inside the file is a ValueError."""
+    from shared.cloud.params import CLOUD_CODECS
+    cloud = build_cloud(generate("oak", detail=0.3), ctx=gl_ctx, n_billboards=16, atlas_size=256)
+    exact, compact = cloud.to_bytes(), cloud.to_bytes(CLOUD_CODECS)
+    assert len(compact) * 2 < len(exact)
+    back = BillboardCloud.from_bytes(compact)
+    np.testing.assert_array_equal(back.corners, cloud.corners)
+    for name in ("color", "normal", "prelit", "back"):
+        a, b = getattr(back, name), getattr(cloud, name)
+        np.testing.assert_array_equal(a[..., 3], b[..., 3])
+        inside = b[..., 3] > 0
+        assert np.abs(a[..., :3].astype(int) - b[..., :3])[inside].mean() < 4.0, name
+    assert BillboardCloud.from_bytes(exact).color.tobytes() == cloud.color.tobytes()
+    with pytest.raises(ValueError, match="codecs name"):
+        cloud.to_bytes({"colour": {"quality": 80}})
+    import json
+    from shared.wire import npzio
+    z = dict(npzio.loads(compact))
+    z["color.rgb"] = z["color.rgb"][:100]
+    with pytest.raises(ValueError, match="corrupt"):
+        BillboardCloud.from_bytes(npzio.dumps(z))
+    assert json.loads(bytes(z["header"]).decode())["atlases"]["normal"]["codec"] == "webp-planes"

@@ -12,6 +12,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from server import recipes
@@ -19,7 +20,8 @@ from server.cache import AssetCache
 from server.cli import main as cli_main
 from server.prebake import prebake
 from shared.cloud.asset import BillboardCloud
-from shared.world.far_tile import FarTile
+from shared.world.far_tile import decode_far_plants
+from shared.world.tiles import TileKey
 from shared.plant.model import PlantModel
 from shared.world.spec import load_world
 
@@ -103,8 +105,11 @@ def test_prebaked_assets_are_valid_payloads(baked, world):
             assert PlantModel.from_bytes(data).n_triangles > 0
         elif kind in ("cloud", "coarse", "horizon"):
             assert BillboardCloud.from_bytes(data).n_billboards > 0
-        else:
-            FarTile.from_bytes(data)
+        else:  # a plant list (the default compact wire), each plant inside its tile
+            header, pos, *_ = decode_far_plants(data)
+            x0, z0, x1, z1 = TileKey(*TILE).bounds(world.tile_size)
+            assert len(pos) == header["n_plants"] > 0
+            assert np.all((pos[:, 0] >= x0) & (pos[:, 0] <= x1) & (pos[:, 2] >= z0) & (pos[:, 2] <= z1))
     assert cache.corrupt == 0
 
 

@@ -155,3 +155,40 @@ def test_instance_tiles_are_served_from_memory_the_second_time():
     a, b, hit = asyncio.run(run())
     assert a is b and hit < 0.005
     assert f._instances_bytes <= 200_000 and (w.id, 0, 0) not in f._instances
+
+
+def test_compact_wire_far_tiles_are_plant_lists_and_horizon_atlases_webp(server):
+    """The default wire: a far tile is its plant list (the client merges it with the coarse
+    clouds it holds), a horizon tile's atlases are WebP with 1-bit coverage."""
+    import json
+
+    from shared.wire import npzio
+    from shared.world.far_tile import decode_far_plants
+    coarse = [s["coarse"] for s in species(server)]
+    r = httpx.get(server.url + "/api/worlds/mixed-300/tiles/1/0/0/far", timeout=120)
+    assert r.status_code == 200
+    header, pos, *_ = decode_far_plants(r.content)
+    assert header["layers"] == coarse and len(pos) == header["n_plants"] > 0
+    assert len(r.content) < 12 * len(pos) + 2000
+    h = httpx.get(server.url + "/api/worlds/mixed-300/tiles/2/0/0/horizon", timeout=180)
+    assert h.status_code == 200
+    entries = json.loads(bytes(npzio.loads(h.content)["header"]).decode())["atlases"]
+    assert {e["codec"] for e in entries.values()} == {"webp"} and set(entries) == {"color", "normal"}
+    assert BillboardCloud.from_bytes(h.content).n_billboards > 0
+
+
+def test_exact_wire_recipes_differ_and_bad_modes_are_refused():
+    from server import recipes
+    from server.bakery import Bakery
+    from server.cache import AssetCache
+    from server.forest import Forest
+    from shared.world.tiles import TileKey
+    import tempfile
+    w = load_world("mixed-300")
+    forests = {m: Forest(w, AssetCache(tempfile.mkdtemp()), Bakery(1), wire=m) for m in recipes.WIRE_MODES}
+    far = {m: f._tile_recipe(w, TileKey(1, 0, 0), "far") for m, f in forests.items()}
+    assert far["compact"]["format"] == "plants" and far["exact"]["format"] == "merged"
+    assert forests["exact"].species(w)[0].cloud != forests["compact"].species(w)[0].cloud
+    assert recipes.asset_id(far["exact"]) != recipes.asset_id(far["compact"])
+    with pytest.raises(ValueError, match="wire 'webp'"):
+        Forest(w, AssetCache(tempfile.mkdtemp()), Bakery(1), wire="webp")

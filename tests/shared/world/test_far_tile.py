@@ -6,7 +6,8 @@ import pytest
 
 from server.bake.cloud_baker import build_cloud
 from shared.render.camera import Camera
-from shared.world.far_tile import VERTEX_DTYPE, FarTile, merge_far_tile, yaw_matrices
+from shared.world.far_tile import (VERTEX_DTYPE, FarTile, decode_far_plants, decode_far_tile, encode_far_plants,
+                                   merge_far_tile, yaw_matrices)
 from shared.plant.generator import generate
 from shared.render.lighting import Light
 from shared.render.passes.billboards import BillboardPass
@@ -105,3 +106,41 @@ def test_horizon_slices_look_like_the_far_tile(gl_ctx, coarse_clouds):
     iou = (a & b).sum() / (a | b).sum()
     print(f"horizon vs far tile: IoU {iou:.3f}, coverage {a.mean():.3f} / {b.mean():.3f}")
     assert a.mean() > 0.02 and iou > 0.6
+
+
+def test_plant_list_merges_to_the_server_side_tile(coarse_clouds):
+    """The wire's plant list, merged by the receiver, is the merged tile within quantisation."""
+    pos, rot, scale, sp = plants(n=60, seed=3)
+    pos[:, 1] = np.linspace(2.0, 9.0, len(pos))  # some relief, so y is quantised too
+    layers = [c.id for c in coarse_clouds]
+    data = encode_far_plants((0.0, 0.0, 50.0, 50.0), pos, rot, scale, sp, layers, meta={"tile": [0, 0, 0]})
+    assert len(data) * 10 < len(merge_far_tile(coarse_clouds, pos, rot, scale, sp).to_bytes())
+    header, p2, r2, s2, sp2 = decode_far_plants(data)
+    assert header["n_plants"] == 60 and header["meta"] == {"tile": [0, 0, 0]}
+    np.testing.assert_array_equal(sp2, sp)
+    assert np.abs(p2 - pos).max() <= 50.0 / 65535 and np.abs(s2 - scale).max() <= 0.5 / 65535 + 1e-9
+    assert np.abs(np.angle(np.exp(1j * (r2 - rot)))).max() <= np.pi / 65536 + 1e-9
+    tile = decode_far_tile(data, coarse_clouds)
+    want = merge_far_tile(coarse_clouds, p2, r2, s2, sp2)
+    assert tile.vertices.tobytes() == want.vertices.tobytes() and tile.layers == layers
+    ref = merge_far_tile(coarse_clouds, pos, rot, scale, sp)
+    assert np.abs(tile.positions() - ref.positions()).max() < 0.01  # metres
+    # the merged payload still decodes through the same entry point
+    assert decode_far_tile(ref.to_bytes(), coarse_clouds).vertices.tobytes() == ref.vertices.tobytes()
+
+
+def test_plant_list_rejects_bad_input(coarse_clouds):
+    pos, rot, scale, sp = plants(n=10)
+    layers = [c.id for c in coarse_clouds]
+    with pytest.raises(ValueError, match="outside the tile"):
+        encode_far_plants((0.0, 0.0, 10.0, 10.0), pos, rot, scale, sp, layers)
+    with pytest.raises(ValueError, match="species slots"):
+        encode_far_plants((0.0, 0.0, 50.0, 50.0), pos, rot, scale, sp + 2, layers)
+    with pytest.raises(ValueError, match="bounds_xz"):
+        encode_far_plants((0.0, 0.0, 0.0, 50.0), pos, rot, scale, sp, layers)
+    data = encode_far_plants((0.0, 0.0, 50.0, 50.0), pos, rot, scale, sp, layers)
+    with pytest.raises(ValueError, match="other coarse clouds"):
+        decode_far_tile(data, coarse_clouds[::-1])
+    for bad in (b"garbage", data[: len(data) // 2]):
+        with pytest.raises(ValueError, match="far-tile"):
+            decode_far_tile(bad, coarse_clouds)
