@@ -147,7 +147,8 @@ class Forest:
             return data
 
         def make():
-            return encode_instances(world, key.x, key.z, plants_in_tile(world, key.x, key.z))
+            return encode_instances(world, key.x, key.z, plants_in_tile(world, key.x, key.z),
+                                    deflate=self.wire == "compact")
 
         data = await asyncio.to_thread(make)
         self._instances[ck] = data

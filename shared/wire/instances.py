@@ -38,6 +38,10 @@ HEADER = struct.Struct("<4sIiI")        # magic, count, base height (cm), tile k
 HEADER_SIZE = HEADER.size               # 16
 BYTES_PER_PLANT = 8
 _MAGIC = b"CFI1"
+# The same records byte-plane shuffled (every record's first byte, then every second byte, ...)
+# and deflated: positions are random but their high bytes, heights and packed fields are not,
+# so a tile shrinks by about 1.35x (mixed-300: 124 KB -> 90 KB).
+_MAGIC_DEFLATED = b"CFI2"
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,8 +91,10 @@ def _tile_key(world, tx: int, tz: int) -> int:
     return zlib.crc32(f"{world.id}:{tx}:{tz}".encode("ascii"))
 
 
-def encode_instances(world, tx: int, tz: int, plants: TilePlants) -> bytes:
-    """Compact bytes of a tile's plants: a 16-byte header + 8 bytes per plant.
+def encode_instances(world, tx: int, tz: int, plants: TilePlants, deflate: bool = False) -> bytes:
+    """Compact bytes of a tile's plants: a 16-byte header + 8 bytes per plant
+    (``deflate``: the header with magic ``b"CFI2"``, then the records byte-plane
+    shuffled and zlib-compressed; :func:`decode_instances` reads both).
 
     Layout, little-endian:
 
@@ -139,6 +145,9 @@ def encode_instances(world, tx: int, tz: int, plants: TilePlants) -> bytes:
     packed = sp.astype(np.uint16) | (qr.astype(np.uint16) << 4) | (qs.astype(np.uint16) << 10)
     rec = np.empty((n, 4), "<u2")
     rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3] = qx, qy, qz, packed
+    if deflate:
+        planes = rec.view(np.uint8).reshape(n, BYTES_PER_PLANT).T.tobytes()
+        return HEADER.pack(_MAGIC_DEFLATED, n, base, _tile_key(world, tx, tz)) + zlib.compress(planes, 6)
     return HEADER.pack(_MAGIC, n, base, _tile_key(world, tx, tz)) + rec.tobytes()
 
 
@@ -151,10 +160,21 @@ def decode_instances(world, tx: int, tz: int, data: bytes) -> TilePlants:
     if len(data) < HEADER_SIZE:
         raise ValueError(f"instance data too short: {len(data)} bytes, header is {HEADER_SIZE}")
     magic, n, base, key = HEADER.unpack_from(data)
-    if magic != _MAGIC:
-        raise ValueError(f"bad instance header: magic {magic!r}, expected {_MAGIC!r}")
+    if magic not in (_MAGIC, _MAGIC_DEFLATED):
+        raise ValueError(f"bad instance header: magic {magic!r}, expected {_MAGIC!r} or {_MAGIC_DEFLATED!r}")
     if key != _tile_key(world, tx, tz):
         raise ValueError(f"bad instance header: data is not for tile ({tx}, {tz}) of world {world.id}")
+    if magic == _MAGIC_DEFLATED:
+        try:
+            # never inflate past what the header's count needs (a small frame cannot blow up)
+            z = zlib.decompressobj()
+            planes = z.decompress(data[HEADER_SIZE:], BYTES_PER_PLANT * n + 1)
+        except zlib.error as err:
+            raise ValueError(f"instance data does not inflate: {err}") from None
+        if len(planes) != BYTES_PER_PLANT * n or z.unconsumed_tail or not z.eof:
+            raise ValueError(f"instance data inflates to {len(planes)} bytes, header count {n} needs "
+                             f"{BYTES_PER_PLANT * n}")
+        data = data[:HEADER_SIZE] + np.frombuffer(planes, np.uint8).reshape(BYTES_PER_PLANT, n).T.tobytes()
     if len(data) != HEADER_SIZE + BYTES_PER_PLANT * n:
         raise ValueError(f"instance data length {len(data)} does not match header count {n} "
                          f"(expected {HEADER_SIZE + BYTES_PER_PLANT * n})")

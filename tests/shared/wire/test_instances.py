@@ -62,3 +62,24 @@ def test_decode_rejects_malformed():
         decode_instances(FOREST, 0, 0, "text")
     with pytest.raises(ValueError, match="outside"):
         encode_instances(FOREST, 1, 0, p)             # plants of another tile
+
+
+@pytest.mark.parametrize("world, tile", [(MIXED, (0, 0)), (FOREST, (-4, 3))])
+def test_deflated_records_decode_to_the_same_plants(world, tile):
+    p = plants_in_tile(world, *tile)
+    plain, packed = encode_instances(world, *tile, p), encode_instances(world, *tile, p, deflate=True)
+    assert packed[:4] == b"CFI2" and len(packed) * 1.1 < len(plain)
+    a, b = decode_instances(world, *tile, plain), decode_instances(world, *tile, packed)
+    for f in ("positions", "rotation", "scale", "species"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+
+
+def test_deflated_records_reject_malformed():
+    p = plants_in_tile(MIXED, 0, 0)
+    data = encode_instances(MIXED, 0, 0, p, deflate=True)
+    import zlib
+    bomb = data[:HEADER_SIZE] + zlib.compress(bytes(BYTES_PER_PLANT * len(p) * 50))
+    for bad, match in ((data[:-5], "inflate"), (data[:HEADER_SIZE] + b"junkjunk", "inflate"), (bomb, "inflate"),
+                       (data[:4] + (len(p) + 1).to_bytes(4, "little") + data[8:], "inflate")):
+        with pytest.raises(ValueError, match=match):
+            decode_instances(MIXED, 0, 0, bad)
