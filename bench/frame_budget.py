@@ -1,7 +1,7 @@
 """Frame budget on a CPU rasteriser: per frame and per pass, against full geometry.
 
     .venv/bin/python bench/frame_budget.py [--worlds mixed-300,forest-1000,small-forest-300]
-        [--sizes 1024x768,640x480] [--frames 8] [--no-reference] [--json out.json]
+        [--sizes 1024x768,640x480] [--frames 8] [--no-reference] [--no-shadows] [--json out.json]
 
 Flies each built-in world's camera path (no MSAA) and prints, per frame: wall
 and CPU ms of the LOD frame, the Python part of it (scene split), quads, draw
@@ -11,6 +11,12 @@ the path; and, in the same run, the full-geometry frame of the same camera
 (every near and middle plant as geometry): its time, the LOD frame's SSIM and
 mean colour error against it, and the pop measure (mean absolute difference
 between consecutive frames, LOD against geometry).
+
+The sun's shadow map is cached across frames (drawn again only when the camera
+leaves its snap margin or the sun moves), so the timed frame reuses the map the
+warm-up frame drew; the profiled frame draws it afresh, and its "shadow" pass is
+what a frame pays when the map is redrawn (printed as "shadow redraw" too; its
+fragments per pixel are per screen pixel, but left out of the frame's own count).
 """
 from __future__ import annotations
 
@@ -19,6 +25,7 @@ import json
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -49,12 +56,13 @@ def timed(ctx, fn):
     return out, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
 
 
-def fly(ctx, client, name, size, frames, reference, far, pictures=None):
+def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True):
     path = CameraPath.load(name)
     w, h = size
     aspect, px = w / h, w * h
     target = OffscreenTarget(ctx, size, samples=0)
-    light, opt = Light(), RenderOptions()
+    light, opt = Light(), RenderOptions(shadows=shadows)
+    unshadowed = replace(opt, shadows=False)
     prof = PassProfiler(ctx)
     rows, passes, prev = [], [], {}
     for i in range(frames):
@@ -64,26 +72,35 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None):
         focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
         vp = cam.projection(aspect) @ cam.view()
 
-        def lod():
-            hidden = client.renderer.hidden_tiles(cam, opt)  # last frame's occlusion queries
+        def lod(o=opt):
+            hidden = client.renderer.hidden_tiles(cam, o)  # last frame's occlusion queries
             frame, py_ms = timed_py(lambda: client.scene.frame(cam.position, vp, focal, hidden))
             target.use(clear=(0, 0, 0, 1))
-            return client.renderer.draw(frame, cam, light, aspect, opt), py_ms
+            return client.renderer.draw(frame, cam, light, aspect, o), py_ms
 
+        if shadows:  # the same frame without shadows, side by side: the receivers' share of the frame
+            lod(unshadowed)
+            _, plain_wall, plain_cpu = timed(ctx, lambda: lod(unshadowed))
         lod()  # warm: first uploads of instance buffers, and occlusion queries for the next frame
         (st, py_ms), wall, cpu = timed(ctx, lod)
         img = target.read()[..., :3].astype(np.float32) / 255
         prof.reset()
+        client.renderer.shadow_map.invalidate()  # the profiled frame pays for a fresh shadow map
         target.use(clear=(0, 0, 0, 1))
         client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.hidden_tiles(cam, opt)),
                              cam, light, aspect, opt, profiler=prof)
         passes.append({k: vars(v).copy() for k, v in prof.passes.items()})
-        frags = sum(max(v.fragments, 0) for v in prof.passes.values())
-        passed = sum(max(v.passed, 0) for v in prof.passes.values())  # passes with box queries count none
-        quads = sum(v.triangles for k, v in prof.passes.items() if k not in ("geometry", "terrain", "sky")) // 2
+        # per screen pixel: the shadow map's fragments are its own texels', not the screen's
+        screen = {k: v for k, v in prof.passes.items() if k != "shadow"}
+        frags = sum(max(v.fragments, 0) for v in screen.values())
+        passed = sum(max(v.passed, 0) for v in screen.values())  # passes with box queries count none
+        quads = sum(v.triangles for k, v in screen.items() if k not in ("geometry", "terrain", "sky")) // 2
         row = {"world": name, "size": f"{w}x{h}", "frame": i, "wall_ms": wall, "cpu_ms": cpu, "python_ms": py_ms,
                "draw_calls": st.draw_calls, "quads": quads, "triangles": st.triangles,
-               "rasterised_px": frags / px, "passed_px": passed / px}
+               "rasterised_px": frags / px, "passed_px": passed / px,
+               "shadow_redraw_ms": prof.passes["shadow"].wall_ms if "shadow" in prof.passes else 0.0}
+        if shadows:
+            row.update(plain_wall_ms=plain_wall, plain_cpu_ms=plain_cpu)
         if reference:
             def geo():
                 target.use(clear=(0, 0, 0, 1))
@@ -142,9 +159,10 @@ def report(rows, passes, size_px):
                   f"{med('fragments') / px:.1f} | "
                   f"{'-' if med('passed') < 0 else format(med('passed') / px, '.1f')} |")
     print("\nSummary:\n")
-    print("| world | size | median fps | worst / median frame | rasterised/px median / max | geometry median ms "
+    print("| world | size | median fps | worst / median frame | rasterised/px median / max | shadow redraw ms "
+          "(share of a redrawn frame) | CPU with / without shadows (map cached) | geometry median ms "
           "| speed-up vs geometry | SSIM mean | colour err mean | pop LOD / geo |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     summary = []
     for (world, size), _ in groups.items():
         rs = [r for r in rows if r["world"] == world and r["size"] == size]
@@ -152,7 +170,11 @@ def report(rows, passes, size_px):
         fr = np.array([r["rasterised_px"] for r in rs])
         s = {"world": world, "size": size, "fps_median": 1000 / np.median(wall),
              "worst_over_median": wall.max() / np.median(wall), "rasterised_median": float(np.median(fr)),
-             "rasterised_max": float(fr.max())}
+             "rasterised_max": float(fr.max()),
+             "shadow_redraw_ms": float(np.median([r["shadow_redraw_ms"] for r in rs]))}
+        s["shadow_share"] = s["shadow_redraw_ms"] / (np.median(wall) + s["shadow_redraw_ms"])
+        if "plain_cpu_ms" in rs[0]:
+            s["shadow_cpu_ratio"] = float(np.median([r["cpu_ms"] / r["plain_cpu_ms"] for r in rs]))
         if "geo_wall_ms" in rs[0]:
             gw = np.array([r["geo_wall_ms"] for r in rs])
             pops = [(r["pop_lod"], r["pop_geo"]) for r in rs if "pop_lod" in r]
@@ -164,7 +186,9 @@ def report(rows, passes, size_px):
         summary.append(s)
         g = lambda k, f: (f.format(s[k]) if k in s else "-")  # noqa: E731
         print(f"| {world} | {size} | {s['fps_median']:.2f} | {s['worst_over_median']:.2f} | "
-              f"{s['rasterised_median']:.1f} / {s['rasterised_max']:.1f} | {g('geo_median_ms', '{:.0f}')} | "
+              f"{s['rasterised_median']:.1f} / {s['rasterised_max']:.1f} | "
+              f"{s['shadow_redraw_ms']:.0f} ({100 * s['shadow_share']:.0f}%) | {g('shadow_cpu_ratio', '{:.2f}')} | "
+              f"{g('geo_median_ms', '{:.0f}')} | "
               f"{g('speedup', '{:.1f}x')} | {g('ssim', '{:.3f}')} | {g('color_error', '{:.1f}')} | "
               f"{g('pop_ratio', '{:.2f}')} |")
     return summary
@@ -177,6 +201,7 @@ def main():
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--far", type=float, default=1500.0)
     ap.add_argument("--no-reference", action="store_true", help="skip the full-geometry frames")
+    ap.add_argument("--no-shadows", action="store_true", help="no sun shadow map (the frames of before)")
     ap.add_argument("--cache", default=None, help="server cache folder (default: the user cache)")
     ap.add_argument("--json", default=None, help="also write every number to this JSON file")
     ap.add_argument("--pictures", default=None, help="write LOD | geometry pictures of a few frames here")
@@ -194,7 +219,8 @@ def main():
             client = ForestClient(server.url, ctx, world=name)
             client.wait_ready(timeout=900)
             for size in sizes:
-                r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures)
+                r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures,
+                           shadows=not args.no_shadows)
                 rows += r
                 passes += p
             client.close()

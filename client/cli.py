@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--save-every", type=int, default=1, help="write every n-th frame as PNG (0: none)")
     ap.add_argument("--lighting", choices=("normal", "prelit", "color"), default="normal")
     ap.add_argument("--debug-lod", action="store_true", help="colour plants and tiles by LOD class")
+    ap.add_argument("--no-shadows", action="store_true",
+                    help="no sun shadow map (plants on plants and on the ground); the picture of before")
     ap.add_argument("--samples", type=int, default=None,
                     help="MSAA samples (default 4 on a GPU, 0 on llvmpipe, where 4x costs about 8x)")
     ap.add_argument("--far", type=float, default=None, help="view distance in metres (default: the path's)")
@@ -93,10 +95,15 @@ def main(argv=None) -> int:
         return 130
 
 
+def render_options(args):
+    """The renderer's options the command line asks for."""
+    from .renderer import RenderOptions
+    return RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod, shadows=not args.no_shadows)
+
+
 def run(args, url: str, out: Path, beat: Heartbeat) -> int:
     """Draw from the server at ``url``: a window when there is a display, else the headless fly-through."""
-    from .renderer import RenderOptions
-    options = RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod)
+    options = render_options(args)
     if args.headless or not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return run_headless(args, url, out, options, beat)
     from .viewer import run_window

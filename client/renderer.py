@@ -22,10 +22,12 @@ from shared.gl.shaders import load_program, release_programs
 from shared.gl.upload import set_uniforms
 from shared.plant.model import PlantModel
 from shared.render.camera import Camera
+from shared.render.canopy import card_fill, cloud_canopy, far_tile_canopy
 from shared.render.lighting import Light
 from shared.render.passes.billboards import BillboardPass, GpuCloud
 from shared.render.passes.far_tiles import FarTilePass
 from shared.render.passes.geometry import GeometryPass, GpuPlant
+from shared.render.passes.shadow_map import ShadowMap
 from shared.render.passes.terrain import TerrainPass
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
@@ -50,6 +52,7 @@ class RenderOptions:
     lighting: str = "normal"      # normal | prelit | color
     debug_lod: bool = False
     occlusion: bool = True        # skip far, horizon and middle-ring tiles the depth buffer hides
+    shadows: bool = True          # the sun's shadow map over the near and middle rings
     fog_density: float = 0.0012
     fog_color: tuple = (0.72, 0.79, 0.86)
     zenith_color: tuple = (0.36, 0.52, 0.74)
@@ -96,12 +99,15 @@ class ForestRenderer:
         self.terrain_pass = TerrainPass(ctx)
         self.far_pass: FarTilePass | None = None
         self.culler = OcclusionCuller(ctx)
+        self.shadow_map = ShadowMap(ctx)
         self.sky_prog = load_program(ctx, "sky.vert", "sky.frag")
         self.sky_vao = ctx.vertex_array(self.sky_prog, [])
         self.species: list[_Species] = []
         self.far: dict = {}
         self.horizon: dict = {}
         self.terrain: dict = {}
+        self.canopy: dict = {}     # (kind, (level, x, z)) -> GpuCanopy of a far or horizon tile's ground
+        self._fills: list[float] = []
 
     # ---- resources -------------------------------------------------------------------
     def set_species(self, models: list[PlantModel], chains: list[list[BillboardCloud]],
@@ -111,12 +117,16 @@ class ForestRenderer:
         if len({len(c) for c in chains}) > 1:
             raise ValueError(f"every species needs a chain of the same length, got {[len(c) for c in chains]}")
         self._release_species()
+        self.shadow_map.release_casters()
         self.species = [_Species(self.geometry_pass.upload(m), [self.cloud_pass.upload(c) for c in chain])
                         for m, chain in zip(models, chains)]
         if self.far_pass is not None:
             self.far_pass.release_all()
+        for kind, key in [k for k in self.canopy if k[0] == "far"]:
+            self._drop_canopy(kind, key)
         self.far = {}
         self.far_pass = FarTilePass(self.ctx, coarse)
+        self._fills = [card_fill(c) for c in coarse]
 
     def _release_species(self) -> None:
         for s in self.species:
@@ -137,9 +147,13 @@ class ForestRenderer:
         # Empty tiles (clearings) are remembered as None: on hand, nothing to draw.
         if kind == "far":
             self.far[key] = self.far_pass.upload(payload) if len(payload.indices) else None
+            if len(payload.indices):
+                self._set_canopy(kind, key, far_tile_canopy(payload, self._fills))
             return payload.nbytes
         if kind == "horizon":
             self.horizon[key] = self.horizon_pass.upload(payload) if payload.n_billboards else None
+            if payload.n_billboards:
+                self._set_canopy(kind, key, cloud_canopy(payload))
             return payload.color.nbytes + payload.normal.nbytes
         if kind == "terrain":
             gpu = self.terrain_pass.upload(*payload)
@@ -147,8 +161,19 @@ class ForestRenderer:
             return gpu.nbytes
         raise ValueError(f"unknown tile kind {kind!r}")
 
+    def _set_canopy(self, kind: str, key, canopy) -> None:
+        self._drop_canopy(kind, key)
+        self.canopy[(kind, key.key)] = self.terrain_pass.upload_canopy(*canopy)
+
+    def _drop_canopy(self, kind: str, key) -> None:
+        old = self.canopy.pop((kind, getattr(key, "key", key)), None)
+        if old is not None:
+            self.terrain_pass.release_canopy(old)
+
     def release(self, kind: str, key) -> None:
         """Release one tile's GPU objects (nothing when it is not on the GPU)."""
+        if kind in ("far", "horizon"):
+            self._drop_canopy(kind, key)
         passes = {"far": self.far_pass, "horizon": self.horizon_pass, "terrain": self.terrain_pass}
         tiles = {"far": self.far, "horizon": self.horizon, "terrain": self.terrain}.get(kind)
         if tiles is not None and key in tiles:
@@ -173,6 +198,8 @@ class ForestRenderer:
         ctx.depth_func = "<="
         ctx.disable(moderngl.CULL_FACE)
         mode = opt.lighting if opt.lighting in LIGHTING_MODES else "normal"
+        with prof.section("shadow") as cost:
+            common.update(self._shadows(frame, camera, light, opt, _Counter(st, cost)))
         with prof.section("geometry") as cost:
             self._draw_geometry(frame, common, opt, dbg, _Counter(st, cost))
         for level in range(len(self.species[0].chain) if self.species else 0):
@@ -214,10 +241,12 @@ class ForestRenderer:
             count = _Counter(st, cost)
             if opt.terrain:
                 self.terrain_pass.begin({**common, "debug_color": dbg("terrain")})
+                canopy = opt.shadows and not opt.debug_lod
                 for key in frame.terrain:
                     g = self.terrain.get(key)
                     if g is not None:
-                        count.add(self.terrain_pass.draw(g), g.n_indices // 3)
+                        c = (self.canopy.get(("far", key)) or self.canopy.get(("horizon", key))) if canopy else None
+                        count.add(self.terrain_pass.draw(g, c), g.n_indices // 3)
                         st.tiles["terrain"] += 1
         with prof.section("sky") as cost:
             # at the far plane, behind everything drawn
@@ -231,6 +260,19 @@ class ForestRenderer:
                 self.culler.query_tiles(frame.middle, camera.position, camera.forward)
         ctx.depth_func = "<"
         return st
+
+    def _shadows(self, frame, camera: Camera, light: Light, opt: RenderOptions, count: _Counter) -> dict:
+        """The shadow map's receiver uniforms; draws the map first where its fit or casters changed."""
+        casters = getattr(frame, "casters", None)
+        if not opt.shadows or casters is None or not self.species:
+            return {"shadow_on": False}
+        fit = self.shadow_map.fit_for(camera.position, light.sun_dir, casters.radius)
+
+        def clouds(f):
+            return [(self.species[s].chain[lv], rows)
+                    for s, lv, rows in casters.rows(f.basis, f.center, f.half, f.texel)]
+        count.add(*self.shadow_map.draw(fit, casters.key, clouds))
+        return self.shadow_map.uniforms()
 
     def hidden_tiles(self, camera: Camera, opt: RenderOptions) -> set:
         """Middle-ring tiles the last frame's occlusion queries found hidden (empty when off)."""
@@ -280,4 +322,5 @@ class ForestRenderer:
         self.terrain_pass.release_all()
         self.sky_vao.release()
         self.culler.release()
+        self.shadow_map.release()
         release_programs(self.ctx)

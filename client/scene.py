@@ -21,6 +21,8 @@ from shared.world.far_tile import FarTile
 from shared.wire.instances import decode_instances
 from shared.plant.species import get_species
 
+from .shadow_casters import ShadowCasters
+
 @dataclass
 class Tile:
     """One tile on hand: decoded payload, its size in bytes and its (2, 3) bounds for culling."""
@@ -49,6 +51,7 @@ class Frame:
     horizon: list = field(default_factory=list)
     terrain: list = field(default_factory=list)
     plants: dict = field(default_factory=dict)
+    casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
 
 
 def frustum_planes(vp: np.ndarray) -> np.ndarray:
@@ -226,4 +229,5 @@ class Scene:
                     lst.append((k, float(thr)))
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts
+        out.casters = ShadowCasters(self)
         return out

@@ -1,6 +1,7 @@
 // Billboards lit like the geometry they replace (paper, sec. 3): the normal
 // comes from the baked normal texture and is flipped toward the viewer.
 #include "lighting.glsl"
+#include "shadowmap.glsl"
 
 // LIGHTING (a #define, one program per mode): 0 normal texture, 1 pre-lit, 2 colour only (quad normal)
 #ifndef LIGHTING
@@ -65,7 +66,7 @@ void main() {
     if (dot(quad_n, view_dir) < 0.0) n = reflect(n, quad_n);
 #endif
     vec3 m = leaf ? leaf_material : bark_material;
-    vec3 c = shade(albedo.rgb, n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
+    vec3 c = shade(albedo.rgb, n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, plant_shadow(v_world, quad_n));
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     vec3 dc = debug_color.rgb;
 #ifdef INSTANCED

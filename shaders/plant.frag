@@ -1,4 +1,5 @@
 #include "lighting.glsl"
+#include "shadowmap.glsl"
 
 uniform sampler2D texture0;
 uniform float alpha_cutoff;
@@ -24,8 +25,8 @@ void main() {
     vec4 tex = texture(texture0, v_uv);   // an sRGB texture: the sampler returns linear colour
     if (tex.a < alpha_cutoff) discard;
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
-    vec3 c = shade(tex.rgb, normalize(v_normal), view_dir,
-                   specular, shininess, translucency, two_sided, 1.0);
+    vec3 n = normalize(v_normal);
+    vec3 c = shade(tex.rgb, n, view_dir, specular, shininess, translucency, two_sided, plant_shadow(v_world, n));
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     vec3 dc = debug_color.rgb;
 #ifdef INSTANCED

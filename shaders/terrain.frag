@@ -1,6 +1,7 @@
 // Forest floor: moss and litter by slope and a cheap procedural variation;
 // lakes where the vertex shader found the ground under water.
 #include "lighting.glsl"
+#include "shadowmap.glsl"
 uniform vec4 debug_color;
 in vec3 v_world;
 in vec3 v_normal;
@@ -35,7 +36,8 @@ void main() {
         vec3 litter = vec3(0.33, 0.26, 0.17);
         float steep = smoothstep(0.85, 0.65, n.y);
         vec3 albedo = mix(moss, litter, max(steep, 0.35 * v));
-        c = shade(srgb_to_linear(albedo), n, view_dir, 0.0, 1.0, 0.0, false, 1.0);
+        c = shade(srgb_to_linear(albedo), n, view_dir, 0.0, 1.0, 0.0, false,
+                  ground_shadow(v_world, n) * canopy_factor(v_world));
     }
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from client import cli
 from client.cli import main as view_main
 from client.local_server import LocalServer, free_port
 from client.startup import Heartbeat, normalise_url, wait_for_server
@@ -178,3 +179,12 @@ def test_the_servers_reason_is_its_error_line_or_its_exception(tmp_path):
     assert log_reason(log) == "OSError: [Errno 98] Address in use"
     log.write_text("INFO started\n")
     assert log_reason(log) is None and log_reason(tmp_path / "missing.log") is None
+
+
+@pytest.mark.parametrize("flags, shadows", [([], True), (["--no-shadows"], False)])
+def test_no_shadows_turns_the_shadow_map_off(flags, shadows, monkeypatch):
+    seen = {}
+    monkeypatch.setattr(cli, "wait_for_server", lambda url, wait: None)
+    monkeypatch.setattr(cli, "run", lambda args, url, out, beat: 0 if seen.setdefault("opt", cli.render_options(args)) else 1)
+    assert cli.main(["--server", "127.0.0.1:9", "--headless", *flags]) == 0
+    assert seen["opt"].shadows is shadows

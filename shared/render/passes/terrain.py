@@ -12,6 +12,8 @@ import numpy as np
 
 from shared.gl.shaders import load_program
 from shared.gl.upload import set_uniforms
+from shared.render.canopy import EXTINCTION
+from shared.render.passes.shadow_map import CANOPY_UNIT
 from shared.world.terrain import terrain_tile_mesh
 
 
@@ -27,6 +29,14 @@ class GpuTerrainTile:
     @property
     def nbytes(self) -> int:
         return self.vbo.size + self.ibo.size
+
+
+@dataclass
+class GpuCanopy:
+    """A far or horizon tile's leaf-area grid on the GPU, for the ground under it."""
+
+    texture: moderngl.Texture
+    uniforms: dict
 
 
 class TerrainPass:
@@ -55,10 +65,28 @@ class TerrainPass:
         set_uniforms(self.prog, {**frame_uniforms,
                                  "water_level": -1e9 if self.water_level is None else float(self.water_level)})
 
-    def draw(self, gpu: GpuTerrainTile) -> int:
-        """One draw call for the tile."""
+    def draw(self, gpu: GpuTerrainTile, canopy: GpuCanopy | None = None) -> int:
+        """One draw call for the tile; ``canopy`` darkens the ground under a far or horizon tile."""
+        if canopy is None:
+            set_uniforms(self.prog, {"canopy_on": False})
+        else:
+            canopy.texture.use(CANOPY_UNIT)
+            set_uniforms(self.prog, canopy.uniforms)
         gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         return 1
+
+    def upload_canopy(self, lai: np.ndarray, lo, size, height: float) -> GpuCanopy:
+        """A (G, G) leaf area grid (rows along z) over the ground box lo (x, z) .. lo + size."""
+        g = np.ascontiguousarray(lai, dtype="f4")
+        tex = self.ctx.texture((g.shape[1], g.shape[0]), 1, g.tobytes(), dtype="f4")
+        tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        tex.repeat_x = tex.repeat_y = False
+        return GpuCanopy(tex, {"canopy_on": True, "canopy_map": CANOPY_UNIT,
+                               "canopy_box": (float(lo[0]), float(lo[1]), 1.0 / float(size[0]), 1.0 / float(size[1])),
+                               "canopy_params": (float(height), EXTINCTION)})
+
+    def release_canopy(self, canopy: GpuCanopy) -> None:
+        canopy.texture.release()
 
     def release(self, gpu: GpuTerrainTile) -> None:
         """Release one tile's GL objects."""

@@ -9,6 +9,7 @@ import numpy as np
 
 from shared.render.camera import Camera
 from shared.render.lighting import Light
+from shared.render.passes.shadow_map import CANOPY_UNIT, SHADOW_UNIT
 
 NO_DEBUG = (0.0, 0.0, 0.0, 0.0)
 
@@ -20,4 +21,6 @@ def view_uniforms(camera: Camera, light: Light, aspect: float, fog: tuple | None
             "m_model": np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64),
             "camera_pos": camera.position, "view_forward": camera.forward, "ortho": camera.is_ortho,
             "fog_color": tuple(fog[0]) if fog else (0.0, 0.0, 0.0), "fog_density": float(fog[1]) if fog else 0.0,
-            "fog_origin": camera.position, "debug_color": tuple(debug_color), **light.uniforms()}
+            "fog_origin": camera.position, "debug_color": tuple(debug_color), **light.uniforms(),
+            # no sun shadow map unless the renderer adds one; its sampler never shares unit 0 with texture0
+            "shadow_on": False, "shadow_map": SHADOW_UNIT, "canopy_on": False, "canopy_map": CANOPY_UNIT}
