@@ -18,6 +18,8 @@ from shared.world.tiles import NEAR, LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction
 from shared.plant.species import get_species
 
+from .shadow_casters import ShadowCasters
+
 @dataclass
 class Tile:
     """One tile on hand: decoded payload, its size in bytes and its (2, 3) bounds for culling."""
@@ -46,6 +48,7 @@ class Frame:
     horizon: list = field(default_factory=list)
     terrain: list = field(default_factory=list)
     plants: dict = field(default_factory=dict)
+    casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
 
 
 def frustum_planes(vp: np.ndarray) -> np.ndarray:
@@ -200,4 +203,5 @@ class Scene:
                     lst.append((k, float(thr)))
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts
+        out.casters = ShadowCasters(self)
         return out
