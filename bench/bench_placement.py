@@ -1,6 +1,6 @@
 """Implicit forest placement speed, encoding size and memory.
 
-    .venv/bin/python bench/bench_placement.py [--repeat 3]
+    PYTHONPATH=. .venv/bin/python bench/bench_placement.py [--repeat 3] [--against main] [--heap] [--quick]
 
 Prints markdown tables: per world, positions per second generated tile by
 tile (``plants_in_tile``, every tile of the world in rows, from cold block
@@ -9,16 +9,36 @@ time p50 / p99, bytes per plant of encoded instance tiles; then count_plants
 time for forest-1000 and the peak traced memory of counting forest-1000
 against holding all its positions (and of counting 1 km^2 of the endless
 world, about ten times as many plants, to show that counting stays flat).
+
+``--against REV`` first prints old against new: the ``shared`` package of git
+revision REV is loaded into this process beside the imported one (this
+checkout's with PYTHONPATH=.; the table names its path), and both
+generate every tile of mixed-300, forest-1000 and endless tile by tile and
+count them, alternating round by round (the machine's 2 cores are shared, so
+only ratios within a run mean much), in plants per CPU second of this
+process (time.process_time), best of --repeat rounds. ``--heap`` then runs the
+working tree's tile-by-tile generation in two fresh processes, with and
+without :func:`shared.world.heap.keep_freed_memory`, and prints their user
+and system CPU time and minor page faults. ``--quick`` stops there.
 """
 from __future__ import annotations
 
 import argparse
+import atexit
+import importlib
+import io
+import json
 import os
 import platform
 import shlex
+import shutil
+import subprocess
 import sys
+import tarfile
+import tempfile
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
@@ -78,6 +98,99 @@ def bench_world(world, repeat):
                 bpp=encoded / max(sizes, 1))
 
 
+def load_revision(rev):
+    """(placement, BUILTIN_WORLDS) of the ``shared`` package at git revision rev,
+    imported beside the current one: its modules are swapped out of
+    sys.modules while it imports, so each copy keeps its own classes."""
+    root = Path(__file__).resolve().parents[1]
+    data = subprocess.run(["git", "archive", rev, "shared"], cwd=root, capture_output=True, check=True).stdout
+    where = tempfile.mkdtemp(prefix="bench_placement_")
+    atexit.register(shutil.rmtree, where, True)
+    tarfile.open(fileobj=io.BytesIO(data)).extractall(where, filter="data")
+    ours = {k: sys.modules.pop(k) for k in list(sys.modules) if k == "shared" or k.startswith("shared.")}
+    sys.path.insert(0, where)
+    try:
+        placement = importlib.import_module("shared.world.placement")
+        spec = importlib.import_module("shared.world.spec")
+    finally:
+        for k in [k for k in sys.modules if k == "shared" or k.startswith("shared.")]:
+            del sys.modules[k]
+        sys.modules.update(ours)
+        sys.path.remove(where)
+    return placement, spec.BUILTIN_WORLDS
+
+
+def against(rev, repeat):
+    """Old (revision rev) against new, alternating: tile by tile and counted, plants / CPU s."""
+    import shared.world.placement as new
+    old, old_worlds = load_revision(rev)
+    variants = (("old", old, old_worlds), ("new", new, BUILTIN_WORLDS))
+    print(f"old = {rev}, new = {Path(new.__file__).parents[2]}; plants per CPU second, "
+          f"best of {repeat} alternating rounds\n")
+    print("| world | positions | tile by tile, old | tile by tile, new | new / old "
+          "| whole-world count, old | whole-world count, new | new / old |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for name in ("mixed-300", "forest-1000", "endless"):
+        best = {(tag, what): float("inf") for tag, _, _ in variants for what in ("tiles", "count")}
+        sizes = set()
+        for _ in range(repeat):
+            for tag, placement, worlds in variants:
+                world = worlds[name]
+                placement._tile_block.cache_clear()  # every round from cold blocks, as in bench_world
+                t = time.process_time()
+                n = sum(len(placement.plants_in_tile(world, tx, tz)) for tx, tz in world_tiles(world))
+                best[tag, "tiles"] = min(best[tag, "tiles"], time.process_time() - t)
+                t = time.process_time()
+                c = placement.count_plants(world, region_of(world))
+                best[tag, "count"] = min(best[tag, "count"], time.process_time() - t)
+                sizes |= {n, sum(c.values())}
+        assert len(sizes) == 1, f"{name}: old and new, tiles and counts disagree: {sizes}"
+        n = sizes.pop()
+        rate = {k: n / v / 1e6 for k, v in best.items()}
+        print(f"| {name} | {n:,} | {rate['old', 'tiles']:.2f} M | {rate['new', 'tiles']:.2f} M "
+              f"| {rate['new', 'tiles'] / rate['old', 'tiles']:.2f} | {rate['old', 'count']:.2f} M "
+              f"| {rate['new', 'count']:.2f} M | {rate['new', 'count'] / rate['old', 'count']:.2f} |")
+    print()
+
+
+# One tile-by-tile pass (after a warm-up pass) in a fresh process: argv world
+# name, "keep" or "default", tiles as JSON. "default" stubs keep_freed_memory
+# out before placement is imported, so glibc keeps its own thresholds.
+HEAP_CHILD = """
+import json, resource, sys
+import shared.world.heap as heap
+if sys.argv[2] == "default":
+    heap.keep_freed_memory = lambda: False
+from shared.world import placement
+from shared.world.spec import BUILTIN_WORLDS
+world, tiles = BUILTIN_WORLDS[sys.argv[1]], json.loads(sys.argv[3])
+for run in range(2):
+    placement._tile_block.cache_clear()
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
+    n = sum(len(placement.plants_in_tile(world, tx, tz)) for tx, tz in tiles)
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps([n, r1.ru_utime - r0.ru_utime, r1.ru_stime - r0.ru_stime, r1.ru_minflt - r0.ru_minflt]))
+"""
+
+
+def heap_effect():
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]))
+    print("tile by tile in a fresh process, the second of two passes, with glibc's thresholds "
+          "(default) and with keep_freed_memory (keep)\n")
+    print("| world | thresholds | user CPU ms | system CPU ms | minor faults | plants / CPU s |")
+    print("|---|---|---:|---:|---:|---:|")
+    for name in ("mixed-300", "forest-1000", "endless"):
+        tiles = json.dumps(world_tiles(BUILTIN_WORLDS[name]))
+        for mode in ("default", "keep"):
+            out = subprocess.run([sys.executable, "-c", HEAP_CHILD, name, mode, tiles], env=env, cwd=root,
+                                 capture_output=True, text=True, check=True).stdout
+            n, user, system, faults = json.loads(out)
+            print(f"| {name} | {mode} | {user * 1e3:.0f} | {system * 1e3:.0f} | {faults:,} "
+                  f"| {n / (user + system) / 1e6:.2f} M |")
+    print()
+
+
 def peak_memory(fn):
     tracemalloc.start()
     tracemalloc.reset_peak()
@@ -90,10 +203,20 @@ def peak_memory(fn):
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--against", metavar="REV", help="also time the shared package of git revision REV")
+    ap.add_argument("--heap", action="store_true", help="also compare glibc's heap thresholds (fresh processes)")
+    ap.add_argument("--quick", action="store_true", help="only the --against and --heap tables")
     args = ap.parse_args()
     print("$ " + shlex.join([".venv/bin/python", *sys.argv]))
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"python {platform.python_version()}, numpy {np.__version__}; single thread\n")
+          f"python {platform.python_version()}, numpy {np.__version__}; single thread; "
+          f"load average {os.getloadavg()[0]:.1f}\n")
+    if args.against:
+        against(args.against, args.repeat)
+    if args.heap:
+        heap_effect()
+    if args.quick:
+        return
 
     print("| world | tiles | positions | tile by tile, positions / s | whole-world count, positions / s "
           "| tile p50 ms | tile p99 ms | encoded bytes / plant |")

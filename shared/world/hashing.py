@@ -60,24 +60,28 @@ def derive_key(*parts: int | float | str) -> int:
 
 def mix64(h: np.ndarray) -> np.ndarray:
     """splitmix64 finaliser, in place on a uint64 array (wraps silently); returns it."""
-    h ^= h >> _S30
+    t = h >> _S30  # one scratch array for the three shifts: a third of the memory traffic
+    h ^= t
     h *= _M1
-    h ^= h >> _S27
+    np.right_shift(h, _S27, out=t)
+    h ^= t
     h *= _M2
-    h ^= h >> _S31
+    np.right_shift(h, _S31, out=t)
+    h ^= t
     return h
 
 
-def hash_ints(key: int, *ints: np.ndarray) -> np.ndarray:
+def hash_ints(key: int | np.ndarray, *ints: np.ndarray) -> np.ndarray:
     """64-bit hash of ``key`` and integer arrays (broadcast together).
 
-    key: Python int in [0, 2**64). ints: integer arrays of any broadcastable
-    shapes (negative values are fine: they wrap to uint64). Returns a uint64
-    array of the broadcast shape (at least 1-d, so numpy never warns about
-    scalar overflow). Each input goes through a full splitmix64 round, so
-    neighbouring integers give unrelated hashes. Each round runs at the shape
-    broadcast so far, so hashing a grid from its row and column indices costs
-    one full-size round, not two.
+    key: Python int in [0, 2**64), or a uint64 array broadcast with the ints
+    (one key per element: several streams hashed in one call). ints: integer
+    arrays of any broadcastable shapes (negative values are fine: they wrap
+    to uint64). Returns a uint64 array of the broadcast shape (at least 1-d,
+    so numpy never warns about scalar overflow). Each input goes through a
+    full splitmix64 round, so neighbouring integers give unrelated hashes.
+    Each round runs at the shape broadcast so far, so hashing a grid from its
+    row and column indices costs one full-size round, not two.
     """
     if not ints:
         raise ValueError("hash_ints needs at least one integer array")
@@ -85,7 +89,8 @@ def hash_ints(key: int, *ints: np.ndarray) -> np.ndarray:
     for a in arrs:
         if a.dtype.kind not in "iu":
             raise ValueError(f"hash_ints: integer arrays required, got dtype {a.dtype}")
-    h = mix64(arrs[0].astype(np.uint64) * GOLDEN ^ np.uint64(key & _MASK64))
+    k = key if isinstance(key, np.ndarray) and key.dtype == np.uint64 else np.uint64(key & _MASK64)
+    h = mix64(arrs[0].astype(np.uint64) * GOLDEN ^ k)
     for a in arrs[1:]:
         h = mix64(h ^ a.astype(np.uint64) * GOLDEN)
     return h

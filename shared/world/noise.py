@@ -27,10 +27,21 @@ _GRAD = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [_D, _D], [-_D, _D], [_D, -_
 # micrometres of height; lattice indices and cell fractions stay float64.
 _GX = np.ascontiguousarray(_GRAD[:, 0], dtype=np.float32)
 _GZ = np.ascontiguousarray(_GRAD[:, 1], dtype=np.float32)
+_S61 = np.uint64(61)     # the top 3 bits of a lattice hash pick its gradient
+_TABLE = 4096            # lattice points worth hashing once per call rather than per corner
+_POINTS = 10000          # points x octaves worth evaluating in one pass (measured)
 
 
 def _fade(t):
-    return t * t * t * (t * (t * np.float32(6) - np.float32(15)) + np.float32(10))
+    """t**3 (t (6 t - 15) + 10), as ((t t) t) ((t (t 6 - 15)) + 10), in place on two buffers."""
+    a = t * t
+    a *= t
+    b = t * np.float32(6)
+    b -= np.float32(15)
+    b *= t
+    b += np.float32(10)
+    a *= b
+    return a
 
 
 def _dfade(t):
@@ -40,17 +51,18 @@ def _dfade(t):
 def _corner_gradients(key: int, ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
     """(8, N) gradients (x, z) of the corners 00, 10, 01, 11 of lattice cells (ix, iz).
 
-    The hash of a lattice point is hash_ints(key, i, k) on either path below,
-    so values never depend on which other points are evaluated with them.
+    The hash of a lattice point is hash_ints(key, i, k) on either path below
+    and in :func:`_octave_corners`, so values never depend on which other
+    points are evaluated with them.
     """
     n = ix.shape[0]
     ax, az = int(ix.min()), int(iz.min())
     w, hgt = int(ix.max()) - ax + 2, int(iz.max()) - az + 2
-    if w * hgt <= max(4096, n):
+    if w * hgt <= max(_TABLE, n):
         # Points of a tile share few lattice points: hash those once and gather.
         lx = np.arange(ax, ax + w, dtype=np.int64)
         lz = np.arange(az, az + hgt, dtype=np.int64)
-        g = (hash_ints(key, lx[None, :], lz[:, None]) >> np.uint64(61)).astype(np.intp)
+        g = (hash_ints(key, lx[None, :], lz[:, None]) >> _S61).astype(np.intp)
         gx, gz = _GX[g], _GZ[g]
         table = np.stack([gx[:-1, :-1], gz[:-1, :-1], gx[:-1, 1:], gz[:-1, 1:],
                           gx[1:, :-1], gz[1:, :-1], gx[1:, 1:], gz[1:, 1:]]).reshape(8, -1)
@@ -59,45 +71,100 @@ def _corner_gradients(key: int, ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
     hx0 = hash_ints(key, ix)
     hx1 = hash_ints(key, ix + 1)
     for k, (hx, dz) in enumerate(((hx0, 0), (hx1, 0), (hx0, 1), (hx1, 1))):
-        g = (mix64(hx ^ (iz + dz).astype(np.uint64) * GOLDEN) >> np.uint64(61)).astype(np.intp)
+        g = (mix64(hx ^ (iz + dz).astype(np.uint64) * GOLDEN) >> _S61).astype(np.intp)
         out[2 * k] = _GX[g]
         out[2 * k + 1] = _GZ[g]
     return out
 
 
-def _perlin(key: int, x: np.ndarray, z: np.ndarray, grad: bool):
-    """2D gradient noise at lattice coordinates x, z (1-d float64 arrays, N >= 1).
+def _octave_corners(keys: tuple[int, ...], ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
+    """(8, O, N) corner gradients, as :func:`_corner_gradients` of each octave
+    row of ix, iz ((O, N) lattice cells, octave o hashed under keys[o]).
 
-    Returns n, or (n, dn/dx, dn/dz) when ``grad``; |n| <= sqrt(2)/2.
+    Where every octave's points share few lattice points (a tile's), the
+    lattice points of all octaves are hashed in one call and gathered in one:
+    the same values with a handful of numpy calls instead of a dozen per octave.
+    """
+    o, n = ix.shape
+    if o == 1:
+        return _corner_gradients(keys[0], ix[0], iz[0])[:, None, :]
+    ax, az = ix.min(axis=1), iz.min(axis=1)
+    w, hgt = ix.max(axis=1) - ax + 2, iz.max(axis=1) - az + 2
+    sizes = w * hgt
+    if int(sizes.max()) > max(_TABLE, n):
+        return np.stack([_corner_gradients(k, ix[r], iz[r]) for r, k in enumerate(keys)], axis=1)
+    # Lattice points of every octave's box, flat, rows of z, one box after another.
+    base = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    total = int(sizes.sum())
+    r = np.repeat(np.arange(o), sizes)
+    local = np.arange(total) - base[r]
+    lx = ax[r] + local % w[r]
+    lz = az[r] + local // w[r]
+    g = (hash_ints(np.repeat(np.array(keys, np.uint64), sizes), lx, lz) >> _S61).astype(np.intp)
+    # Per lattice point, the gradients of the cell it is corner 00 of (rows
+    # 00x, 00z, 10x, 10z, 01x, 01z, 11x, 11z); a box's last row and column are
+    # never a cell's corner 00, so their clipped entries are never read.
+    step = np.stack([np.zeros(o, np.int64), np.ones(o, np.int64), w, w + 1])[:, r]
+    c = np.minimum(np.arange(total) + step, total - 1)
+    gx, gz = _GX[g[c]], _GZ[g[c]]                                        # (4, L)
+    table = np.stack([gx, gz], axis=1).reshape(8, total)
+    f = (iz - az[:, None]) * w[:, None] + (ix - ax[:, None]) + base[:, None]
+    return np.take(table, f.reshape(-1), axis=1).reshape(8, o, n)
+
+
+def _perlin(keys: tuple[int, ...], x: np.ndarray, z: np.ndarray, grad: bool):
+    """2D gradient noise of each octave row: x, z (O, N) float64 lattice
+    coordinates, row o hashed under keys[o].
+
+    Returns n (O, N) float32, or (n, dn/dx, dn/dz) when ``grad``; |n| <= sqrt(2)/2.
     """
     fx0 = np.floor(x)
     fz0 = np.floor(z)
     fx = (x - fx0).astype(np.float32)
     fz = (z - fz0).astype(np.float32)
-    g00x, g00z, g10x, g10z, g01x, g01z, g11x, g11z = _corner_gradients(
-        key, fx0.astype(np.int64), fz0.astype(np.int64))
+    corners = _octave_corners(keys, fx0.astype(np.int64), fz0.astype(np.int64))
+    g00x, g00z, g10x, g10z, g01x, g01z, g11x, g11z = corners
     fx1 = fx - np.float32(1)
     fz1 = fz - np.float32(1)
+    u = _fade(fx)
+    v = _fade(fz)
+    if not grad:
+        # The operations of the gradient path below, in place on the freshly
+        # gathered corners: no temporaries, the same float32 results.
+        for cx, cz, px, pz in ((g00x, g00z, fx, fz), (g10x, g10z, fx1, fz), (g01x, g01z, fx, fz1), (g11x, g11z, fx1, fz1)):
+            cx *= px
+            cz *= pz
+            cx += cz
+        n00, n10, n01, n11 = g00x, g10x, g01x, g11x
+        n10 -= n00        # d10
+        n10 *= u
+        n10 += n00        # a
+        n11 -= n01        # d11
+        n11 *= u
+        n11 += n01        # b
+        n11 -= n10        # b - a
+        n11 *= v
+        n11 += n10        # n
+        return n11
     n00 = g00x * fx + g00z * fz
     n10 = g10x * fx1 + g10z * fz
     n01 = g01x * fx + g01z * fz1
     n11 = g11x * fx1 + g11z * fz1
-    u = _fade(fx)
-    v = _fade(fz)
-    a = n00 + u * (n10 - n00)
-    b = n01 + u * (n11 - n01)
-    n = a + v * (b - a)
-    if not grad:
-        return n
+    d10 = n10 - n00
+    d11 = n11 - n01
+    a = n00 + u * d10
+    b = n01 + u * d11
+    ba = b - a
+    n = a + v * ba
     du = _dfade(fx)
     dv = _dfade(fz)
     # d/dx of the bilinear blend of the four corner planes.
-    ax = g00x + u * (g10x - g00x) + du * (n10 - n00)
-    bx = g01x + u * (g11x - g01x) + du * (n11 - n01)
+    ax = g00x + u * (g10x - g00x) + du * d10
+    bx = g01x + u * (g11x - g01x) + du * d11
     az = g00z + u * (g10z - g00z)
     bz = g01z + u * (g11z - g01z)
     dnx = ax + v * (bx - ax)
-    dnz = az + v * (bz - az) + dv * (b - a)
+    dnz = az + v * (bz - az) + dv * ba
     return n, dnx, dnz
 
 
@@ -125,24 +192,31 @@ def fbm(key: int, x, z, wavelength: float, octaves: int = 1, lacunarity: float =
     if x.size == 0:
         e = np.zeros(shape)
         return e if not grad else (e, e.copy(), e.copy())
+    keys = _octave_keys(key, int(octaves))
+    amps, freqs = [], []
+    amp, freq = 1.0, 1.0 / wavelength
+    for _ in keys:
+        amps.append(amp)
+        freqs.append(freq)
+        amp *= gain
+        freq *= lacunarity
     total = np.zeros(x.shape)
     gx = np.zeros(x.shape) if grad else None
     gz = np.zeros(x.shape) if grad else None
-    norm = 0.0
-    amp = 1.0
-    freq = 1.0 / wavelength
-    for o, k in enumerate(_octave_keys(key, int(octaves))):
-        if grad:
-            n, dx, dz = _perlin(k, x * freq, z * freq, True)
-            gx += (amp * freq) * dx
-            gz += (amp * freq) * dz
-        else:
-            n = _perlin(k, x * freq, z * freq, False)
-        total += amp * n
-        norm += amp
-        amp *= gain
-        freq *= lacunarity
-    s = np.sqrt(2.0) / norm  # |perlin| <= sqrt(2)/2, so the sum stays in [-1, 1]
+    # Few points (a tree rule's in a tile): all octaves in one pass, which
+    # saves the per-call overhead of a dozen numpy calls per octave; many
+    # points: one octave at a time, whose temporaries stay small enough for
+    # the caches. Each point's value comes from the same float operations.
+    groups = [range(len(keys))] if len(keys) * x.shape[0] <= _POINTS else [range(o, o + 1) for o in range(len(keys))]
+    for group in groups:
+        f = freqs[group[0]] if len(group) == 1 else np.array([freqs[o] for o in group])[:, None]
+        res = _perlin(tuple(keys[o] for o in group), x[None, :] * f, z[None, :] * f, grad)
+        for row, o in enumerate(group):
+            total += amps[o] * (res[0][row] if grad else res[row])
+            if grad:
+                gx += (amps[o] * freqs[o]) * res[1][row]
+                gz += (amps[o] * freqs[o]) * res[2][row]
+    s = np.sqrt(2.0) / sum(amps)  # |perlin| <= sqrt(2)/2, so the sum stays in [-1, 1]
     if not grad:
         return (total * s).reshape(shape)
     return (total * s).reshape(shape), (gx * s).reshape(shape), (gz * s).reshape(shape)

@@ -56,6 +56,7 @@ from scipy.special import ndtr
 
 from shared.wire.instances import TilePlants, check_tile_index
 from shared.world.hashing import derive_key, hash_ints, mix64
+from shared.world.heap import keep_freed_memory
 from shared.world.noise import fbm
 from shared.world.spec import MAX_ABS_COORD, WorldSpec
 from shared.world.terrain import height, height_and_gradient, height_bounds
@@ -97,7 +98,11 @@ _MASK_STEPS = 16                        # mask lattice nodes per scale_m
 _CHUNK = 64                             # mask lattice cells per cached chunk side
 _MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is ~uniform
 _DENSE_COST = 3.0                       # a cell visited by _block against one by _near (measured)
-_BLOCKS = 8                             # cached blocks of tiles: <= 2e5 cells, about 2 MiB, each
+# A block of tiles allocates and frees some MiB of temporaries per numpy
+# call: kept mapped for the next call, not faulted in afresh (see heap).
+keep_freed_memory()
+_BLOCK_CELLS = 2.5e5                    # candidate cells per block of tiles (2 x 2 tiles of mixed-300)
+_BLOCKS = 8                             # cached blocks of tiles: about 2 MiB each
 
 
 @dataclass(frozen=True)
@@ -234,9 +239,18 @@ def _field(key: int, scale_m: float, x, z) -> np.ndarray:
     else:  # scattered points: evaluate their corner nodes directly (same values)
         v00, v10, v01, v11 = (_mask_nodes(key, scale_m, ix + a, iz + b).astype(np.float64)
                               for a, b in ((0, 0), (1, 0), (0, 1), (1, 1)))
-    a = v00 + fx * (v10 - v00)
-    b = v01 + fx * (v11 - v01)
-    return (a + fz * (b - a)).reshape(shape)
+    # a = v00 + fx (v10 - v00), b likewise, a + fz (b - a): in place on the
+    # fresh corner arrays, the same float64 operations.
+    v10 -= v00
+    v10 *= fx
+    v10 += v00
+    v11 -= v01
+    v11 *= fx
+    v11 += v01
+    v11 -= v10
+    v11 *= fz
+    v11 += v10
+    return v11.reshape(shape)
 
 
 def _check_tile(world: WorldSpec, tx, tz):
@@ -266,35 +280,55 @@ def _candidates(plan: _Plan, box, blockers=()):
     h = hash_ints(plan.key, ix[None, :], iz[:, None]).reshape(-1)   # padded grid, flat
     # Jitter as 24-bit fractions of the cell: exact in float32, so distances
     # can be taken in cell units in float32 and stay exactly symmetric.
-    ux = (h >> _S40).astype(np.float32) * _INV24
-    uz = ((h >> _S16).astype(np.uint32) & _LOW24_32).astype(np.float32) * _INV24
+    ux = (h >> _S40).astype(np.float32)
+    ux *= _INV24
+    uz = (h >> _S16).astype(np.uint32)
+    uz &= _LOW24_32
+    uz = uz.astype(np.float32)
+    uz *= _INV24
     g = mix64(h ^ _SALT_PRIORITY)
     prio = (g >> _S32).astype(np.uint32)
     if plan.keep32 < 2**32:  # the low 32 bits, as uint32: half the memory traffic
         dead = g.astype(np.uint32) >= np.uint32(plan.keep32)
     else:
         dead = np.zeros(n, bool)
+    del g  # freed before the scratch arrays below: a lower peak
     # Each neighbour pair once, for both of its cells, on the flat grid: a
     # pair that wraps around a row end joins two ring cells, whose results
-    # are never read.
+    # are never read. Scratch arrays are reused by the four offsets.
+    t_buf, s_buf = np.empty(n, np.float32), np.empty(n, np.float32)
+    close_buf, kill_buf = np.empty(n, bool), np.empty(n, bool)
     for dx, dz in _HALF:
         o = dz * w + dx
+        m = n - o
+        t, s, close, kill = t_buf[:m], s_buf[:m], close_buf[:m], kill_buf[:m]
         # (d + (u_b - u_a)) is exactly the negative of (-d + (u_a - u_b)).
-        t = ux[o:] - ux[:n - o]
+        np.subtract(ux[o:], ux[:m], out=t)
         t += np.float32(dx)
         t *= t
-        s = uz[o:] - uz[:n - o]
+        np.subtract(uz[o:], uz[:m], out=s)
         s += np.float32(dz)
         s *= s
         t += s
-        close = t < plan.rho2
-        pa, pb = prio[:n - o], prio[o:]
+        np.less(t, plan.rho2, out=close)
+        pa, pb = prio[:m], prio[o:]
         # >= : equal priorities remove both, which keeps the rule symmetric.
-        dead[:n - o] |= close & (pb >= pa)
-        dead[o:] |= close & (pa >= pb)
+        np.greater_equal(pb, pa, out=kill)
+        kill &= close
+        dead[:m] |= kill
+        np.greater_equal(pa, pb, out=kill)
+        kill &= close
+        dead[o:] |= kill
+    del t_buf, s_buf, close_buf, kill_buf  # likewise, before the positions
     # Positions of every cell, exactly as a survivor's would be computed alone.
-    gx = ((ix[None, :] + ux.reshape(-1, w).astype(np.float64)) * c).reshape(-1)
-    gz = ((iz[:, None] + uz.reshape(-1, w).astype(np.float64)) * c).reshape(-1)
+    gx = ux.reshape(-1, w).astype(np.float64)
+    gx += ix[None, :]
+    gx *= c
+    gx = gx.reshape(-1)
+    gz = uz.reshape(-1, w).astype(np.float64)
+    gz += iz[:, None]
+    gz *= c
+    gz = gz.reshape(-1)
     for bx, bz, rad in blockers:
         _block(dead, gx, gz, w, ix0 - 1, iz0 - 1, c, bx, bz, rad)
     ring = dead.reshape(-1, w)
@@ -486,7 +520,13 @@ def _near(grid, x, z, rad):
     hit = np.zeros(x.shape[0], bool)
     for off in (-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
         f = flat + off
-        d2 = (np.take(gx, f) - x) ** 2 + (np.take(gz, f) - z) ** 2
+        d2 = np.take(gx, f)
+        d2 -= x
+        d2 *= d2
+        e = np.take(gz, f)
+        e -= z
+        e *= e
+        d2 += e
         hit |= d2 < r2
     near[some] = hit
     return near
@@ -533,9 +573,11 @@ def _tile_block(world: WorldSpec, bx: int, bz: int, n: int):
     z = np.concatenate([arrays[i][1] for i in sorted(arrays)])
     kx = np.searchsorted(np.array([(bx + k) * ts for k in range(1, n)]), x, side="right")
     kz = np.searchsorted(np.array([(bz + k) * ts for k in range(1, n)]), z, side="right")
-    tile = kz * n + kx
+    # uint16 keys (n <= 16): numpy's stable sort is then a radix sort, some
+    # 10 times faster than on int64, and the same order.
+    tile = (kz * n + kx).astype(np.uint16)
     order = np.argsort(tile, kind="stable")
-    starts = np.searchsorted(tile[order], np.arange(n * n + 1))
+    starts = np.concatenate([[0], np.cumsum(np.bincount(tile, minlength=n * n))])
     fields = (plants.positions, plants.rotation, plants.scale, plants.species)
     return TilePlants(*(np.take(a, order, axis=0) for a in fields)), starts
 
@@ -613,12 +655,19 @@ def tiles_in_region(world: WorldSpec, region=None) -> Iterator[tuple[int, int]]:
 
 @lru_cache(maxsize=64)
 def _block_side(world: WorldSpec) -> int:
-    """Tiles per side of the blocks generated at once: up to about 2e5
-    candidate cells each, so per-call overhead is amortised while the peak
-    memory stays about 10 MiB whatever the region."""
+    """Tiles per side of the blocks generated at once: up to about
+    _BLOCK_CELLS candidate cells each, so per-call overhead is amortised
+    while the peak memory stays about 16 MiB whatever the region. A bounded
+    world is cut into as few blocks per side as that allows, of equal sides
+    (20 tiles: 4 blocks of 5, not 6 + 6 + 6 + 2, whose halos cost more)."""
     cells = sum((world.tile_size / p.cell) ** 2 for p in _plans(world)
                 if world.species[p.index].density > 0.0)
-    return max(1, min(16, int(math.sqrt(2e5 / max(cells, 1.0)))))
+    n = max(1, min(16, int(math.sqrt(_BLOCK_CELLS / max(cells, 1.0)))))
+    if world.extent is not None:
+        tx0, tz0, tx1, tz1 = _tile_range(world, world.extent)
+        span = max(tx1 - tx0, tz1 - tz0) + 1
+        n = -(-span // -(-span // n))
+    return n
 
 
 @lru_cache(maxsize=64)
