@@ -154,13 +154,13 @@ def against(rev, repeat):
 
 
 # One tile-by-tile pass (after a warm-up pass) in a fresh process: argv world
-# name, "keep" or "default", tiles as JSON. "default" stubs keep_freed_memory
-# out before placement is imported, so glibc keeps its own thresholds.
+# name, "keep" or "default", tiles as JSON. "keep" calls keep_freed_memory first, as
+# the server's processes do; "default" leaves glibc's thresholds alone.
 HEAP_CHILD = """
 import json, resource, sys
 import shared.world.heap as heap
-if sys.argv[2] == "default":
-    heap.keep_freed_memory = lambda: False
+if sys.argv[2] == "keep":
+    heap.keep_freed_memory()
 from shared.world import placement
 from shared.world.spec import BUILTIN_WORLDS
 world, tiles = BUILTIN_WORLDS[sys.argv[1]], json.loads(sys.argv[3])
@@ -207,6 +207,8 @@ def main() -> None:
     ap.add_argument("--heap", action="store_true", help="also compare glibc's heap thresholds (fresh processes)")
     ap.add_argument("--quick", action="store_true", help="only the --against and --heap tables")
     args = ap.parse_args()
+    from shared.world.heap import keep_freed_memory
+    keep_freed_memory()  # as the server's processes do
     print("$ " + shlex.join([".venv/bin/python", *sys.argv]))
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"python {platform.python_version()}, numpy {np.__version__}; single thread; "

@@ -42,6 +42,8 @@ def main(argv=None) -> int:
     b.add_argument("--dask", default=None, help="a Dask scheduler address to bake on instead of local workers")
     b.add_argument("--summary", default="prebake-summary.json")
     args = ap.parse_args(glue_negative_values(list(sys.argv[1:] if argv is None else argv)))
+    from shared.world.heap import keep_freed_memory
+    keep_freed_memory()  # instance tiles place plants: numpy temporaries of some MiB, again and again
 
     from .cache import AssetCache
     from .forest import resolve_world

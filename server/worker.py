@@ -12,6 +12,8 @@ import signal
 import threading
 import time
 
+from shared.world.heap import keep_freed_memory
+
 PARENT_POLL_S = 0.5
 
 
@@ -28,6 +30,7 @@ def main(conn, parent_pid: int) -> None:
     or ``("error", message)`` for each."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's to handle; it stops us
     _watch_parent(parent_pid)
+    keep_freed_memory()  # bakes place plants: numpy temporaries of some MiB, again and again
     from . import jobs
     while True:
         try:

@@ -56,7 +56,6 @@ from scipy.special import ndtr
 
 from shared.wire.instances import TilePlants, check_tile_index
 from shared.world.hashing import derive_key, hash_ints, mix64
-from shared.world.heap import keep_freed_memory
 from shared.world.noise import fbm
 from shared.world.spec import MAX_ABS_COORD, WorldSpec
 from shared.world.terrain import height, height_and_gradient, height_bounds
@@ -98,9 +97,6 @@ _MASK_STEPS = 16                        # mask lattice nodes per scale_m
 _CHUNK = 64                             # mask lattice cells per cached chunk side
 _MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is ~uniform
 _DENSE_COST = 3.0                       # a cell visited by _block against one by _near (measured)
-# A block of tiles allocates and frees some MiB of temporaries per numpy
-# call: kept mapped for the next call, not faulted in afresh (see heap).
-keep_freed_memory()
 _BLOCK_CELLS = 2.5e5                    # candidate cells per block of tiles (2 x 2 tiles of mixed-300)
 _BLOCKS = 8                             # cached blocks of tiles: about 2 MiB each
 
