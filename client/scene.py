@@ -113,7 +113,8 @@ class Scene:
             payload = BillboardCloud.from_bytes(data)
             c = payload.corners.reshape(-1, 3)
             lo, hi = c.min(0), c.max(0)
-            nbytes = payload.color.nbytes + payload.normal.nbytes + payload.prelit.nbytes
+            nbytes = (payload.color.nbytes + payload.normal.nbytes + payload.prelit.nbytes
+                      + payload.visibility.nbytes)
         else:
             raise ValueError(f"unknown tile kind {kind!r}")
         old = self.tiles.pop(key, None)

@@ -126,6 +126,7 @@ def cmd_cloud(args) -> int:
         Image.fromarray(cloud.color).save(out / f"{stem}_atlas_color.png")
         Image.fromarray(cloud.back).save(out / f"{stem}_atlas_back.png")
         Image.fromarray(cloud.normal[..., :3]).save(out / f"{stem}_atlas_normal.png")
+        Image.fromarray(cloud.visibility[..., :3]).save(out / f"{stem}_atlas_visibility.png")
         print(f"{stem}: {cloud.n_billboards} billboards ({cloud.meta.get('n_clusters')} clusters, method {args.method}), "
               f"atlas {cloud.atlas_size[0]}x{cloud.atlas_size[1]} ({cloud.meta['atlas_fill']:.0%} of texels used), "
               f"built in {t_build:.2f} s")

@@ -151,7 +151,7 @@ def _png(pixels) -> bytes:
 
 @get("/api/assets/{asset_id}/atlas.png", response_class=Response, responses=schemas.PNG)
 async def atlas_png(asset_id: AssetId, request: Request, forest: ForestDep,
-                    layer: Annotated[Literal["color", "normal", "prelit"], Query()] = "color"):
+                    layer: Annotated[Literal["color", "normal", "prelit", "visibility"], Query()] = "color"):
     """One atlas layer of a billboard cloud as PNG, for looking at (encoded off the event loop)."""
     tag = f"{asset_id}-{layer}"
     if etag_matches(request.headers.get("if-none-match", ""), tag) and forest.kind(asset_id) in ("cloud", "horizon"):

@@ -11,7 +11,9 @@ uniform sampler2D texture0;   // albedo (sRGB texture) + dithered coverage
 uniform sampler2D texture1;   // object-space normal, alpha = leaf
 uniform sampler2D texture2;   // pre-lit colour
 uniform sampler2D texture3;   // albedo seen from behind the quad (sRGB), when has_back
+uniform sampler2D texture4;   // baked visibility (shared/render/visibility.py), when has_visibility
 uniform bool has_back;
+uniform bool has_visibility;
 uniform float alpha_cutoff;   // 0.5 shows all coverage; 1.0 shows nothing (crossfade)
 uniform vec3 camera_pos;
 uniform vec3 view_forward;
@@ -65,7 +67,20 @@ void main() {
     if (dot(quad_n, view_dir) < 0.0) n = reflect(n, quad_n);
 #endif
     vec3 m = leaf ? leaf_material : bark_material;
-    vec3 c = shade(albedo.rgb, n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0);
+    float sky_vis = 1.0;
+    float sun_vis = 1.0;
+    if (has_visibility) {
+        vec3 vis = texture(texture4, v_uv).rgb;
+        // the sun in the cloud's own frame: the inverse of its yaw (or model rotation)
+#ifdef INSTANCED
+        vec3 sun_obj = vec3(v_yaw.x * sun_dir.x - v_yaw.y * sun_dir.z, sun_dir.y, v_yaw.y * sun_dir.x + v_yaw.x * sun_dir.z);
+#else
+        vec3 sun_obj = transpose(m_model_normal) * sun_dir;
+#endif
+        sky_vis = vis.r;
+        sun_vis = sun_visibility(vis, sun_obj);
+    }
+    vec3 c = shade(albedo.rgb, n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, 1.0, sky_vis, sun_vis);
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     vec3 dc = debug_color.rgb;
 #ifdef INSTANCED

@@ -8,18 +8,35 @@ uniform vec3 ground_color;  // and from below
 vec3 srgb_to_linear(vec3 c) { return pow(c, vec3(2.2)); }
 vec3 linear_to_srgb(vec3 c) { return pow(clamp(c, 0.0, 1.0), vec3(1.0 / 2.2)); }
 
+// Baked visibility (shared/render/visibility.py), as its atlas or vertex stores it:
+// r how much of the sky a point sees past its own plant, gb = 0.5 + 0.5 * the
+// horizontal gradient of the sun's visibility. sun_obj: toward the sun, in the
+// plant's own frame (the gradient turns with the plant).
+float sun_visibility(vec3 vis, vec3 sun_obj) {
+    return clamp(vis.r + dot(vis.gb * 2.0 - 1.0, sun_obj.xz), 0.0, 1.0);
+}
+
 // n: surface normal; view_dir: unit vector from the surface to the eye.
 // two_sided leaves flip n toward the viewer (paper, sec. 3) so both faces light.
 // translucency lets light from behind a leaf through, tinted yellow-green.
+// shadow: the run-time sun factor (shadow maps); sky_vis and sun_vis: the baked
+// visibility of the sky (scales the ambient) and of the sun (scales with shadow
+// everything the sun lights, the light through a leaf included).
 vec3 shade(vec3 albedo, vec3 n, vec3 view_dir, float specular, float shininess,
-           float translucency, bool two_sided, float shadow) {
+           float translucency, bool two_sided, float shadow, float sky_vis, float sun_vis) {
     if (two_sided && dot(n, view_dir) < 0.0) n = -n;
     float ndl = dot(n, sun_dir);
-    vec3 ambient = albedo * mix(ground_color, sky_color, 0.5 + 0.5 * n.y);
-    vec3 diffuse = albedo * sun_color * max(ndl, 0.0) * shadow;
-    vec3 through = albedo * vec3(1.0, 1.0, 0.55) * sun_color * translucency * max(-ndl, 0.0) * shadow;
+    float sun = shadow * sun_vis;
+    vec3 ambient = albedo * mix(ground_color, sky_color, 0.5 + 0.5 * n.y) * sky_vis;
+    vec3 diffuse = albedo * sun_color * max(ndl, 0.0) * sun;
+    // A thin leaf scatters what it transmits mostly forward: a leaf between the
+    // eye and the sun glows, most when the eye looks toward the sun (and then
+    // about as bright as the leaf lit from the front, as real leaves are).
+    float forward = pow(max(dot(-view_dir, sun_dir), 0.0), 4.0);
+    vec3 through = albedo * vec3(1.0, 1.0, 0.55) * sun_color * translucency * max(-ndl, 0.0)
+                 * (0.7 + 0.8 * forward) * sun;
     vec3 h = normalize(sun_dir + view_dir);
-    vec3 spec = sun_color * specular * pow(max(dot(n, h), 0.0), shininess) * step(0.0, ndl) * shadow;
+    vec3 spec = sun_color * specular * pow(max(dot(n, h), 0.0), shininess) * step(0.0, ndl) * sun;
     return ambient + diffuse + through + spec;
 }
 

@@ -1,4 +1,5 @@
 #include "lighting.glsl"
+#include "sun_map.glsl"
 
 uniform sampler2D texture0;
 uniform float alpha_cutoff;
@@ -11,6 +12,9 @@ uniform float translucency;
 uniform bool two_sided;
 uniform vec4 debug_color;
 uniform vec3 debug_band_color;   // LOD view: plants inside the transition band
+// The lit reference (bench/bench_lighting.py): the sun's visibility from a shadow
+// map of this plant instead of the baked per-vertex estimate.
+uniform bool has_sun_map;
 #ifdef INSTANCED
 flat in float v_keep;
 #endif
@@ -18,6 +22,7 @@ flat in float v_keep;
 in vec3 v_world;
 in vec3 v_normal;
 in vec2 v_uv;
+in vec2 v_vis;
 out vec4 f_color;
 
 void main() {
@@ -25,7 +30,8 @@ void main() {
     if (tex.a < alpha_cutoff) discard;
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
     vec3 c = shade(tex.rgb, normalize(v_normal), view_dir,
-                   specular, shininess, translucency, two_sided, 1.0);
+                   specular, shininess, translucency, two_sided, 1.0,
+                   v_vis.x, has_sun_map ? sun_map_at(v_world) : v_vis.y);
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     vec3 dc = debug_color.rgb;
 #ifdef INSTANCED

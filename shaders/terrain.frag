@@ -35,7 +35,7 @@ void main() {
         vec3 litter = vec3(0.33, 0.26, 0.17);
         float steep = smoothstep(0.85, 0.65, n.y);
         vec3 albedo = mix(moss, litter, max(steep, 0.35 * v));
-        c = shade(srgb_to_linear(albedo), n, view_dir, 0.0, 1.0, 0.0, false, 1.0);
+        c = shade(srgb_to_linear(albedo), n, view_dir, 0.0, 1.0, 0.0, false, 1.0, 1.0, 1.0);
     }
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);

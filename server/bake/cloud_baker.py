@@ -1,7 +1,8 @@
 """Build and bake a billboard cloud for a plant model.
 
 plan (shared.cloud.billboards) -> atlas layout -> one GL pass per billboard into
-three atlas attachments -> read back, dither the alpha, dilate the colours.
+the atlas attachments -> the visibility of each texel's world point
+(shared.render.visibility) -> read back, dither the alpha, dilate the colours.
 """
 from __future__ import annotations
 
@@ -19,30 +20,10 @@ from shared.gl.upload import set_uniforms, upload_texture
 from shared.plant.model import PlantModel
 from shared.render.camera import look_at, orthographic
 from shared.render.lighting import Light, sun_direction
+from shared.render.visibility import Occluder, VisibilityBaker
 
 from .atlas import atlas_size_for, dilate, dither_alpha, layout, nearest_inside
 from .gl_objects import GLObjects
-
-def _shadow_map(ctx, gl: GLObjects, prog, vao_parts, model: PlantModel, sun: np.ndarray, size: int = 2048):
-    """Depth texture (owned by ``gl``) of ``model`` seen from the ``sun`` (3,), and its (4, 4) light matrix."""
-    lo, hi = model.bounds()
-    c = 0.5 * (lo + hi)
-    r = 0.5 * float(np.linalg.norm(hi - lo)) + 1e-3
-    m_light = orthographic(r, r, 0.0, 2 * r) @ look_at(c + sun * r, c)
-    depth = gl.own(ctx.depth_texture((size, size)))
-    depth.compare_func = "<="
-    depth.filter = (moderngl.LINEAR, moderngl.LINEAR)
-    with GLObjects() as local:
-        fbo = local.own(ctx.framebuffer(depth_attachment=depth))
-        fbo.use()
-        ctx.viewport = (0, 0, size, size)
-        fbo.clear(depth=1.0)
-        set_uniforms(prog, {"m_light": m_light, "texture0": 0})
-        for vao, tex, mat, first, count in vao_parts:
-            tex.use(0)
-            set_uniforms(prog, {"is_leaf": mat.is_leaf})
-            vao.render(moderngl.TRIANGLES, vertices=count, first=first)
-    return depth, m_light
 
 
 def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress=None, known_id: str | None = None,
@@ -74,8 +55,8 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
 
     t0 = time.perf_counter()
     ctx = ctx or create_context(window=False)
-    color, normal, prelit, back = _bake(ctx, model, plans, rects_px, size, sun_direction(*p["prelit_sun"]),
-                                        p["turn_leaves"] and p["leaf_grow"], progress)
+    color, normal, prelit, visibility, back = _bake(ctx, model, plans, rects_px, size, sun_direction(*p["prelit_sun"]),
+                                                    p["turn_leaves"] and p["leaf_grow"], progress, timings)
     timings["bake_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -88,6 +69,7 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     back_mask = back[..., 3] > 0
     back = np.dstack([dilate(back[..., :3], back_mask, nearest_inside(back_mask)), alpha])
     normal = dilate(normal, mask, near)
+    visibility = np.dstack([dilate(visibility[..., :3], mask, near), alpha])
     timings["post_s"] = time.perf_counter() - t0
 
     x, y, w, h = rects_px.T.astype(np.float64)
@@ -109,18 +91,20 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
         **info,
     }
     cloud = BillboardCloud(corners=corners, normals=normals, clusters=[pl.cluster for pl in plans],
-                           rects=rects, color=color, normal=normal, prelit=prelit, back=back, meta=meta)
+                           rects=rects, color=color, normal=normal, prelit=prelit, back=back,
+                           visibility=visibility, meta=meta)
     # Timings are not part of the asset: its bytes must not change from bake to bake.
     cloud.timings = {k: round(v, 4) for k, v in timings.items()}
     return cloud
 
 
-def _bake(ctx, model, plans, rects_px, size, sun, turn_leaves: float, progress):
+def _bake(ctx, model, plans, rects_px, size, sun, turn_leaves: float, progress, timings: dict):
     """Render every plan into its atlas rectangle from the front and from behind:
-    [colour, normal, pre-lit, back colour], each (size, size, 4) uint8. ``turn_leaves``:
-    0 to bake leaves where they are, else the factor turned leaves grow by."""
+    [colour, normal, pre-lit, visibility, back colour], each (size, size, 4) uint8.
+    ``turn_leaves``: 0 to bake leaves where they are, else the factor turned leaves grow by.
+    Adds the visibility's share of the time to ``timings['visibility_s']``."""
     with GLObjects() as gl:
-        return _bake_into(ctx, gl, model, plans, rects_px, size, sun, turn_leaves, progress)
+        return _bake_into(ctx, gl, model, plans, rects_px, size, sun, turn_leaves, progress, timings)
 
 
 def bake_vertices(model: PlantModel, plans, turn_leaves: bool, grow: float = 1.0):
@@ -168,42 +152,39 @@ def bake_vertices(model: PlantModel, plans, turn_leaves: bool, grow: float = 1.0
     return verts, draws, depth
 
 
-def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, turn_leaves, progress):
+def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, turn_leaves, progress, timings):
     bake = load_program(ctx, "plant.vert", "bake.frag")
-    shadow = load_program(ctx, "shadow.vert", "shadow.frag")
-    vbo = gl.own(ctx.buffer(np.hstack([model.positions, model.normals, model.uvs]).astype("f4").tobytes()))
     textures = [gl.own(upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None))
                 for m in model.materials]
     verts, draws, depth = bake_vertices(model, plans, bool(turn_leaves), float(turn_leaves or 1.0))
     bake_vbo = gl.own(ctx.buffer(verts.tobytes()))
     vao_bake = gl.own(ctx.vertex_array(bake, [(bake_vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")],
                                        skip_errors=True))
-    # The shadow map needs every triangle once, where it is in the plant.
-    all_tris = gl.own(ctx.buffer(model.triangles.astype("u4").tobytes()))
-    vao_all = gl.own(ctx.vertex_array(shadow, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0")], all_tris,
-                                      skip_errors=True))
-    parts_all = []
-    for mi, mat in enumerate(model.materials):
-        idx = np.flatnonzero(model.material == mi)
-        if len(idx):
-            # Ranges per material; the index buffer is in model order, so draw it per contiguous run.
-            runs = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
-            parts_all += [(vao_all, textures[mi], mat, int(r[0]) * 3, len(r) * 3) for r in runs]
-    ctx.enable(moderngl.DEPTH_TEST)
-    ctx.disable(moderngl.CULL_FACE)
-    depth_tex, m_light = _shadow_map(ctx, gl, shadow, parts_all, model, sun)
+    # Shadows and visibility come from every triangle once, where it is in the plant.
+    occluder = gl.own(Occluder(ctx, model))
+    depth_tex, m_light = occluder.depth_map(sun)
+    gl.own(depth_tex)
+    t0 = time.perf_counter()
+    vis_baker = gl.own(VisibilityBaker(ctx, model))
+    timings["visibility_s"] = time.perf_counter() - t0
 
     light = Light(sun_dir=sun)
     depth_tex.use(1)
-    set_uniforms(bake, {"texture0": 0, "shadow_map": 1, "m_light": m_light, "m_model": np.eye(4), **light.uniforms()})
+    set_uniforms(bake, {"texture0": 0, "sun_map": 1, "m_sun_map": m_light, "m_model": np.eye(4), **light.uniforms()})
+    ctx.enable(moderngl.DEPTH_TEST)
+    ctx.disable(moderngl.CULL_FACE)
     by_plan: dict[int, list] = {}
     for d in draws:
         by_plan.setdefault(d[0], []).append(d)
     images = []
-    # Front: colour, normal, pre-lit. Back: the same rectangles seen from behind, mirrored
-    # so that a texel holds what lies behind the front's texel; only its colour is kept.
+    # Front: colour, normal, pre-lit and the world point of each texel. Back: the same
+    # rectangles seen from behind, mirrored so that a texel holds what lies behind the
+    # front's texel; only its colour is kept.
     for side in (1.0, -1.0):
+        depth_tex.use(1)
         atts = [gl.own(ctx.texture((size, size), 4)) for _ in range(3)]
+        if side > 0:
+            atts.append(gl.own(ctx.texture((size, size), 4, dtype="f4")))
         fbo = gl.own(ctx.framebuffer(atts, gl.own(ctx.depth_renderbuffer((size, size)))))
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -228,10 +209,15 @@ def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, turn_leave
                 vao_bake.render(moderngl.TRIANGLES, vertices=count, first=first)
             if progress:
                 progress("bake" if side > 0 else "bake back", i + 1, len(plans))
-        atts_read = atts if side > 0 else atts[:1]
-        for att in atts_read:
-            data = np.frombuffer(att.read(alignment=1), np.uint8).reshape(size, size, 4)
-            images.append(data[::-1].copy())  # GL rows bottom-up -> image rows top-down
+        # GL rows bottom-up -> image rows top-down
+        for att in (atts[:3] if side > 0 else atts[:1]):
+            images.append(np.frombuffer(att.read(alignment=1), np.uint8).reshape(size, size, 4)[::-1].copy())
+        if side > 0:
+            t0 = time.perf_counter()
+            atts[3].filter = (moderngl.NEAREST, moderngl.NEAREST)
+            images.append(vis_baker.encode(atts[3])[::-1].copy())
+            timings["visibility_s"] += time.perf_counter() - t0
+            ctx.enable(moderngl.DEPTH_TEST)
     return images
 
 

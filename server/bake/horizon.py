@@ -2,7 +2,8 @@
 
 In the spirit of the volumetric textures the paper uses for the background:
 ``k`` parallel slices across x and ``k`` across z, each textured with what the
-tile's merged far geometry shows inside its slab (colour + normal). Every
+tile's merged far geometry shows inside its slab (colour, normal, and the
+plants' baked visibility turned into the world's frame). Every
 horizon tile gets the same number of texels whatever its level, so texel
 density halves with each pyramid level while the tile's side doubles, and the
 cost of a ring of horizon tiles stays bounded however far the view reaches.
@@ -63,7 +64,7 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
         gl.callback(far_pass.release, gpu)
         vao = gl.own(ctx.vertex_array(prog, [(gpu.vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
                                               "in_layer", "in_rotation")], gpu.ibo, skip_errors=True))
-        atts = [gl.own(ctx.texture((atlas, atlas), 4)) for _ in range(2)]
+        atts = [gl.own(ctx.texture((atlas, atlas), 4)) for _ in range(3)]
         depth = gl.own(ctx.depth_renderbuffer((atlas, atlas)))
         fbo = gl.own(ctx.framebuffer(atts, depth))
         fbo.use()
@@ -73,7 +74,7 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
         for i, t in enumerate(far_pass.textures):
             t.use(i)
         lo, hi = tile.bounds.astype(np.float64)
-        set_uniforms(prog, {"texture0": 0, "texture1": 1, "alpha_cutoff": 0.5, "tile_min": lo, "tile_size": hi - lo,
+        set_uniforms(prog, {"texture0": 0, "texture1": 1, "texture2": 2, "alpha_cutoff": 0.5, "tile_min": lo, "tile_size": hi - lo,
                             "camera_pos": 0.5 * (lo + hi)})
         for (corners, n, half), (x, y, w, h) in zip(quads, rects):
             centre = corners.mean(0)
@@ -87,16 +88,18 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
             ctx.viewport = (int(x), int(y), int(w), int(h))
             vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         imgs = [np.frombuffer(a.read(alignment=1), np.uint8).reshape(atlas, atlas, 4)[::-1].copy() for a in atts]
-    color, normal = imgs
+    color, normal, visibility = imgs
     mask = color[..., 3] > 0
     near = nearest_inside(mask)
-    color = np.dstack([dilate(color[..., :3], mask, near), dither_alpha(mask)])
+    alpha = dither_alpha(mask)
+    color = np.dstack([dilate(color[..., :3], mask, near), alpha])
     normal = dilate(normal, mask, near)
+    visibility = np.dstack([dilate(visibility[..., :3], mask, near), alpha])
     x, y, w, h = rects.T.astype(np.float64)
     uv = np.stack([x / atlas, y / atlas, (x + w) / atlas, (y + h) / atlas], 1)
     return BillboardCloud(
         corners=np.array([q[0] for q in quads]), normals=np.array([q[1] for q in quads]),
-        clusters=np.arange(len(quads)), rects=uv, color=color, normal=normal,
+        clusters=np.arange(len(quads)), rects=uv, color=color, normal=normal, visibility=visibility,
         # no pre-lit variant: the horizon is drawn normal-mapped or colour-only
         prelit=np.zeros((1, 1, 4), np.uint8),
         meta={"kind": "horizon", "level": int(level), "slices": 2 * k, "texels": texels,

@@ -15,8 +15,9 @@ import numpy as np
 
 from shared.wire import npzio
 
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)  # version 1 had no back atlas
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)  # version 1 had no back atlas, version 2 no visibility atlas
+OPTIONAL_ATLASES = ("back", "visibility")  # (1, 1, 4) when absent; older files lack them
 LIGHTING_MODES = ("normal", "prelit", "color")
 
 
@@ -41,6 +42,11 @@ class BillboardCloud:
     back     (H, W, 4) uint8    albedo seen from behind the quad (the side of each leaf that faces
                                 that way), same uv and alpha as ``color``; (1, 1, 4) when the asset
                                 has one colour for both sides. Format version 2.
+    visibility (H, W, 4) uint8  what each texel's point sees past the plant's own leaves
+                                (:mod:`shared.render.visibility`): r sky visibility, gb the sun's
+                                visibility gradient * 0.5 + 0.5 in the cloud's frame, alpha as
+                                ``color``; (1, 1, 4) when the asset has none (everything visible).
+                                Format version 3.
     """
 
     corners: np.ndarray
@@ -51,9 +57,10 @@ class BillboardCloud:
     normal: np.ndarray
     prelit: np.ndarray
     back: np.ndarray | None = None
+    visibility: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
 
-    _ARRAYS = ("corners", "normals", "clusters", "rects", "color", "normal", "prelit", "back")
+    _ARRAYS = ("corners", "normals", "clusters", "rects", "color", "normal", "prelit", "back", "visibility")
 
     def __post_init__(self):
         self.corners = np.ascontiguousarray(self.corners, np.float32)
@@ -63,9 +70,10 @@ class BillboardCloud:
         self.normals = np.ascontiguousarray(self.normals, np.float32).reshape(n, 3)
         self.clusters = np.ascontiguousarray(self.clusters, np.int32).reshape(n)
         self.rects = np.ascontiguousarray(self.rects, np.float32).reshape(n, 4)
-        if self.back is None:
-            self.back = np.zeros((1, 1, 4), np.uint8)
-        for name in ("color", "normal", "prelit", "back"):
+        for name in OPTIONAL_ATLASES:
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros((1, 1, 4), np.uint8))
+        for name in ("color", "normal", "prelit", *OPTIONAL_ATLASES):
             img = np.ascontiguousarray(getattr(self, name), np.uint8)
             if img.ndim != 3 or img.shape[2] != 4:
                 raise ValueError(f"{name} atlas must be (H, W, 4) uint8, got {img.shape}")
@@ -76,6 +84,14 @@ class BillboardCloud:
             raise ValueError("the prelit atlas must match the colour atlas, or be 1x1 (no pre-lit variant)")
         if self.back.shape != self.color.shape and self.back.shape[:2] != (1, 1):
             raise ValueError("the back atlas must match the colour atlas, or be 1x1 (one colour for both sides)")
+        if self.visibility.shape != self.color.shape and self.visibility.shape[:2] != (1, 1):
+            raise ValueError(f"the visibility atlas must match the colour atlas {self.color.shape}, or be 1x1 "
+                             f"(no visibility), got {self.visibility.shape}")
+        if self.has_visibility:
+            # The wire codec packs alpha as a mask: the colour's coverage, or all or nothing.
+            va = self.visibility[..., 3]
+            if not (np.array_equal(va, self.color[..., 3]) or np.isin(va, (0, 255)).all()):
+                raise ValueError("the visibility atlas's alpha must be the colour atlas's alpha, or 0/255")
         if n and (self.rects.min() < 0 or self.rects.max() > 1):
             raise ValueError("atlas rects must lie within [0, 1]")
 
@@ -93,12 +109,18 @@ class BillboardCloud:
         return self.back.shape == self.color.shape
 
     @property
+    def has_visibility(self) -> bool:
+        """True when the asset has a baked visibility atlas."""
+        return self.visibility.shape == self.color.shape
+
+    @property
     def id(self) -> str:
         return self.meta.get("id", "")
 
     def atlas_bytes(self) -> int:
         """GPU memory of the atlases with full mip chains (x 4/3)."""
-        return int((self.color.nbytes + self.normal.nbytes + self.prelit.nbytes + self.back.nbytes) * 4 / 3)
+        return int((self.color.nbytes + self.normal.nbytes + self.prelit.nbytes + self.back.nbytes
+                    + self.visibility.nbytes) * 4 / 3)
 
     def quad_uvs(self) -> np.ndarray:
         """(N, 4, 2) atlas uv of each corner."""
@@ -116,7 +138,7 @@ class BillboardCloud:
         try:
             z = npzio.loads(data)
             header = json.loads(bytes(z["header"]).decode())
-            arrays = {k: z[k] for k in cls._ARRAYS if k != "back" or k in z.files}
+            arrays = {k: z[k] for k in cls._ARRAYS if k not in OPTIONAL_ATLASES or k in z.files}
         except Exception as err:
             raise ValueError(f"not a cloudforest billboard-cloud file: {err}") from err
         if header.get("format") != "cloudforest.cloud" or header.get("version") not in READABLE_VERSIONS:

@@ -253,6 +253,7 @@ def test_format_1_clouds_still_load(gl_ctx):
     header = json.loads(bytes(z.pop("header")).decode())
     header["version"] = 1
     z.pop("back")
+    z.pop("visibility")
     old = npzio.dumps({"header": np.frombuffer(json.dumps(header).encode(), np.uint8), **z})
     back = BillboardCloud.from_bytes(old)
     assert not back.two_sided and back.color.tobytes() == cloud.color.tobytes()

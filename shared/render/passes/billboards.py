@@ -38,6 +38,7 @@ class GpuCloud:
     vaos: dict = field(default_factory=dict)
     bounds: np.ndarray | None = None  # (2, 3) box of the quads, in the cloud's frame
     two_sided: bool = False           # a back colour atlas (texture 3) for quads seen from behind
+    has_visibility: bool = False      # a baked visibility atlas (texture 4)
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -77,7 +78,7 @@ class BillboardPass:
         self._uploaded: list[GpuCloud] = []
 
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
-        """Quads and the three atlases (colour, normal, pre-lit) of ``cloud``."""
+        """Quads and the atlases (colour, normal, pre-lit, back, visibility) of ``cloud``."""
         verts, tris = cloud_vertices(cloud, self.tight)
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
@@ -87,11 +88,13 @@ class BillboardPass:
                 upload_texture(self.ctx, cloud.normal, repeat=False),
                 upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254),
                 # the colour seen from behind each quad (leaves whose sides differ); 1x1 when one-sided
-                upload_texture(self.ctx, cloud.back, repeat=False, srgb=True, mipmaps=cloud.two_sided)]
+                upload_texture(self.ctx, cloud.back, repeat=False, srgb=True, mipmaps=cloud.two_sided),
+                # what each texel sees of the sky and the sun; 1x1 when the cloud has none
+                upload_texture(self.ctx, cloud.visibility, repeat=False, mipmaps=cloud.has_visibility)]
         c = cloud.corners.reshape(-1, 3)
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
         gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
-                       bounds=box, two_sided=cloud.two_sided)
+                       bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility)
         self._uploaded.append(gpu)
         return gpu
 
@@ -140,7 +143,8 @@ class BillboardPass:
             t.use(i)
         prog = self.programs[_check_mode(mode)]
         set_uniforms(prog, {**uniforms, **cloud_material_uniforms(gpu.materials),
-                            "texture0": 0, "texture1": 1, "texture2": 2, "texture3": 3, "has_back": gpu.two_sided})
+                            "texture0": 0, "texture1": 1, "texture2": 2, "texture3": 3, "texture4": 4,
+                            "has_back": gpu.two_sided, "has_visibility": gpu.has_visibility})
         return prog
 
     def release(self, gpu: GpuCloud) -> None:

@@ -13,6 +13,7 @@ from shared.render.camera import Camera
 from shared.render.lighting import Light
 from shared.render.materials import cloud_material_uniforms
 from shared.render.passes.view import NO_DEBUG, view_uniforms
+from shared.render.visibility import NEUTRAL
 from shared.world.far_tile import VERTEX_FORMAT, FarTile
 
 
@@ -25,6 +26,13 @@ class GpuFarTile:
     ibo: moderngl.Buffer
     n_indices: int
     bounds: np.ndarray
+
+
+def _atlas(cloud: BillboardCloud, key: str) -> np.ndarray:
+    """One of a cloud's atlases at full size; a cloud without visibility sees everything."""
+    if key == "visibility" and not cloud.has_visibility:
+        return np.broadcast_to(np.uint8((*NEUTRAL, 255)), cloud.color.shape)
+    return getattr(cloud, key)
 
 
 class FarTilePass:
@@ -41,9 +49,9 @@ class FarTilePass:
         w, h = sizes.pop()
         self.layers = [c.id for c in clouds]
         self.textures = []
-        for key in ("color", "normal"):
+        for key in ("color", "normal", "visibility"):
             # Array layers from image rows (top first) to GL rows (bottom first), like 2D textures.
-            data = np.stack([getattr(c, key)[::-1] for c in clouds])
+            data = np.stack([_atlas(c, key)[::-1] for c in clouds])
             tex = ctx.texture_array((w, h, len(clouds)), 4, np.ascontiguousarray(data).tobytes())
             tex.repeat_x = tex.repeat_y = False
             tex.build_mipmaps()
@@ -76,7 +84,7 @@ class FarTilePass:
             t.use(i)
         set_uniforms(self.prog, {
             **view_uniforms(camera, light, aspect, fog, debug_color), **self.materials,
-            "texture0": 0, "texture1": 1, "alpha_cutoff": float(alpha_cutoff),
+            "texture0": 0, "texture1": 1, "texture2": 2, "alpha_cutoff": float(alpha_cutoff),
             "lighting_mode": 0 if mode == "normal" else 2,
         })
 

@@ -21,6 +21,7 @@ from shared.render.lighting import Light
 from shared.render.materials import plant_material_uniforms, upload_material_texture
 from shared.render.passes.instances import INSTANCE_LAYOUT, InstanceBuffer
 from shared.render.passes.view import NO_DEBUG, view_uniforms
+from shared.render.visibility import NEUTRAL, vertex_visibility
 
 
 @dataclass
@@ -40,16 +41,22 @@ class GpuPlant:
 class GeometryPass:
     """Draws :class:`PlantModel` objects; owns and releases everything it uploads."""
 
-    def __init__(self, ctx: moderngl.Context, instanced: bool = False):
+    def __init__(self, ctx: moderngl.Context, instanced: bool = False, visibility: bool = True):
+        """``visibility``: bake each model's per-vertex visibility at upload (a render of the
+        plant per direction of :mod:`shared.render.visibility`), else it sees everything."""
         self.ctx = ctx
         self.instanced = bool(instanced)
+        self.visibility = bool(visibility)
         self.prog = load_program(ctx, "plant.vert", "plant.frag", {"INSTANCED": 1} if instanced else None)
         self._uploaded: list[GpuPlant] = []
 
     def upload(self, model: PlantModel) -> GpuPlant:
-        """Vertices, per-material index buffers and textures of ``model`` (and an instance buffer)."""
-        columns = [model.positions, model.normals, model.uvs]
-        layout, names = "3f 3f 2f", ["in_position", "in_normal", "in_texcoord_0"]
+        """Vertices (with their visibility), per-material index buffers and textures of ``model``
+        (and an instance buffer)."""
+        vis = (vertex_visibility(self.ctx, model) if self.visibility
+               else np.tile(np.float32(NEUTRAL) / 255.0, (len(model.positions), 1)))
+        columns = [model.positions, model.normals, model.uvs, vis]
+        layout, names = "3f 3f 2f 3f", ["in_position", "in_normal", "in_texcoord_0", "in_visibility"]
         if self.instanced:  # the crossfade drops leaves in this order
             columns.append(fade_ranks(model)[:, None])
             layout, names = layout + " 1f", names + ["in_rank"]
@@ -71,14 +78,22 @@ class GeometryPass:
         return gpu
 
     def draw(self, gpu: GpuPlant, camera: Camera, light: Light, aspect: float,
-             model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, only: int | None = None) -> int:
+             model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, only: int | None = None,
+             sun_map: tuple | None = None) -> int:
         """Draw one uploaded model; returns the number of draw calls issued.
 
-        ``only`` restricts the draw to one material kind (BARK or LEAF).
+        ``only`` restricts the draw to one material kind (BARK or LEAF). ``sun_map``:
+        (depth texture, (4, 4) world -> clip matrix) of the plant seen from the sun
+        (:meth:`shared.render.visibility.Occluder.depth_map`), which then gives the sun's
+        visibility instead of the baked per-vertex estimate: the lit reference.
         """
         if self.instanced:
             raise ValueError("an instanced GeometryPass draws with draw_instances()")
-        self._begin(view_uniforms(camera, light, aspect, model_matrix=model_matrix))
+        uniforms = view_uniforms(camera, light, aspect, model_matrix=model_matrix)
+        if sun_map is not None:
+            sun_map[0].use(1)
+            uniforms.update(sun_map=1, m_sun_map=np.asarray(sun_map[1], np.float64))
+        self._begin({**uniforms, "has_sun_map": sun_map is not None})
         return self._render(gpu, alpha_cutoff, only, None)
 
     def draw_instances(self, gpu: GpuPlant, instances: np.ndarray, frame_uniforms: dict,

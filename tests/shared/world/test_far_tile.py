@@ -8,7 +8,7 @@ from server.bake.cloud_baker import build_cloud
 from shared.render.camera import Camera
 from shared.world.far_tile import VERTEX_DTYPE, FarTile, merge_far_tile, yaw_matrices
 from shared.plant.generator import generate
-from shared.render.lighting import Light
+from shared.render.lighting import Light, sun_direction
 from shared.render.passes.billboards import BillboardPass
 from shared.render.passes.far_tiles import FarTilePass
 from shared.gl.target import OffscreenTarget
@@ -46,11 +46,13 @@ def test_merge_layout_and_round_trip(coarse_clouds):
         merge_far_tile(coarse_clouds, pos, rot, scale, sp + 5)
 
 
-def test_merged_tile_is_one_draw_and_matches_per_plant(gl_ctx, coarse_clouds):
+@pytest.mark.parametrize("sun", [None, (300.0, 12.0)], ids=["default sun", "low sun"])
+def test_merged_tile_is_one_draw_and_matches_per_plant(gl_ctx, coarse_clouds, sun):
+    # a low sun from the side: the baked visibility must turn with each plant's yaw alike in both
     pos, rot, scale, sp = plants()
     tile = merge_far_tile(coarse_clouds, pos, rot, scale, sp)
     cam = Camera(position=(25, 40, -60), target=(25, 5, 25), fov=45, near=1, far=500)
-    light = Light()
+    light = Light(sun_dir=None if sun is None else sun_direction(*sun))
     size = (256, 192)
     with OffscreenTarget(gl_ctx, size) as t:
         fp = FarTilePass(gl_ctx, coarse_clouds)
@@ -77,7 +79,8 @@ def test_merged_tile_is_one_draw_and_matches_per_plant(gl_ctx, coarse_clouds):
     iou = (a & b).sum() / (a | b).sum()
     diff = np.abs(merged[..., :3].astype(float) - single[..., :3].astype(float))[a & b].mean()
     print(f"far tile vs per-plant: IoU {iou:.3f}, mean colour difference {diff:.1f}/255")
-    assert iou > 0.85 and diff < 12
+    # (with the low sun, a gradient left unturned doubles the difference: 6.5 measured)
+    assert iou > 0.85 and diff < (12 if sun is None else 4)
 
 
 def test_horizon_slices_look_like_the_far_tile(gl_ctx, coarse_clouds):
@@ -87,6 +90,9 @@ def test_horizon_slices_look_like_the_far_tile(gl_ctx, coarse_clouds):
     fp = FarTilePass(gl_ctx, coarse_clouds)
     horizon = bake_horizon_tile(gl_ctx, fp, tile, level=2, k=3, texels=256)
     assert horizon.n_billboards == 6 and horizon.meta["kind"] == "horizon"
+    # the plants' visibility travels into the slices, alpha as the colour's
+    assert horizon.has_visibility and np.array_equal(horizon.visibility[..., 3], horizon.color[..., 3])
+    assert horizon.visibility[horizon.color[..., 3] > 0, 0].std() > 5
     cam = Camera(position=(25, 60, -250), target=(25, 5, 25), fov=30, near=10, far=1000)
     light = Light()
     size = (192, 128)
