@@ -60,7 +60,7 @@ def decode_tile(world, heights: np.ndarray, coarse: list, ref: TileRef, lod: int
         payload = BillboardCloud.from_bytes(data)
         c = payload.corners.reshape(-1, 3)
         lo, hi = (c.min(0), c.max(0)) if len(c) else (np.zeros(3), np.ones(3))
-        nbytes = payload.color.nbytes + payload.normal.nbytes + payload.prelit.nbytes
+        nbytes = payload.color.nbytes + payload.normal.nbytes + payload.prelit.nbytes + payload.visibility.nbytes
     else:
         raise ValueError(f"unknown tile kind {ref.kind!r}")
     return Decoded(ref, int(lod), payload, int(nbytes), np.stack([np.asarray(lo, float), np.asarray(hi, float)]))

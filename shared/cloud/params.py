@@ -22,9 +22,10 @@ COARSE_LEVEL = 2
 # A species cloud is seen up close (band and middle ring): its normals go as grey planes, since
 # WebP's half-resolution chroma turned them by 2 to 11 degrees and cut frame SSIM to 0.91.
 # A horizon tile is seen from 600 m on: plain WebP at lower quality leaves frames at SSIM > 0.99.
+# Visibility (sky, and the sun's side as a gradient) goes as grey planes too: as chroma it lost 9.5 levels.
 CLOUD_CODECS = {"color": {"quality": 90}, "back": {"quality": 90}, "prelit": {"quality": 90},
-                "normal": {"quality": 80, "planes": True}}
-HORIZON_CODECS = {"color": {"quality": 75}, "normal": {"quality": 50}}
+                "normal": {"quality": 80, "planes": True}, "visibility": {"quality": 80, "planes": True}}
+HORIZON_CODECS = {"color": {"quality": 75}, "normal": {"quality": 50}, "visibility": {"quality": 60}}
 
 DEFAULTS = {
     "method": "hierarchy",

@@ -253,6 +253,7 @@ def test_format_1_clouds_still_load(gl_ctx):
     header = json.loads(bytes(z.pop("header")).decode())
     header["version"] = 1
     z.pop("back")
+    z.pop("visibility")
     old = npzio.dumps({"header": np.frombuffer(json.dumps(header).encode(), np.uint8), **z})
     back = BillboardCloud.from_bytes(old)
     assert not back.two_sided and back.color.tobytes() == cloud.color.tobytes()
@@ -267,7 +268,7 @@ def test_compact_atlases_round_trip(gl_ctx):
     assert len(compact) * 2 < len(exact)
     back = BillboardCloud.from_bytes(compact)
     np.testing.assert_array_equal(back.corners, cloud.corners)
-    for name in ("color", "normal", "prelit", "back"):
+    for name in ("color", "normal", "prelit", "back", "visibility"):
         a, b = getattr(back, name), getattr(cloud, name)
         np.testing.assert_array_equal(a[..., 3], b[..., 3])
         inside = b[..., 3] > 0

@@ -173,7 +173,7 @@ def test_compact_wire_far_tiles_are_plant_lists_and_horizon_atlases_webp(server)
     h = httpx.get(server.url + "/api/worlds/mixed-300/tiles/2/0/0/horizon", timeout=180)
     assert h.status_code == 200
     entries = json.loads(bytes(npzio.loads(h.content)["header"]).decode())["atlases"]
-    assert {e["codec"] for e in entries.values()} == {"webp"} and set(entries) == {"color", "normal"}
+    assert {e["codec"] for e in entries.values()} == {"webp"} and set(entries) == {"color", "normal", "visibility"}
     assert BillboardCloud.from_bytes(h.content).n_billboards > 0
 
 
