@@ -12,7 +12,7 @@ import json
 from shared.cloud.params import CLOUD_CHAIN, CLOUD_CODECS, COARSE_LEVEL, HORIZON_CODECS, build_params
 from shared.world.tiles import LodConfig
 
-BAKE_VERSION = 5  # bump when a baker's output changes for the same recipe (5: compact wire, visibility atlases)
+BAKE_VERSION = 6  # bump when a baker's output changes for the same recipe (6: compact wire, visibility atlases)
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 # The full parameter sets: a cloud's recipe, and so its id, covers every parameter.
