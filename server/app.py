@@ -7,6 +7,7 @@ server really sends (not FastAPI's default 422).
 from __future__ import annotations
 
 import logging
+import os
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI, Request
@@ -93,8 +94,11 @@ def _openapi(app: FastAPI):
     return make
 
 
-def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery, limits: Limits | None = None) -> FastAPI:
-    """The app serving ``world`` (and the built-in worlds) from ``cache``, baking misses on ``bakery``."""
+def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery, limits: Limits | None = None,
+               process: tuple[int, int] = (0, 1)) -> FastAPI:
+    """The app serving ``world`` (and the built-in worlds) from ``cache``, baking misses on ``bakery``.
+
+    ``process``: (index, count) of this server process among those sharing its port (``--processes``)."""
     limits = limits or Limits()
     app = FastAPI(title="cloudforest", version="0.1.0",
                   description="Implicit forests: baked billboard clouds and tiles, streamed. Errors are "
@@ -104,6 +108,7 @@ def create_app(world: WorldSpec, cache: AssetCache, bakery: Bakery, limits: Limi
     app.state.forest = Forest(world, cache, bakery)
     app.state.limits = limits
     app.state.stats = {"connections": 0}
+    app.state.process = {"pid": os.getpid(), "process": process[0], "processes": process[1]}
     app.include_router(router)
     app.include_router(docs.router)
     app.openapi = _openapi(app)

@@ -5,11 +5,18 @@ Each bake is a task of the cache's own, not of the request that started it:
 waiters await it shielded, so a waiter that is cancelled (a websocket camera
 that moved, a client that hung up) leaves the bake to the others. The bake is
 abandoned only when no waiter remains, and its result is stored whoever asked.
+
+Several server processes may share one cache folder (``serve --processes N``):
+a bake holds an exclusive ``flock`` on ``<id>.lock`` next to its file, so the
+same asset is baked by one process while the others wait for its file.
 """
 from __future__ import annotations
 
 import asyncio
+import fcntl
 import logging
+import os
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Awaitable, Callable
 
@@ -19,6 +26,8 @@ InvalidAssetId = InvalidId
 __all__ = ["AssetCache", "Busy", "InvalidAssetId", "check_id"]
 
 log = logging.getLogger("cloudforest.cache")
+
+LOCK_POLL_S = 0.05  # how often a bake waiting on another process's lock looks again (bakes take 0.1-2 s)
 
 
 class Busy(RuntimeError):
@@ -41,7 +50,7 @@ class AssetCache(BlobStore):
 
     def __init__(self, root: str | Path | None = None, max_bytes: int = 2 << 30, max_pending: int = 64):
         super().__init__(root, max_bytes)
-        self.bakes = 0  # bakes run through get_or_bake, for tests and stats
+        self.bakes = 0  # bakes this process ran through get_or_bake, for tests and stats
         self.max_pending = max_pending
         self._inflight: dict[str, _Flight] = {}
 
@@ -59,7 +68,6 @@ class AssetCache(BlobStore):
         if flight is None:
             if len(self._inflight) >= self.max_pending:
                 raise Busy(f"{len(self._inflight)} bakes are pending (the limit); try again later")
-            self.bakes += 1
             flight = self._inflight[asset_id] = _Flight(asyncio.create_task(self._bake(asset_id, bake)))
             flight.task.add_done_callback(lambda t, f=flight: self._landed(asset_id, f))
         flight.waiters += 1
@@ -73,9 +81,43 @@ class AssetCache(BlobStore):
                 flight.task.cancel()
 
     async def _bake(self, asset_id: str, bake: Callable[[], Awaitable[bytes]]) -> bytes:
-        data = await bake()
-        await asyncio.to_thread(self.put, asset_id, data)
+        async with self._locked(asset_id):
+            data = await asyncio.to_thread(self.get, asset_id)  # another process may have baked it meanwhile
+            if data is None:
+                self.bakes += 1
+                data = await bake()
+                await asyncio.to_thread(self.put, asset_id, data)
         return data
+
+    @asynccontextmanager
+    async def _locked(self, asset_id: str):
+        """Hold the cross-process bake lock of ``asset_id``, polling (so a cancelled bake
+        stops waiting at once); the lock file is removed by the holder on release."""
+        path = self.path(asset_id).with_name(asset_id + ".lock")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                while True:
+                    try:
+                        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        break
+                    except BlockingIOError:
+                        await asyncio.sleep(LOCK_POLL_S)
+                try:  # the last holder removes the file: a lock on a removed file locks nothing
+                    if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                        break
+                except FileNotFoundError:
+                    pass
+            except BaseException:
+                os.close(fd)
+                raise
+            os.close(fd)
+        try:
+            yield
+        finally:
+            path.unlink(missing_ok=True)
+            os.close(fd)
 
     def _landed(self, asset_id: str, flight: _Flight) -> None:
         if self._inflight.get(asset_id) is flight:

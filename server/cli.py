@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 
 from .cli_args import glue_negative_values, parse_region
@@ -32,6 +33,12 @@ def main(argv=None) -> int:
                    help="seconds without a client frame before a session is closed (default 600)")
     s.add_argument("--max-pending-bakes", type=int, default=64, help="bakes queued or running at once (default 64)")
     s.add_argument("--log-rate", type=float, default=50.0, help="log records per second before lines are dropped")
+    s.add_argument("--processes", type=int, default=1,
+                   help="server processes accepting on the one port, each with its own event loop (default 1)")
+    # Set by the parent of --processes N for each child it starts (not for people).
+    s.add_argument("--fd", type=int, default=None, help=argparse.SUPPRESS)
+    s.add_argument("--process", default="0/1", help=argparse.SUPPRESS)
+    s.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)
     b = sub.add_parser("prebake", help="bake a region's assets into the cache")
     _common(b)
     b.add_argument("--region", default=None, help="x0,z0,x1,z1 in metres (default: the world's extent)")
@@ -45,6 +52,8 @@ def main(argv=None) -> int:
     try:
         if args.workers < 1:
             raise ValueError(f"--workers {args.workers} must be at least 1")
+        if args.command == "serve" and args.processes < 1:
+            raise ValueError(f"--processes {args.processes} must be at least 1")
         world = resolve_world(args.world)
         cache = AssetCache(args.cache, max_bytes=int(args.cache_size * 2**30))
     except (ValueError, OSError) as err:
@@ -53,6 +62,7 @@ def main(argv=None) -> int:
     if args.command == "serve":
         import uvicorn
 
+        from . import processes
         from .app import create_app
         from .bakery import Bakery
         from .limits import Limits
@@ -61,16 +71,33 @@ def main(argv=None) -> int:
             limits = Limits(max_connections=args.max_connections, idle_timeout=args.idle_timeout,
                             max_pending_bakes=args.max_pending_bakes, log_rate=args.log_rate,
                             origins=tuple(args.allow_origin))
+            process = processes.parse_process(args.process)
+            sock = processes.inherited(args.fd) if args.fd is not None else None
         except ValueError as err:
             print(f"cloudforest-server: error: {err}", file=sys.stderr)
             return 2
         logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
-        app = create_app(world, cache, Bakery(args.workers), limits)
+        if args.processes > 1 and sock is None:
+            try:
+                sock = processes.listen(args.host, args.port)
+            except OSError as err:
+                print(f"cloudforest-server: error: cannot listen on {args.host}:{args.port}: {err}", file=sys.stderr)
+                return 2
+            print(f"serving world {world.name} ({world.id}) on http://{args.host}:{args.port} with "
+                  f"{args.processes} processes (API docs at /docs, cache {cache.root})", flush=True)
+            return processes.supervise(_child_args(args, cache.root), args.processes, sock)
+        if args.parent_pid is not None:
+            from .worker import watch_parent
+            watch_parent(args.parent_pid)  # a child of --processes N goes with its parent
+        app = create_app(world, cache, Bakery(args.workers), limits, process)
         # Tiles are already compact binary; per-message deflate cut throughput 12-15x (bench_server).
         # limit_concurrency bounds open connections (503 past it), so file descriptors never run out.
         config = uvicorn.Config(app, host=args.host, port=args.port, log_level=args.log_level, ws_max_size=1 << 20,
                                 ws_per_message_deflate=False, limit_concurrency=limits.max_connections + 256)
         limit_log_rate(limits.log_rate, limits.log_burst)
+        if sock is not None:  # a child of --processes N: the parent printed the banner
+            uvicorn.Server(config).run(sockets=[sock])
+            return 0
         print(f"serving world {world.name} ({world.id}) on http://{args.host}:{args.port} "
               f"(API docs at /docs, cache {cache.root})", flush=True)
         uvicorn.Server(config).run()
@@ -85,6 +112,20 @@ def main(argv=None) -> int:
         return 2
     print(json.dumps(summary, indent=2))
     return 0 if summary["failed"] == 0 else 1
+
+
+def _child_args(args, cache_root) -> list[str]:
+    """The ``serve`` options each child of ``--processes N`` runs with (all but the count)."""
+    out = ["--host", args.host, "--port", str(args.port), "--log-level", args.log_level,
+           "--cache", str(cache_root), "--cache-size", str(args.cache_size), "--workers", str(args.workers),
+           "--max-connections", str(args.max_connections), "--idle-timeout", str(args.idle_timeout),
+           "--max-pending-bakes", str(args.max_pending_bakes), "--log-rate", str(args.log_rate),
+           "--parent-pid", str(os.getpid())]
+    if args.world:
+        out += ["--world", args.world]
+    for origin in args.allow_origin:
+        out += ["--allow-origin", origin]
+    return out
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 Knows every asset's recipe by id (species assets of every world from the start,
 tile assets when a tile is asked for, in a bounded memory), fetches from a
 bounded memory of hot payloads, the cache, or bakes through the bakery, and
-computes instance tiles on the fly (cheap, never stored on disk).
+computes instance tiles on the fly (cheap, never stored on disk). The memories of
+streamed tiles hold each payload as the shared body of its websocket tile frame
+(:func:`shared.wire.protocol.tile_body`), encoded once for every client.
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 from shared.wire.instances import MAX_ABS_COORD, encode_instances
-from shared.wire.protocol import MAX_BAKE_LEVEL, MAX_TILE_INDEX
+from shared.wire.protocol import MAX_BAKE_LEVEL, MAX_TILE_INDEX, body_payload, tile_body
 from shared.world.placement import plants_in_tile
 from shared.world.spec import BUILTIN_WORLDS, WorldSpec, load_world
 from shared.world.tiles import MAX_LEVEL, LodConfig, TileKey
@@ -66,13 +68,13 @@ class Forest:
         self._tile_ids: "OrderedDict[tuple, str]" = OrderedDict()
         self._tile_refs: dict[str, tuple] = {}
         self.tile_id_memory = TILE_IDS
-        self._hot: "OrderedDict[str, bytes]" = OrderedDict()
+        self._hot: "OrderedDict[str, tuple[bytes, int]]" = OrderedDict()  # id -> (frame body, payload size)
         self._hot_bytes = 0
         self.hot_bytes = HOT_BYTES
         self._inputs: "OrderedDict[str, bytes]" = OrderedDict()
         # Instance tiles are cheap but not free (5-20 ms) and every viewer nearby
         # asks for the same ones: keep the most recent encoded tiles in memory.
-        self._instances: "OrderedDict[tuple, bytes]" = OrderedDict()
+        self._instances: "OrderedDict[tuple, tuple[bytes, int]]" = OrderedDict()  # as _hot
         self._instances_bytes = 0
         self.instance_cache_bytes = 64 << 20
         for w in self.worlds.values():  # every species id is known from the start, restarts included
@@ -133,25 +135,33 @@ class Forest:
 
     async def instances(self, world: WorldSpec, key: TileKey) -> bytes:
         """The encoded plant instances of a level-0 tile (computed off the event loop, kept in a bounded LRU)."""
+        body, size = await self._instance_entry(world, key)
+        return body_payload(body, size)
+
+    async def instance_body(self, world: WorldSpec, key: TileKey) -> bytes:
+        """:meth:`instances` as the shared body of its tile frame (``asset`` nil)."""
+        return (await self._instance_entry(world, key))[0]
+
+    async def _instance_entry(self, world: WorldSpec, key: TileKey) -> tuple[bytes, int]:
         if key.level != 0:
             raise BadRequest(f"instance tiles exist at level 0 only, got level {key.level}")
 
         ck = (world.id, key.x, key.z)
-        data = self._instances.get(ck)
-        if data is not None:
+        entry = self._instances.get(ck)
+        if entry is not None:
             self._instances.move_to_end(ck)
-            return data
+            return entry
 
         def make():
-            return encode_instances(world, key.x, key.z, plants_in_tile(world, key.x, key.z))
+            data = encode_instances(world, key.x, key.z, plants_in_tile(world, key.x, key.z))
+            return tile_body(None, data), len(data)
 
-        data = await asyncio.to_thread(make)
-        self._instances[ck] = data
-        self._instances_bytes += len(data)
+        entry = self._instances[ck] = await asyncio.to_thread(make)
+        self._instances_bytes += len(entry[0])
         while self._instances_bytes > self.instance_cache_bytes and self._instances:
-            _, old = self._instances.popitem(last=False)
+            _, (old, _) = self._instances.popitem(last=False)
             self._instances_bytes -= len(old)
-        return data
+        return entry
 
     def _tile_recipe(self, world: WorldSpec, key: tuple, kind: str) -> dict:
         coarse = [s.coarse for s in self.species(world)]
@@ -194,16 +204,27 @@ class Forest:
         return ref[-1] if ref else None
 
     def _remember(self, asset_id: str, data: bytes) -> bytes:
-        """Keep a streamed tile's payload in memory. Other kinds are read from the disk each
-        time, so a corrupt file is caught (and rebaked) when it is asked for."""
+        """Keep a streamed tile's payload in memory, as its frame body. Other kinds are read from
+        the disk each time, so a corrupt file is caught (and rebaked) when it is asked for."""
         if self.kind(asset_id) in ("far", "horizon") and len(data) <= self.hot_bytes // 16:
-            if asset_id not in self._hot:
-                self._hot_bytes += len(data)
-            self._hot[asset_id] = data
+            body = tile_body(asset_id, data)
+            old = self._hot.pop(asset_id, None)
+            self._hot_bytes += len(body) - (len(old[0]) if old else 0)
+            self._hot[asset_id] = (body, len(data))
             while self._hot_bytes > self.hot_bytes:
-                _, old = self._hot.popitem(last=False)
+                _, (old, _) = self._hot.popitem(last=False)
                 self._hot_bytes -= len(old)
         return data
+
+    async def tile_body(self, asset_id: str) -> bytes:
+        """The shared body of the tile frame carrying asset ``asset_id`` (as :meth:`asset`)."""
+        entry = self._hot.get(asset_id)
+        if entry is not None:
+            self._hot.move_to_end(asset_id)
+            return entry[0]
+        data = await self.asset(asset_id)
+        entry = self._hot.get(asset_id)  # remembered unless too big for the memory
+        return entry[0] if entry is not None else tile_body(asset_id, data)
 
     async def asset(self, asset_id: str) -> bytes:
         """An asset's payload: from the cache, or baked (its coarse-cloud inputs first) when its recipe is known.
@@ -211,10 +232,10 @@ class Forest:
         NotFound for an id neither cached nor known; :class:`server.cache.Busy` when too many
         bakes are pending."""
         check_id(asset_id)
-        data = self._hot.get(asset_id)
-        if data is not None:
+        entry = self._hot.get(asset_id)
+        if entry is not None:
             self._hot.move_to_end(asset_id)
-            return data
+            return body_payload(*entry)
         recipe = self.recipe(asset_id)
         if recipe is None:
             data = await asyncio.to_thread(self.cache.get, asset_id)

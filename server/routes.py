@@ -75,9 +75,11 @@ def by_name(world: WorldSpec, ref: str) -> str:
 
 @get("/api/health", response_model=schemas.Health)
 async def health(request: Request, forest: ForestDep):
-    """Liveness, the default world, cache size, bake counts, open connections."""
+    """Liveness, the default world, cache size, bake counts, open connections: of the one server
+    process that answers (``pid``, ``process`` of ``processes`` behind the port)."""
     return {"status": "ok", "world": forest.default.id, "cache_bytes": forest.cache.total_bytes,
-            "bakes": forest.cache.bakes, "pending_bakes": forest.cache.pending, **request.app.state.stats}
+            "bakes": forest.cache.bakes, "pending_bakes": forest.cache.pending, **request.app.state.process,
+            **request.app.state.stats}
 
 
 @get("/api/worlds", response_model=list[schemas.WorldSummary])

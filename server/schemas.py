@@ -21,7 +21,8 @@ class Error(BaseModel):
 
 
 class Health(BaseModel):
-    """Liveness and counters; websocket counters appear once they are non-zero."""
+    """Liveness and counters of the server process that answered; websocket counters appear once they are
+    non-zero."""
 
     model_config = ConfigDict(extra="allow")
     status: str
@@ -30,6 +31,9 @@ class Health(BaseModel):
     bakes: int
     pending_bakes: int
     connections: int
+    pid: int
+    process: int      # this process's index among those sharing the port (serve --processes)
+    processes: int
 
 
 class WorldSummary(BaseModel):

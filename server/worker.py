@@ -15,7 +15,8 @@ import time
 PARENT_POLL_S = 0.5
 
 
-def _watch_parent(parent_pid: int) -> None:
+def watch_parent(parent_pid: int) -> None:
+    """Exit this process (at once, no cleanup) when ``parent_pid`` is no longer its parent."""
     def watch():
         while os.getppid() == parent_pid:
             time.sleep(PARENT_POLL_S)
@@ -27,7 +28,7 @@ def main(conn, parent_pid: int) -> None:
     """Serve jobs ``(recipe, inputs)`` from ``conn`` until it closes; answer ``("ok", bytes)``
     or ``("error", message)`` for each."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the server's to handle; it stops us
-    _watch_parent(parent_pid)
+    watch_parent(parent_pid)
     from . import jobs
     while True:
         try:

@@ -45,6 +45,32 @@ def pack(msg: dict) -> bytes:
     return msgpack.packb(msg, use_bin_type=True)
 
 
+# A tile frame's entries in the order every tile frame has them: the per-send head
+# (the client's camera ``seq`` and the tile's place in its view), then the shared body.
+TILE_HEAD = ("type", "seq", "key", "kind", "lod", "distance")
+TILE_BODY = ("asset", "data")
+_TILE_MAP = bytes([0x80 | (len(TILE_HEAD) + len(TILE_BODY))])  # a msgpack fixmap header
+
+
+def tile_body(asset: str | None, data: bytes) -> bytes:
+    """The ``asset`` and ``data`` entries of a tile frame, msgpack-encoded once per payload, so
+    every send of it to every client shares these bytes (see :func:`make_tile`)."""
+    return b"".join((msgpack.packb("asset"), msgpack.packb(asset), msgpack.packb("data"),
+                     msgpack.packb(data, use_bin_type=True)))
+
+
+def body_payload(body: bytes, size: int) -> bytes:
+    """The ``data`` payload (``size`` bytes, the body's tail) of a :func:`tile_body`."""
+    return body[len(body) - size:]
+
+
+def make_tile(seq: int, key, kind: str, lod: int, distance: float, body: bytes) -> bytes:
+    """A ``tile`` frame: the map of :data:`TILE_HEAD` then :data:`TILE_BODY` entries, byte for byte
+    what packing the whole dict gives; only the small head is encoded per send."""
+    values = ("tile", int(seq), [int(v) for v in key], kind, int(lod), round(float(distance), 2))
+    return b"".join((_TILE_MAP, *(msgpack.packb(x) for kv in zip(TILE_HEAD, values) for x in kv), body))
+
+
 def unpack(data: bytes) -> dict:
     return msgpack.unpackb(data, raw=False, strict_map_key=True)
 

@@ -95,3 +95,47 @@ def test_failed_bake_writes_nothing_and_can_retry(tmp_path):
         return await c.get_or_bake(AID, ok)
 
     assert asyncio.run(main()) == b"fine"
+
+
+def test_two_caches_on_one_folder_bake_an_asset_once(tmp_path):
+    """Server processes sharing a cache folder (serve --processes): the bake lock makes the second
+    wait for the first one's file instead of baking it again, and frees the lock file after."""
+    a, b = AssetCache(tmp_path), AssetCache(tmp_path)
+    calls = []
+
+    def baker(name):
+        async def bake():
+            calls.append(name)
+            await asyncio.sleep(0.3)
+            return b"baked by " + name.encode()
+        return bake
+
+    async def main():
+        first = asyncio.create_task(a.get_or_bake(AID, baker("a")))
+        await asyncio.sleep(0.05)  # a holds the lock and is baking
+        return await asyncio.gather(first, b.get_or_bake(AID, baker("b")))
+
+    assert asyncio.run(main()) == [b"baked by a", b"baked by a"]
+    assert calls == ["a"] and a.bakes == 1 and b.bakes == 0
+    assert not list(tmp_path.rglob("*.lock"))
+
+
+def test_a_cancelled_bake_waiting_on_the_lock_leaves_it_to_its_holder(tmp_path):
+    a, b = AssetCache(tmp_path), AssetCache(tmp_path)
+
+    async def slow():
+        await asyncio.sleep(0.4)
+        return b"slow"
+
+    async def main():
+        first = asyncio.create_task(a.get_or_bake(AID, slow))
+        await asyncio.sleep(0.05)
+        waiter = asyncio.create_task(b.get_or_bake(AID, slow))
+        await asyncio.sleep(0.1)
+        waiter.cancel()  # its only waiter went: the bake waiting on the lock is abandoned at once
+        await asyncio.gather(waiter, return_exceptions=True)
+        assert b.pending == 0
+        return await first
+
+    assert asyncio.run(main()) == b"slow"
+    assert b.get(AID) == b"slow" and not list(tmp_path.rglob("*.lock"))

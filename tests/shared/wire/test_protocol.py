@@ -47,3 +47,23 @@ def test_malformed_frames_have_codes(frame, code):
     with pytest.raises(P.ProtocolError) as err:
         P.parse_client(frame)
     assert err.value.code == code
+
+
+@pytest.mark.parametrize("asset, size", [("0123456789abcdef" * 4, 300_000), (None, 12), ("ab" * 8, 0)])
+def test_pre_encoded_tile_frame_is_the_frame_a_packed_dict_gives(asset, size):
+    """A tile frame built from a shared body is byte for byte the frame the server packed per send
+    before, so it decodes to the same message (every field, the payload's bytes)."""
+    data = bytes(range(256)) * (size // 256) + b"x" * (size % 256)
+    key, dist = (2, -3, 7), 123.4567
+    old = P.pack({"type": "tile", "seq": 41, "key": list(key), "kind": "far", "lod": 2,
+                  "distance": round(dist, 2), "asset": asset, "data": data})
+    body = P.tile_body(asset, data)
+    frame = P.make_tile(41, key, "far", 2, dist, body)
+    assert frame == old
+    msg = P.unpack(frame)
+    assert msg == {"type": "tile", "seq": 41, "key": [2, -3, 7], "kind": "far", "lod": 2,
+                   "distance": 123.46, "asset": asset, "data": data}
+    assert P.body_payload(body, len(data)) == data
+    # one body, many clients: only the head differs
+    other = P.unpack(P.make_tile(7, key, "far", 3, 9.0, body))
+    assert other["seq"] == 7 and other["lod"] == 3 and other["data"] == data
