@@ -94,10 +94,13 @@ MiB = 1 << 20
 
 
 # ---- the server ------------------------------------------------------------------------
-def start_server(cache_dir: Path, workers: int, processes: int = 1, root: Path = ROOT) -> LocalServer:
+def start_server(cache_dir: Path, workers: int, processes: int = 1, root: Path = ROOT,
+                 wire: str | None = None) -> LocalServer:
     """A real server on a loopback port, as the tests start one, its log next to the cache; ``root`` is
-    the checkout whose ``server`` package runs (another one for an A/B against an older server)."""
+    the checkout whose ``server`` package runs (another one for an A/B against an older server);
+    ``wire`` its --wire (None: the server's default, which an older server needs)."""
     args = ("--processes", str(processes)) if processes > 1 else ()
+    args += ("--wire", wire) if wire else ()
     return LocalServer(cache_dir.parent / "server.log", world=WORLD, cache=cache_dir, workers=workers,
                        start_timeout=30, stop_timeout=15, cwd=root, args=args)
 
@@ -515,6 +518,8 @@ def main() -> int:
     ap.add_argument("--far", type=float, default=600.0, help="camera far plane in metres (default 600)")
     ap.add_argument("--workers", type=int, default=1, help="server bake workers (default 1, the server's default)")
     ap.add_argument("--processes", type=int, default=1, help="server processes (serve --processes, default 1)")
+    ap.add_argument("--wire", choices=("compact", "exact"), default=None,
+                    help="the server's --wire (default: its own default, compact)")
     ap.add_argument("--server-root", type=Path, default=ROOT,
                     help="the checkout whose server runs (default this one; another for an A/B)")
     ap.add_argument("--client-procs", type=int, default=2,
@@ -550,7 +555,8 @@ def main() -> int:
     print("$ " + shlex.join([".venv/bin/python", "bench/bench_server.py", *sys.argv[1:]]))
     print(f"\nmachine: {os.cpu_count()} cores ({cpu}), Python {platform.python_version()}, "
           f"websockets {websockets.__version__}; server ({args.server_root}): --world {WORLD} --workers "
-          f"{args.workers}{f' --processes {args.processes}' if args.processes > 1 else ''}, fresh cache; "
+          f"{args.workers}{f' --processes {args.processes}' if args.processes > 1 else ''}"
+          f"{f' --wire {args.wire}' if args.wire else ''}, fresh cache; "
           f"clients in {args.client_procs} processes on the same machine; load average at start "
           f"{os.getloadavg()[0]:.1f}\n")
 
@@ -564,7 +570,7 @@ def main() -> int:
     print()
 
     tmp = Path(tempfile.mkdtemp(prefix="cf-bench-"))
-    server = start_server(tmp / "cache", args.workers, args.processes, args.server_root)
+    server = start_server(tmp / "cache", args.workers, args.processes, args.server_root, args.wire)
     sampler = MemorySampler(server.pid)
     sampler.start()
     t_start = time.monotonic()
