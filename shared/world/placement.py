@@ -231,7 +231,8 @@ def _field(key: int, scale_m: float, x, z) -> np.ndarray:
                 grid[a * _CHUNK:(a + 1) * _CHUNK + 1, b * _CHUNK:(b + 1) * _CHUNK + 1] = chunk
         grid = grid.ravel()
         f = (iz - cz0 * _CHUNK) * w + (ix - cx0 * _CHUNK)
-        v00, v10, v01, v11 = (np.take(grid, f + o) for o in (0, 1, w, w + 1))
+        # Corners through shifted views of the grid: no index array per corner.
+        v00, v10, v01, v11 = (np.take(grid[o:], f) for o in (0, 1, w, w + 1))
     else:  # scattered points: evaluate their corner nodes directly (same values)
         v00, v10, v01, v11 = (_mask_nodes(key, scale_m, ix + a, iz + b).astype(np.float64)
                               for a, b in ((0, 0), (1, 0), (0, 1), (1, 1)))
@@ -330,10 +331,9 @@ def _candidates(plan: _Plan, box, blockers=()):
     ring = dead.reshape(-1, w)
     ring[0] = ring[-1] = ring[:, 0] = ring[:, -1] = True  # the ring only serves the dart throwing
     f = np.flatnonzero(~dead)
-    x, z = gx[f], gz[f]
-    inside = (x >= x0) & (x < x1) & (z >= z0) & (z < z1)
-    f = f[inside]
-    return x[inside], z[inside], h[f], f, (ix0 - 1, iz0 - 1, w, nz + 2)
+    x, z = np.take(gx, f), np.take(gz, f)
+    f, x, z = _keep((x >= x0) & (x < x1) & (z >= z0) & (z < z1), f, x, z)
+    return x, z, np.take(h, f), f, (ix0 - 1, iz0 - 1, w, nz + 2)
 
 
 def _block(dead, gx, gz, w, ix_first, iz_first, c, bx, bz, rad):
@@ -357,7 +357,22 @@ def _block(dead, gx, gz, w, ix_first, iz_first, c, bx, bz, rad):
         f = ((ck * w)[:, :, None] + ci[:, None, :]).reshape(px.shape[0], -1)                  # (P, (2k+1)**2)
         d2 = (np.take(gx, f) - px[:, None]) ** 2
         d2 += (np.take(gz, f) - pz[:, None]) ** 2
-        dead[f[d2 < r2]] = True
+        dead[_keep(d2 < r2, f)[0]] = True
+
+
+def _keep(ok: np.ndarray, *arrays: np.ndarray) -> tuple:
+    """The arrays (each of ok's shape, read flat) at the True entries of ok, 1-d.
+
+    A take at ``flatnonzero(ok)`` gives the same values as boolean indexing
+    and is 2 to 7 times faster where ok mixes True and False at random (a
+    mask, a precedence check), on which boolean indexing mispredicts its
+    branches; where almost all are True (the tile's inside) boolean indexing
+    is the faster (measured).
+    """
+    if np.count_nonzero(ok) > 0.95 * ok.size:
+        return tuple(a[ok] for a in arrays)
+    f = np.flatnonzero(ok)
+    return tuple(np.take(a, f) for a in arrays)
 
 
 def _clip(box, extent):
@@ -412,15 +427,15 @@ def _region_arrays(world: WorldSpec, tile, heights: bool = True):
             scale_m, threshold, invert = rule.mask
             m = mask_value(world, scale_m, x, z)
             ok = (m < threshold) if invert else (m >= threshold)
-            x, z, hh, cells = x[ok], z[ok], hh[ok], cells[ok]
+            x, z, hh, cells = _keep(ok, x, z, hh, cells)
         ok = _landscape(world, rule, x, z) if x.size else None
         if ok is not None:
-            x, z, hh, cells = x[ok], z[ok], hh[ok], cells[ok]
+            x, z, hh, cells = _keep(ok, x, z, hh, cells)
         for j, rad in sparse:
             if not x.size:
                 break
             free = ~_near(_grid_of(final[j]), x, z, rad)
-            x, z, hh, cells = x[free], z[free], hh[free], cells[free]
+            x, z, hh, cells = _keep(free, x, z, hh, cells)
         lo, hi = rule.elevation
         if world.water_level is not None:
             lo = max(lo, world.water_level)  # no plants in the water
@@ -434,15 +449,15 @@ def _region_arrays(world: WorldSpec, tile, heights: bool = True):
                 y = height(world, x, z)
                 ok = (y >= lo) & (y <= hi)
             if not ok.all():
-                x, z, y, hh, cells = x[ok], z[ok], y[ok], hh[ok], cells[ok]
+                x, z, y, hh, cells = _keep(ok, x, z, y, hh, cells)
         else:
             y = None  # the terrain cannot remove any: heights later, for the tile only
         if plan.targeted:
             final[i] = [x, z, cells, geometry, plan.cell]  # gridded on first use by _grid_of
         if g > 0.0:
             inside = (x >= tile[0]) & (x < tile[2]) & (z >= tile[1]) & (z < tile[3])
-            x, z, hh = x[inside], z[inside], hh[inside]
-            y = None if y is None else y[inside]
+            x, z, hh = _keep(inside, x, z, hh)
+            y = None if y is None else _keep(inside, y)[0]
         out[i] = (x, z, y, hh)
     later = [i for i in out if out[i][2] is None]
     if later and heights:
@@ -511,19 +526,29 @@ def _near(grid, x, z, rad):
     flat = (np.floor(z / cell).astype(np.int64) - iz_first) * w + (np.floor(x / cell).astype(np.int64) - ix_first)
     near = np.zeros(x.shape[0], bool)
     some = np.flatnonzero(np.take(any9, flat))
-    flat, x, z = flat[some], x[some], z[some]
+    flat, x, z = np.take(flat, some), np.take(x, some), np.take(z, some)
     r2 = rad * rad
-    hit = np.zeros(x.shape[0], bool)
+    # Each neighbour is read through a shifted view of the grid with the
+    # same indices, and every pass reuses its scratch arrays: take with
+    # ``out`` and mode "clip" (the indices always lie in the padded grid)
+    # is not buffered, about 15 % less time than fresh arrays.
+    base = flat - (w + 1)
+    p = x.shape[0]
+    hit, close = np.zeros(p, bool), np.empty(p, bool)
+    d2, e = np.empty(p), np.empty(p)
+    if p and not (int(base.min()) >= 0 and int(base.max()) + 2 * (w + 1) < gx.shape[0]):
+        raise RuntimeError("_near: a point lies outside the padded grid it is checked against")
     for off in (-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
-        f = flat + off
-        d2 = np.take(gx, f)
+        s = w + 1 + off
+        np.take(gx[s:], base, out=d2, mode="clip")
         d2 -= x
         d2 *= d2
-        e = np.take(gz, f)
+        np.take(gz[s:], base, out=e, mode="clip")
         e -= z
         e *= e
         d2 += e
-        hit |= d2 < r2
+        np.less(d2, r2, out=close)
+        hit |= close
     near[some] = hit
     return near
 
@@ -544,12 +569,24 @@ def _to_plants(world: WorldSpec, arrays: dict) -> TilePlants:
     pos, rot, sc, sp = [], [], [], []
     for i in sorted(arrays):
         x, z, y, h = arrays[i]
-        pos.append(np.stack([x, y, z], axis=1).astype(np.float32))
+        p = np.empty((x.shape[0], 3), np.float32)  # cast straight in: no float64 (N, 3) stack
+        p[:, 0], p[:, 1], p[:, 2] = x, y, z
+        pos.append(p)
         r, s = _looks(world, i, h)
         rot.append(r)
         sc.append(s)
         sp.append(np.full(x.shape[0], i, np.uint8))
     return TilePlants(np.concatenate(pos), np.concatenate(rot), np.concatenate(sc), np.concatenate(sp))
+
+
+def _bounds_below(v: np.ndarray, bounds: list) -> np.ndarray:
+    """uint16 count of the ascending bounds <= each v (searchsorted, side
+    "right"): with the < 16 bounds of a block, one comparison pass per bound
+    is some 15 times faster than a binary search per element."""
+    k = np.zeros(v.shape[0], np.uint16)
+    for b in bounds:
+        k += v >= b
+    return k
 
 
 @lru_cache(maxsize=_BLOCKS)
@@ -567,11 +604,12 @@ def _tile_block(world: WorldSpec, bx: int, bz: int, n: int):
     ts = world.tile_size
     x = np.concatenate([arrays[i][0] for i in sorted(arrays)])
     z = np.concatenate([arrays[i][1] for i in sorted(arrays)])
-    kx = np.searchsorted(np.array([(bx + k) * ts for k in range(1, n)]), x, side="right")
-    kz = np.searchsorted(np.array([(bz + k) * ts for k in range(1, n)]), z, side="right")
+    kx = _bounds_below(x, [(bx + k) * ts for k in range(1, n)])
+    kz = _bounds_below(z, [(bz + k) * ts for k in range(1, n)])
     # uint16 keys (n <= 16): numpy's stable sort is then a radix sort, some
     # 10 times faster than on int64, and the same order.
-    tile = (kz * n + kx).astype(np.uint16)
+    kz *= np.uint16(n)
+    tile = kz + kx
     order = np.argsort(tile, kind="stable")
     starts = np.concatenate([[0], np.cumsum(np.bincount(tile, minlength=n * n))])
     fields = (plants.positions, plants.rotation, plants.scale, plants.species)

@@ -33,7 +33,7 @@ import math
 import numbers
 import os
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields as dataclass_fields
 from pathlib import Path
 
 from shared.plant.species import PRESETS
@@ -354,6 +354,22 @@ class WorldSpec:
         if indent is None:
             return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
         return json.dumps(self.to_dict(), sort_keys=True, indent=indent)
+
+    def __hash__(self) -> int:
+        # Cached on the instance: placement's caches hash the world on every
+        # call, and hashing the nested rules took about 2 % of tile-by-tile
+        # generation. The hash of the fields, as the dataclass's own would be.
+        cached = self.__dict__.get("_hash")
+        if cached is None:
+            cached = hash(tuple(getattr(self, f.name) for f in dataclass_fields(self)))
+            _set(self, "_hash", cached)
+        return cached
+
+    def __getstate__(self) -> dict:
+        # str hashes differ between processes: a pickled copy hashes afresh.
+        state = dict(self.__dict__)
+        state.pop("_hash", None)
+        return state
 
     @property
     def id(self) -> str:

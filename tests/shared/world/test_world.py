@@ -1,7 +1,11 @@
 """World spec (ids, files, validation) and the procedural terrain."""
 import dataclasses
 import json
+import os
 import re
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -88,6 +92,24 @@ def _variants():
 def test_id_changes_with_any_field():
     ids = [small_world().id] + [v.id for v in _variants()]
     assert len(set(ids)) == len(ids)
+
+
+def test_hash_follows_the_fields_across_processes():
+    w = small_world()
+    assert {w: 1}[WorldSpec.from_json(w.to_json())] == 1
+    assert len({hash(v) for v in _variants()} | {hash(w)}) > 1
+    # The hash is cached on the instance; a world pickled in one process
+    # (str hash seed 1) must hash afresh in another (seed 2).
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[3])}
+    dump = ("import pickle, sys; from shared.world.spec import BUILTIN_WORLDS as B; "
+            "w = B['mixed-300']; hash(w); sys.stdout.buffer.write(pickle.dumps(w))")
+    load = ("import pickle, sys; from shared.world.spec import BUILTIN_WORLDS as B; "
+            "w = pickle.loads(sys.stdin.buffer.read()); print(hash(w) == hash(B['mixed-300']), {w: 1}[B['mixed-300']])")
+    blob = subprocess.run([sys.executable, "-c", dump], env={**env, "PYTHONHASHSEED": "1"},
+                          capture_output=True, check=True).stdout
+    out = subprocess.run([sys.executable, "-c", load], env={**env, "PYTHONHASHSEED": "2"}, input=blob,
+                         capture_output=True, check=True).stdout
+    assert out.split() == [b"True", b"1"]
 
 
 @pytest.mark.parametrize("name", sorted(BUILTIN_WORLDS))
