@@ -90,7 +90,10 @@ class BillboardPass:
                 # the colour seen from behind each quad (leaves whose sides differ); 1x1 when one-sided
                 upload_texture(self.ctx, cloud.back, repeat=False, srgb=True, mipmaps=cloud.two_sided),
                 # what each texel sees of the sky and the sun; 1x1 when the cloud has none
-                upload_texture(self.ctx, cloud.visibility, repeat=False, mipmaps=cloud.has_visibility)]
+                upload_texture(self.ctx, cloud.visibility, repeat=False, mipmaps=cloud.has_visibility,
+                               anisotropy=1.0)]
+        if cloud.has_visibility:  # smooth across texels: the nearest mip level, not two (4 ns, not 13)
+            texs[-1].filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
         c = cloud.corners.reshape(-1, 3)
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
         gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,

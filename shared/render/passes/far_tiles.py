@@ -55,8 +55,11 @@ class FarTilePass:
             tex = ctx.texture_array((w, h, len(clouds)), 4, np.ascontiguousarray(data).tobytes())
             tex.repeat_x = tex.repeat_y = False
             tex.build_mipmaps()
-            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
-            tex.anisotropy = default_anisotropy(ctx)
+            if key == "visibility":  # smooth across texels: the nearest mip level, not two (4 ns, not 13)
+                tex.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
+            else:
+                tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+                tex.anisotropy = default_anisotropy(ctx)
             self.textures.append(tex)
         self.materials = cloud_material_uniforms(clouds[0].meta.get("materials"))
         self._tiles: list[GpuFarTile] = []
