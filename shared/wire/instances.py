@@ -42,6 +42,9 @@ _MAGIC = b"CFI1"
 # and deflated: positions are random but their high bytes, heights and packed fields are not,
 # so a tile shrinks by about 1.35x (mixed-300: 124 KB -> 90 KB).
 _MAGIC_DEFLATED = b"CFI2"
+# No tile holds more (a dense mixed-300 tile holds about 15,000); bounds what a small deflated
+# frame may claim to inflate to.
+MAX_PLANTS = 1 << 21
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,6 +125,8 @@ def encode_instances(world, tx: int, tz: int, plants: TilePlants, deflate: bool 
                          f"{len(world.species)} rules")
     if not np.all(np.isfinite(pos)):
         raise ValueError("plants.positions must be finite")
+    if n > MAX_PLANTS:
+        raise ValueError(f"{n} plants in one tile: at most {MAX_PLANTS} are encoded")
     ts = world.tile_size
     qx = np.rint((pos[:, 0] - tx * ts) / ts * 65535.0)
     qz = np.rint((pos[:, 2] - tz * ts) / ts * 65535.0)
@@ -164,6 +169,8 @@ def decode_instances(world, tx: int, tz: int, data: bytes) -> TilePlants:
         raise ValueError(f"bad instance header: magic {magic!r}, expected {_MAGIC!r} or {_MAGIC_DEFLATED!r}")
     if key != _tile_key(world, tx, tz):
         raise ValueError(f"bad instance header: data is not for tile ({tx}, {tz}) of world {world.id}")
+    if n > MAX_PLANTS:
+        raise ValueError(f"instance data claims {n} plants, more than the {MAX_PLANTS} a tile may hold")
     if magic == _MAGIC_DEFLATED:
         try:
             # never inflate past what the header's count needs (a small frame cannot blow up)

@@ -79,6 +79,9 @@ def test_deflated_records_reject_malformed():
     data = encode_instances(MIXED, 0, 0, p, deflate=True)
     import zlib
     bomb = data[:HEADER_SIZE] + zlib.compress(bytes(BYTES_PER_PLANT * len(p) * 50))
+    huge = data[:4] + (1 << 30).to_bytes(4, "little") + data[8:]
+    with pytest.raises(ValueError, match="more than"):
+        decode_instances(MIXED, 0, 0, huge)
     for bad, match in ((data[:-5], "inflate"), (data[:HEADER_SIZE] + b"junkjunk", "inflate"), (bomb, "inflate"),
                        (data[:4] + (len(p) + 1).to_bytes(4, "little") + data[8:], "inflate")):
         with pytest.raises(ValueError, match=match):
