@@ -20,6 +20,7 @@ from PIL import Image
 from shared.cloud.dither import dither_alpha
 
 ALPHA_MODES = ("dither", "binary", "plane")
+MAX_SIDE = 16383  # WebP's largest image side
 
 
 def _alpha_mode(alpha: np.ndarray) -> str:
@@ -46,15 +47,14 @@ def encode_atlas(img: np.ndarray, quality: int, planes: bool = False) -> tuple[d
     normal map's directions by 2 to 11 degrees on average; as luma they stay within
     0.6 to 1.9 degrees, for about twice the bytes.
     """
-
     img = np.asarray(img)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 4:
         raise ValueError(f"atlas must be (H, W, 4) uint8, got {img.dtype} {img.shape}")
     if isinstance(quality, bool) or not isinstance(quality, int) or not 1 <= quality <= 100:
         raise ValueError(f"quality {quality!r} must be an int in 1..100")
     h, w = img.shape[:2]
-    if max(h, w) > 16383:
-        raise ValueError(f"atlas {w}x{h} exceeds WebP's 16383 texels per side")
+    if max(h, w) > MAX_SIDE:
+        raise ValueError(f"atlas {w}x{h} exceeds WebP's {MAX_SIDE} texels per side")
     if planes:
         parts = [_webp(np.repeat(img[..., c:c + 1], 3, axis=2), quality) for c in range(3)]
         rgb = np.frombuffer(np.array([len(p) for p in parts], "<u4").tobytes() + b"".join(parts), np.uint8)
@@ -82,12 +82,12 @@ def _unwebp(data: bytes, w: int, h: int) -> np.ndarray:
 def decode_atlas(entry: dict, rgb: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """Inverse of :func:`encode_atlas`: the (H, W, 4) uint8 atlas (its alpha exact,
     its RGB as WebP left it). ValueError for anything malformed."""
-
     try:
         h, w = (int(v) for v in entry["shape"])
         mode = entry["alpha"]
         codec = entry.get("codec")
-        if codec not in ("webp", "webp-planes") or mode not in ALPHA_MODES or h < 1 or w < 1:
+        if codec not in ("webp", "webp-planes") or mode not in ALPHA_MODES or not (1 <= h <= MAX_SIDE
+                                                                                 and 1 <= w <= MAX_SIDE):
             raise ValueError(f"unknown atlas entry {entry!r}")
         data = np.asarray(rgb, np.uint8).tobytes()
         out = np.empty((h, w, 4), np.uint8)
