@@ -509,6 +509,15 @@ def pct(values, q) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
 
+def totals(stats) -> dict:
+    """One run's client stats summed: tile and set latencies, tiles, bytes, tiles per kind, updates."""
+    return {"tile_lat": [x for s in stats for x in s.tile_lat], "set_lat": [x for s in stats for x in s.set_lat],
+            "tiles": sum(s.tiles for s in stats), "bytes": sum(s.bytes for s in stats),
+            "inst": sum(s.kinds.get("instances", 0) for s in stats),
+            "far": sum(s.kinds.get("far", 0) + s.kinds.get("horizon", 0) for s in stats),
+            "updates": sum(s.updates for s in stats)}
+
+
 # ---- main ------------------------------------------------------------------------------
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -626,13 +635,9 @@ def main() -> int:
         for name in saturating:
             for n in clients:
                 stats, wall, cpu, cpu_s, peak, bakes = measure(name, n, spec("saturate", paths[name], think=args.think))
-                tile_lat = [x for s in stats for x in s.tile_lat]
-                set_lat = [x for s in stats for x in s.set_lat]
-                tiles = sum(s.tiles for s in stats)
-                nbytes = sum(s.bytes for s in stats)
-                inst = sum(s.kinds.get("instances", 0) for s in stats)
-                far = sum(s.kinds.get("far", 0) + s.kinds.get("horizon", 0) for s in stats)
-                ups = sum(s.updates for s in stats)
+                t = totals(stats)
+                tile_lat, set_lat, tiles, nbytes = t["tile_lat"], t["set_lat"], t["tiles"], t["bytes"]
+                inst, far, ups = t["inst"], t["far"], t["updates"]
                 errs = sum(s.errors + s.timeouts for s in stats)
                 print(f"| {name} | {n} | {ups}/{n * updates} | {tiles:,} ({inst:,}/{far:,}) | {tiles / wall:,.0f} | "
                       f"{nbytes / wall / 1e6:.1f} | {pct(tile_lat, 50) * 1e3:.0f} | {pct(tile_lat, 99) * 1e3:.0f} | "
@@ -652,13 +657,9 @@ def main() -> int:
             print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
             for n in clients:
                 stats, wall, cpu, cpu_s, peak, bakes = measure("moving", n, spec("moving"))
-                tile_lat = [x for s in stats for x in s.tile_lat]
-                join = [x for s in stats for x in s.set_lat]
-                tiles = sum(s.tiles for s in stats)
-                nbytes = sum(s.bytes for s in stats)
-                inst = sum(s.kinds.get("instances", 0) for s in stats)
-                far = sum(s.kinds.get("far", 0) + s.kinds.get("horizon", 0) for s in stats)
-                ups = sum(s.updates for s in stats)
+                t = totals(stats)
+                tile_lat, join, tiles, nbytes = t["tile_lat"], t["set_lat"], t["tiles"], t["bytes"]
+                inst, far, ups = t["inst"], t["far"], t["updates"]
                 print(f"| {n} | {ups:,} | {tiles:,} ({inst:,}/{far:,}) | {tiles / wall:,.0f} | "
                       f"{nbytes / wall / 1e6:.1f} | {pct(tile_lat, 50) * 1e3:.0f} | {pct(tile_lat, 99) * 1e3:.0f} | "
                       f"{max(tile_lat, default=float('nan')) * 1e3:.0f} | {pct(join, 50) * 1e3:.0f} | "

@@ -122,7 +122,7 @@ class ForestClient:
                 self.decoder.submit(ref, lod, data)
             self._backlog.clear()
             for d in self.decoder.take():
-                self.scene.put(d.ref, d.lod, d.payload, d.nbytes, d.bounds)
+                self.scene.put(d.ref, d.lod, d.payload, d.nbytes, d.bounds, d.canopy)
         if self.scene is not None:
             evicted = self.scene.evict()
             for ref in evicted:
@@ -142,7 +142,8 @@ class ForestClient:
             if not self.renderer.has("terrain", ref.key):
                 budget -= self.renderer.upload("terrain", ref.key, (self.scene.world, *ref.key))
             if ref.kind in ("far", "horizon") and ref in self.scene.tiles and not self.renderer.has(ref.kind, ref):
-                budget -= self.renderer.upload(ref.kind, ref, self.scene.tiles[ref].payload)
+                tile = self.scene.tiles[ref]
+                budget -= self.renderer.upload(ref.kind, ref, tile.payload, tile.canopy)
 
     def complete(self) -> bool:
         """Every tile of the current tile set (for the latest camera) is on hand and uploaded."""

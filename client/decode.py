@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shared.cloud.asset import BillboardCloud
+from shared.render.canopy import card_fill, cloud_canopy, far_tile_canopy
 from shared.wire.instances import decode_instances
 from shared.wire.messages import TileRef
 from shared.world.far_tile import decode_far_tile
@@ -26,21 +27,26 @@ log = logging.getLogger("cloudforest.client")
 
 @dataclass
 class Decoded:
-    """One decoded tile: its reference, LOD class, payload, bytes on hand and (2, 3) culling box."""
+    """One decoded tile: its reference, LOD class, payload, bytes on hand, (2, 3) culling box and,
+    for a far or horizon tile with plants, the leaf-area grid it shades the ground with."""
 
     ref: TileRef
     lod: int
     payload: object       # dict of instance arrays, FarTile or BillboardCloud
     nbytes: int
     bounds: np.ndarray
+    canopy: tuple | None = None   # shared.render.canopy's (grid, lo, size, height)
 
 
-def decode_tile(world, heights: np.ndarray, coarse: list, ref: TileRef, lod: int, data: bytes) -> Decoded:
+def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, ref: TileRef, lod: int,
+                data: bytes) -> Decoded:
     """Decode one tile frame's ``data``; ValueError for a bad payload or kind.
 
     ``heights`` (S,) metres per species pads instance boxes by the crowns' reach;
-    ``coarse`` is every species' coarse cloud, which a far tile's plant list merges.
+    ``coarse`` is every species' coarse cloud, which a far tile's plant list merges, and
+    ``fills`` their cards' covered fractions (:func:`shared.render.canopy.card_fill`).
     """
+    canopy = None
     if ref.kind == "instances":
         p = decode_instances(world, ref.x, ref.z, data)
         payload = {"pos": p.positions.astype(np.float32), "scale": p.scale.astype(np.float32),
@@ -56,14 +62,19 @@ def decode_tile(world, heights: np.ndarray, coarse: list, ref: TileRef, lod: int
         payload = decode_far_tile(data, coarse)
         lo, hi = payload.bounds
         nbytes = payload.nbytes
+        if len(payload.indices):  # 7 to 9 ms a tile: here, not on the render thread at upload
+            canopy = far_tile_canopy(payload, fills)
     elif ref.kind == "horizon":
         payload = BillboardCloud.from_bytes(data)
         c = payload.corners.reshape(-1, 3)
         lo, hi = (c.min(0), c.max(0)) if len(c) else (np.zeros(3), np.ones(3))
         nbytes = payload.color.nbytes + payload.normal.nbytes + payload.prelit.nbytes + payload.visibility.nbytes
+        if payload.n_billboards:
+            canopy = cloud_canopy(payload)
     else:
         raise ValueError(f"unknown tile kind {ref.kind!r}")
-    return Decoded(ref, int(lod), payload, int(nbytes), np.stack([np.asarray(lo, float), np.asarray(hi, float)]))
+    return Decoded(ref, int(lod), payload, int(nbytes), np.stack([np.asarray(lo, float), np.asarray(hi, float)]),
+                   canopy)
 
 
 class TileDecoder:
@@ -88,7 +99,7 @@ class TileDecoder:
         self.seconds_by_kind: dict[str, float] = {}   # decode time, summed over the worker threads
 
     def configure(self, world, heights: np.ndarray, coarse: list) -> None:
-        self._context = (world, np.asarray(heights, np.float64), list(coarse))
+        self._context = (world, np.asarray(heights, np.float64), list(coarse), [card_fill(c) for c in coarse])
 
     def submit(self, ref: TileRef, lod: int, data: bytes) -> None:
         """Queue one tile frame's payload for decoding."""
@@ -96,6 +107,7 @@ class TileDecoder:
             raise RuntimeError("TileDecoder.configure() must come before the first tile")
         self.bytes_by_kind[ref.kind] = self.bytes_by_kind.get(ref.kind, 0) + len(data)
         fut = self._pool.submit(self._timed, *self._context, ref, lod, data)
+        fut.ref = ref
         with self._lock:
             self._jobs[ref] = fut
         fut.add_done_callback(self._finished)
@@ -120,21 +132,16 @@ class TileDecoder:
             done, self._done = self._done, []
         out = []
         for fut in done:
+            with self._lock:
+                if self._jobs.get(fut.ref) is not fut:
+                    continue  # a newer copy of this tile is on its way
+                del self._jobs[fut.ref]
             err = fut.exception()
             if err is not None:
-                ref = next((r for r, f in self._jobs.items() if f is fut), None)
-                self.errors.append((ref, str(err)))
-                log.warning("tile %s could not be decoded: %s", ref, err)
-                with self._lock:
-                    if ref is not None:
-                        del self._jobs[ref]
-                continue
-            d = fut.result()
-            with self._lock:
-                if self._jobs.get(d.ref) is not fut:
-                    continue  # a newer copy of this tile is on its way
-                del self._jobs[d.ref]
-            out.append(d)
+                self.errors.append((fut.ref, str(err)))
+                log.warning("tile %s could not be decoded: %s", fut.ref, err)
+            else:
+                out.append(fut.result())
         return out
 
     @property

@@ -139,21 +139,22 @@ class ForestRenderer:
         """Whether tile ``key`` of ``kind`` (far, horizon or terrain) is on the GPU."""
         return key in {"far": self.far, "horizon": self.horizon, "terrain": self.terrain}[kind]
 
-    def upload(self, kind: str, key, payload) -> int:
+    def upload(self, kind: str, key, payload, canopy=None) -> int:
         """Upload one tile's payload; returns its GPU bytes (for the upload budget).
 
-        far: a FarTile; horizon: a BillboardCloud; terrain: (world, level, x, z).
+        far: a FarTile; horizon: a BillboardCloud; terrain: (world, level, x, z). ``canopy``: the
+        tile's leaf-area grid when the caller computed it off this thread (else computed here).
         """
         # Empty tiles (clearings) are remembered as None: on hand, nothing to draw.
         if kind == "far":
             self.far[key] = self.far_pass.upload(payload) if len(payload.indices) else None
             if len(payload.indices):
-                self._set_canopy(kind, key, far_tile_canopy(payload, self._fills))
+                self._set_canopy(kind, key, canopy or far_tile_canopy(payload, self._fills))
             return payload.nbytes
         if kind == "horizon":
             self.horizon[key] = self.horizon_pass.upload(payload) if payload.n_billboards else None
             if payload.n_billboards:
-                self._set_canopy(kind, key, cloud_canopy(payload))
+                self._set_canopy(kind, key, canopy or cloud_canopy(payload))
             return payload.color.nbytes + payload.normal.nbytes
         if kind == "terrain":
             gpu = self.terrain_pass.upload(*payload)

@@ -29,6 +29,7 @@ class Tile:
     payload: object       # arrays (instances), FarTile or BillboardCloud
     nbytes: int
     bounds: np.ndarray    # (2, 3) box, for culling
+    canopy: tuple | None = None  # a far or horizon tile's leaf-area grid (client.decode)
 
 
 @dataclass
@@ -91,12 +92,12 @@ class Scene:
         self.bytes = 0
 
     # ---- tiles ---------------------------------------------------------------------
-    def put(self, ref: TileRef, lod: int, payload, nbytes: int, bounds: np.ndarray) -> Tile:
+    def put(self, ref: TileRef, lod: int, payload, nbytes: int, bounds: np.ndarray, canopy=None) -> Tile:
         """Keep one decoded tile (:mod:`client.decode`), replacing an older copy."""
         old = self.tiles.pop(ref, None)
         if old is not None:
             self.bytes -= old.nbytes
-        t = Tile(ref, int(lod), payload, int(nbytes), np.asarray(bounds, float))
+        t = Tile(ref, int(lod), payload, int(nbytes), np.asarray(bounds, float), canopy)
         self.tiles[ref] = t
         self.bytes += t.nbytes
         return t

@@ -56,9 +56,7 @@ class Forest:
 
     def __init__(self, world: WorldSpec, cache: AssetCache, bakery: Bakery, lod: LodConfig | None = None,
                  wire: str = "compact"):
-        if wire not in recipes.WIRE_MODES:
-            raise ValueError(f"wire {wire!r} must be one of {recipes.WIRE_MODES}")
-        self.wire = wire
+        self.wire = recipes.check_wire(wire)
         self.default = world
         self.lod = lod or LodConfig()
         self.cache = cache

@@ -45,14 +45,15 @@ def model_recipe(species: str, seed: int = 0, detail: float = MODEL_DETAIL) -> d
     return {"kind": "model", "species": species, "seed": int(seed), "detail": float(detail)}
 
 
-def _check_wire(wire: str) -> str:
+def check_wire(wire: str) -> str:
+    """``wire`` when it is one of :data:`WIRE_MODES`; ValueError naming it otherwise."""
     if wire not in WIRE_MODES:
         raise ValueError(f"wire {wire!r} must be one of {WIRE_MODES}")
     return wire
 
 
 def _codecs(wire: str, codecs: dict):
-    return {k: dict(v) for k, v in codecs.items()} if _check_wire(wire) == "compact" else None
+    return {k: dict(v) for k, v in codecs.items()} if check_wire(wire) == "compact" else None
 
 
 def cloud_recipe(species: str, params: dict, seed: int = 0, detail: float = MODEL_DETAIL,
@@ -67,7 +68,7 @@ def far_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str], wi
     """Recipe of a far tile: the world, the tile key, the coarse clouds it merges and its
     payload (a plant list the client merges, or the merged vertices)."""
     return {"kind": "far", "world": world, "tile": list(key), "coarse": list(coarse_ids),
-            "format": "plants" if _check_wire(wire) == "compact" else "merged"}
+            "format": "plants" if check_wire(wire) == "compact" else "merged"}
 
 
 def horizon_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str], wire: str = "compact") -> dict:

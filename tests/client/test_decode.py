@@ -9,6 +9,7 @@ from client.decode import TileDecoder
 from server.bake.cloud_baker import build_cloud
 from shared.cloud.params import HORIZON_CODECS
 from shared.plant.generator import generate
+from shared.render.canopy import card_fill, far_tile_canopy
 from shared.wire.instances import encode_instances
 from shared.wire.messages import TileRef
 from shared.world.far_tile import encode_far_plants, merge_far_tile
@@ -62,6 +63,10 @@ def test_every_kind_decodes_on_worker_threads(world, coarse):
     assert len(got["far"].payload.vertices) == len(want.vertices)
     assert np.abs(got["far"].payload.positions() - want.positions()).max() < 0.01
     assert got["horizon"].payload.color[..., 3].tobytes() == coarse[0].color[..., 3].tobytes()
+    # the ground's canopy grid is computed here, off the render thread, as the renderer would
+    grid = far_tile_canopy(got["far"].payload, [card_fill(c) for c in coarse])
+    assert np.array_equal(got["far"].canopy[0], grid[0]) and got["far"].canopy[0].max() > 0
+    assert got["horizon"].canopy is not None and got["instances"].canopy is None
     assert dec.bytes_by_kind["far"] == len(far) and dec.tiles_by_kind == {"instances": 1, "far": 1, "horizon": 1}
 
 

@@ -1,14 +1,11 @@
 """``serve --processes N``: several server processes behind one port, against a real server."""
-import os
-import signal
 import subprocess
 import sys
 import time
 from contextlib import ExitStack
-from pathlib import Path
 
 import httpx
-from server_factory import start  # noqa: F401 (fixture)
+from server_factory import alive, descendants, kill_and_outlived, start  # noqa: F401 (start: a fixture)
 from websockets.sync.client import connect
 
 from shared.wire import protocol as P
@@ -16,22 +13,6 @@ from shared.wire.messages import CameraView
 
 FAR_VIEW = ((0.0, 2.0, -310.0), (0.0, -0.1, 1.0), 600.0)  # outside the world: far tiles only
 NEAR_VIEW = ((0.0, 2.0, 0.0), (0.0, -0.2, 1.0), 140.0)  # instance tiles only, no bake
-
-
-def descendants(pid):
-    out, todo = [], [pid]
-    while todo:
-        kids = subprocess.run(["pgrep", "-P", str(todo.pop())], capture_output=True, text=True, check=False).stdout.split()
-        out += map(int, kids)
-        todo += map(int, kids)
-    return out
-
-
-def alive(pid):
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def healths(url, processes, tries=200):
@@ -94,12 +75,7 @@ def test_two_processes_serve_rest_and_websockets_and_go_with_their_parent(start)
 
     family = descendants(s.pid)  # the server processes, their bake workers, resource trackers
     assert any(alive(p) for p in family)
-    os.kill(s.pid, signal.SIGKILL)
-    s.proc.wait(5)
-    deadline = time.time() + 15
-    while any(alive(p) for p in family) and time.time() < deadline:
-        time.sleep(0.2)
-    assert not [p for p in family if alive(p)], "processes outlived the killed parent"
+    assert not kill_and_outlived(s, family, 15), "processes outlived the killed parent"
 
 
 def test_bad_process_count_is_a_one_line_error(tmp_path):

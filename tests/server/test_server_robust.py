@@ -3,7 +3,6 @@ import asyncio
 import os
 import signal
 import socket
-import subprocess
 import time
 
 import httpx
@@ -11,7 +10,7 @@ import pytest
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect
 
-from server_factory import fresh_server, start  # noqa: F401 (fixtures)
+from server_factory import children, fresh_server, kill_and_outlived, start  # noqa: F401 (fixtures)
 from shared.wire import protocol as P
 from shared.wire.messages import CameraView, TileRef
 
@@ -32,11 +31,6 @@ def camera(ws, seq, view):
     ws.send(P.make_camera(seq, CameraView(pos, d, 60.0, (640, 480), far)))
 
 
-def children(pid):
-    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
-    return [int(p) for p in out.split()]
-
-
 def workers_of(pid):
     """The bake worker processes of a server (spawned multiprocessing children, not the resource tracker)."""
     out = []
@@ -48,14 +42,6 @@ def workers_of(pid):
         if "spawn_main" in cmd:
             out.append(p)
     return out
-
-
-def alive(pid):
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return open(f"/proc/{pid}/stat").read().split(")")[1].split()[0] != "Z"
 
 
 def test_a_moving_camera_does_not_cancel_a_bake_another_session_waits_for(fresh_server):
@@ -124,12 +110,7 @@ def test_bake_workers_exit_when_the_server_is_killed(start):
     assert httpx.get(s.url + f"/api/assets/{sp[4]['model']}", timeout=60).status_code == 200
     kids = children(s.pid)
     assert workers_of(s.pid)
-    os.kill(s.pid, signal.SIGKILL)
-    s.proc.wait(5)
-    deadline = time.time() + 10
-    while any(alive(k) for k in kids) and time.time() < deadline:
-        time.sleep(0.2)
-    assert not [k for k in kids if alive(k)], "children outlived the server"
+    assert not kill_and_outlived(s, kids, 10), "children outlived the server"
 
 
 def test_session_that_stops_reading_pings_and_leaves_is_freed(server):
