@@ -56,8 +56,8 @@ def timed(ctx, fn):
     return out, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
 
 
-def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True):
-    path = CameraPath.load(name)
+def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None):
+    path = CameraPath.load(path or name)
     w, h = size
     aspect, px = w / h, w * h
     target = OffscreenTarget(ctx, size, samples=0)
@@ -205,6 +205,9 @@ def main():
     ap.add_argument("--cache", default=None, help="server cache folder (default: the user cache)")
     ap.add_argument("--json", default=None, help="also write every number to this JSON file")
     ap.add_argument("--pictures", default=None, help="write LOD | geometry pictures of a few frames here")
+    ap.add_argument("--cloud-switch", default=None,
+                    help="override the LOD config's cloud_switch_px, e.g. 400,200,60 (the chain's switch heights)")
+    ap.add_argument("--path", default=None, help="fly this camera path file instead of each world's own")
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     pictures = Path(args.pictures) if args.pictures else None
@@ -218,9 +221,12 @@ def main():
         for name in args.worlds.split(","):
             client = ForestClient(server.url, ctx, world=name)
             client.wait_ready(timeout=900)
+            if args.cloud_switch:
+                client.scene.lod = replace(client.scene.lod,
+                                           cloud_switch_px=tuple(float(v) for v in args.cloud_switch.split(",")))
             for size in sizes:
                 r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures,
-                           shadows=not args.no_shadows)
+                           shadows=not args.no_shadows, path=args.path)
                 rows += r
                 passes += p
             client.close()

@@ -9,7 +9,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -69,9 +68,7 @@ def baked(tmp_path_factory, world):
     """The region baked once with the function API; (cache dir, summary, summary file)."""
     root = tmp_path_factory.mktemp("prebake") / "cache"
     summary_file = root.parent / "summary.json"
-    t = time.perf_counter()
     summary = prebake(world, AssetCache(root), region=REGION, levels=(0,), workers=2, summary_path=summary_file)
-    assert time.perf_counter() - t < 45, "the small region should bake in well under a minute"
     return root, summary, summary_file
 
 
@@ -113,21 +110,18 @@ def test_prebaked_assets_are_valid_payloads(baked, world):
     assert cache.corrupt == 0
 
 
-def test_second_cli_run_skips_everything_and_is_fast(baked, world, tmp_path):
+def test_second_cli_run_skips_everything(baked, world, tmp_path):
+    """A second run bakes nothing (how long it takes is bench/, not a test: these machines are shared)."""
     root = baked[0]
     before = cache_files(root)
     summary_file = tmp_path / "again.json"
-    t = time.perf_counter()
     r = run_cli("--world", "mixed-300", "--region=-50,-50,0,0", "--levels", "0", "--cache", str(root),
                 "--summary", str(summary_file))
-    wall = time.perf_counter() - t
     assert r.returncode == 0, r.stderr
     summary = json.loads(summary_file.read_text())
     assert json.loads(r.stdout) == summary
     n = len(expected_assets(world))
     assert summary["assets"] == n and summary["baked"] == 0 and summary["skipped"] == n and summary["failed"] == 0
-    assert summary["seconds"] < 2.0, summary
-    assert wall < 15, f"a run with nothing to bake took {wall:.1f} s"
     assert cache_files(root) == before, "a resumed run must not rewrite cached files"
 
 

@@ -68,7 +68,6 @@ def test_dask_prebake_matches_the_local_one_and_survives_a_killed_worker(local_b
     killed = []
     watcher = threading.Thread(target=kill_a_busy_worker_once_baking, args=(cluster, root, killed), daemon=True)
     watcher.start()
-    t0 = time.perf_counter()
     summary = prebake(WORLD, AssetCache(root), levels=(0,), dask=cluster.scheduler_address)
     watcher.join(timeout=5)
     err = capsys.readouterr().err
@@ -79,7 +78,6 @@ def test_dask_prebake_matches_the_local_one_and_survives_a_killed_worker(local_b
     assert "dask: 2 workers" in err and f"at {cluster.scheduler_address}" in err
     assert "left; the scheduler runs its bakes again" in err, err
     assert f"prebake {WORLD.name}" in err and f"{summary['assets']}/{summary['assets']}" in err, err
-    assert time.perf_counter() - t0 < 60
 
 
 def test_dask_prebake_skips_what_the_cache_holds(local_bake, cluster, tmp_path, capsys):

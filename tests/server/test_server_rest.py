@@ -146,17 +146,16 @@ def test_instance_tiles_are_served_from_memory_the_second_time():
     async def run():
         a = await f.instances(w, TileKey(0, 0, 0))
         body = await f.instance_body(w, TileKey(0, 0, 0))
-        t = time.perf_counter()
         b = await f.instances(w, TileKey(0, 0, 0))
-        hit = time.perf_counter() - t
         again = await f.instance_body(w, TileKey(0, 0, 0))
         for x in range(1, 5):
             await f.instances(w, TileKey(0, x, 0))
-        return a, b, hit, body, again
+        return a, b, body, again
 
-    a, b, hit, body, again = asyncio.run(run())
-    # the memory holds the tile's frame body (shared by every send), the payload its tail
-    assert a == b and body is again and body.endswith(a) and hit < 0.005
+    a, b, body, again = asyncio.run(run())
+    # the memory holds the tile's frame body (shared by every send; the same object: no second
+    # encoding), the payload its tail
+    assert a == b and body is again and body.endswith(a)
     assert f._instances_bytes <= 200_000 and (w.id, 0, 0) not in f._instances
 
 

@@ -31,3 +31,49 @@ def test_ground_under_the_water_level_is_a_flat_blue_lake(gl_ctx):
     corner = img[:6, :6].reshape(-1, 3).mean(0)  # about 70 m from the centre: dry ground
     assert centre[2] > centre[1], f"the lake should read blue, got {centre}"
     assert corner[1] > corner[2], f"the ground around it should read green, got {corner}"
+
+
+def test_the_shore_follows_the_ground_not_the_grid(gl_ctx):
+    """The water's edge lies where the ground crosses the water level, not along whole mesh cells.
+
+    Seen from straight above, each pixel's water/land call is compared with the terrain's own
+    height at the point the pixel sees on the water plane: along the shore they agree but for the
+    mesh's linear interpolation. (A depth clamped at the vertices floods every triangle touching water:
+    a stair-stepped shore, several times the mismatch.)
+    """
+    world = load_world("mixed-300")
+    bx, bz, radius, _ = world.terrain.basins[0]
+    tp = TerrainPass(gl_ctx)
+    tiles = [tp.upload(world, 0, tx, tz) for tx in range(-4, 1) for tz in range(-3, 2)]
+    size = 160
+    cam = Camera(position=(bx, world.water_level + 150.0, bz + 0.01), target=(bx, world.water_level, bz),
+                 fov=50.0, near=1.0, far=1000.0)
+    with OffscreenTarget(gl_ctx, (size, size), samples=0) as t:
+        t.use(clear=(0, 0, 0, 1))
+        gl_ctx.enable(moderngl.DEPTH_TEST)
+        tp.begin(view_uniforms(cam, Light(), 1.0))
+        for g in tiles:
+            tp.draw(g)
+        img = t.read()[..., :3].astype(int)
+    tp.release_all()
+    rendered = img[..., 2] > 0.7 * img[..., 1]  # water, shallow too, is blue-green; moss has half the blue
+    # the point of the water plane each pixel centre sees (row 0 is the top of the picture)
+    inv = np.linalg.inv(cam.projection(1.0) @ cam.view())
+    ij = (np.arange(size) + 0.5) / size * 2 - 1
+    nx, ny = np.meshgrid(ij, ij[::-1])
+    pts = []
+    for d in (-1.0, 1.0):
+        p = np.stack([nx, ny, np.full_like(nx, d), np.ones_like(nx)], -1) @ inv.T
+        pts.append(p[..., :3] / p[..., 3:])
+    s = (world.water_level - pts[0][..., 1]) / (pts[1][..., 1] - pts[0][..., 1])
+    hit = pts[0] + s[..., None] * (pts[1] - pts[0])
+    truth = height(world, hit[..., 0].ravel(), hit[..., 2].ravel()).reshape(size, size) < world.water_level
+    assert truth.mean() > 0.05 and (~truth).mean() > 0.05, "the view should hold both lake and shore"
+    # the mismatch measured over the shore band only (where either call is uncertain is a few pixels wide)
+    shore = np.zeros_like(truth)
+    for dy in (-3, 0, 3):
+        for dx in (-3, 0, 3):
+            shore |= np.roll(np.roll(truth, dy, 0), dx, 1) != truth
+    wrong = (rendered != truth) & shore
+    # measured: 6 % of the band wrong with the signed depth, 18 % with a clamped one
+    assert wrong.sum() / shore.sum() < 0.12, f"{wrong.sum()} of {shore.sum()} shore pixels wrong"
