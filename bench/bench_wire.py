@@ -1,4 +1,4 @@
-"""Bytes on the wire: compact encoding (WebP atlases, far tiles as plant lists) against exact.
+"""Bytes on the wire: compact encoding (WebP atlases, 16-bit models, far tiles as plant lists) against exact.
 
     .venv/bin/python bench/bench_wire.py [--worlds forest-1000,mixed-300] [--frames 8] [--quick]
 
@@ -7,18 +7,23 @@ merged far-tile vertices: what the project sent before) and ``--wire compact`` (
 default), and a fresh client of each fly the world's built-in path headless. The
 table gives the bytes streamed per tile kind, the species assets downloaded over
 REST, the ratio, the client's decode time per tile kind, and the SSIM of every
-compact frame against the exact frame of the same camera (scikit-image, RGB).
+compact frame against the exact frame of the same camera (scikit-image, RGB). A
+second table splits the species assets by part: each zip entry's stored bytes,
+summed over the species (an exact atlas holds its alpha; a compact one's masks
+are counted apart).
 A first run bakes both variants of every asset on the path (minutes); later runs
 read them from the cache.
 """
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import shutil
 import sys
 import tempfile
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -33,9 +38,34 @@ from client.camera_path import CameraPath  # noqa: E402
 from client.headless import fly  # noqa: E402
 from client.local_server import LocalServer  # noqa: E402
 from shared.gl.context import create_context, describe  # noqa: E402
+from shared.plant.mesh_codec import MESH_ARRAYS  # noqa: E402
 
 OUT = ROOT / "docs" / "img"
 KINDS = ("instances", "far", "horizon")
+ATLASES = ("color", "back", "prelit", "normal", "visibility")
+
+
+def _part(asset: str, entry: str) -> str:
+    """Which part of a species asset a zip entry (``name[.field].npy``) belongs to."""
+    name = entry.removesuffix(".npy")
+    base = name.split(".")[0]
+    if asset == "model":
+        return "mesh" if base in MESH_ARRAYS else "textures" if base.startswith("texture_") else "hierarchy, header"
+    if name.endswith(".alpha"):
+        return "coverage masks"
+    return base if base in ATLASES else "quads, header"
+
+
+def asset_parts(client) -> dict[str, int]:
+    """Stored bytes of the species assets ``client`` downloaded, by "model: part" and "cloud L: part"."""
+    out = {}
+    for s in client.welcome["species"]:
+        for what, aid in [("model", s["model"])] + [(f"cloud {i}", a) for i, a in enumerate(s["chain"])]:
+            with zipfile.ZipFile(io.BytesIO(client.assets.store.get(aid))) as z:
+                for info in z.infolist():
+                    key = f"{what}: {_part(what.split()[0], info.filename)}"
+                    out[key] = out.get(key, 0) + info.compress_size
+    return out
 
 
 def flight(ctx, world: str, wire: str, cache: Path, frames: int, size, out: Path) -> dict:
@@ -49,10 +79,11 @@ def flight(ctx, world: str, wire: str, cache: Path, frames: int, size, out: Path
             summary = fly(client, path, frames, size, out, samples=0, progress=True, wait=600)
             decode = dict(client.decoder.seconds_by_kind)
             counts = dict(client.decoder.tiles_by_kind)
+            parts = asset_parts(client)
         finally:
             client.close()
             shutil.rmtree(client.assets.store.root, ignore_errors=True)
-    return {"tile_bytes": summary["tile_bytes"], "assets": summary["asset_bytes_downloaded"],
+    return {"tile_bytes": summary["tile_bytes"], "assets": summary["asset_bytes_downloaded"], "asset_parts": parts,
             "stream": summary["bytes_received"], "decode_s": decode, "tiles": counts,
             "seconds": time.perf_counter() - t0, "errors": summary["errors"]}
 
@@ -110,6 +141,14 @@ def main():
               f"{ex['assets'] / max(co['assets'], 1):.1f}x | | |")
         a, b = a + ex["assets"], b + co["assets"]
         print(f"| {world} | **tiles + assets** | {a / 1e6:.2f} | {b / 1e6:.2f} | **{a / max(b, 1):.1f}x** | | |")
+    world, first = next(iter(results.items()))
+    ex, co = first["exact"]["asset_parts"], first["compact"]["asset_parts"]
+    print(f"\n{world}'s species assets by part (stored bytes of their zip entries)\n")
+    print("| part | exact MB | compact MB | ratio |")
+    print("|---|---:|---:|---:|")
+    for key in sorted(set(ex) | set(co), key=lambda k: (k.split(":")[0], -ex.get(k, 0), -co.get(k, 0))):
+        a, b = ex.get(key, 0), co.get(key, 0)
+        print(f"| {key} | {a / 1e6:.3f} | {b / 1e6:.3f} | {f'{a / b:.1f}x' if a and b else ''} |")
     print("\n| world | frame SSIM compact vs exact: min | mean | errors |")
     print("|---|---:|---:|---|")
     for world, r in results.items():

@@ -101,7 +101,7 @@ class Forest:
             out = []
             for rule in world.species:
                 ids = []
-                for recipe in (recipes.model_recipe(rule.species),
+                for recipe in (recipes.model_recipe(rule.species, wire=self.wire),
                                *(recipes.cloud_recipe(rule.species, p, wire=self.wire) for p in recipes.CHAIN_PARAMS)):
                     aid = recipes.asset_id(recipe)
                     self.recipes[aid] = recipe

@@ -63,7 +63,8 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
     inputs = inputs or {}
     if kind == "model":
         from shared.plant.generator import generate
-        return generate(recipe["species"], seed=recipe["seed"], detail=recipe["detail"]).to_bytes()
+        model = generate(recipe["species"], seed=recipe["seed"], detail=recipe["detail"])
+        return model.to_bytes(compact=recipe.get("format") == "compact")
     if kind == "cloud":
         from server.bake.cloud_baker import build_cloud
         from shared.plant.generator import generate

@@ -25,8 +25,9 @@ MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per
 HORIZON = {"k": 3, "texels": LodConfig().horizon_texels}
 
 # How baked assets travel, and so their bytes and ids: "compact" (the default) sends atlases
-# as WebP with 1-bit coverage (shared.cloud.atlas_codec) and far tiles as plant lists the
-# client merges; "exact" keeps lossless atlases and merged far-tile vertices (5 to 100x more bytes).
+# as WebP with 1-bit coverage (shared.cloud.atlas_codec), models with 16-bit vertices
+# (shared.plant.mesh_codec) and far tiles as plant lists the client merges; "exact" keeps
+# float models, lossless atlases and merged far-tile vertices (2 to 100x more bytes).
 WIRE_MODES = ("compact", "exact")
 
 KINDS = ("model", "cloud", "far", "horizon")
@@ -40,9 +41,11 @@ def asset_id(recipe: dict) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
-def model_recipe(species: str, seed: int = 0, detail: float = MODEL_DETAIL) -> dict:
-    """Recipe of a species' generated model (near-ring detail by default)."""
-    return {"kind": "model", "species": species, "seed": int(seed), "detail": float(detail)}
+def model_recipe(species: str, seed: int = 0, detail: float = MODEL_DETAIL, wire: str = "compact") -> dict:
+    """Recipe of a species' generated model (near-ring detail by default); on the compact wire its
+    mesh quantised and its textures lossless WebP (:mod:`shared.plant.mesh_codec`)."""
+    recipe = {"kind": "model", "species": species, "seed": int(seed), "detail": float(detail)}
+    return {**recipe, "format": "compact"} if check_wire(wire) == "compact" else recipe
 
 
 def check_wire(wire: str) -> str:
@@ -60,7 +63,7 @@ def cloud_recipe(species: str, params: dict, seed: int = 0, detail: float = MODE
                  wire: str = "compact") -> dict:
     """Recipe of a species' billboard cloud: its model's recipe, the full build parameters
     and the atlases' encoding."""
-    return {"kind": "cloud", "model": model_recipe(species, seed, detail), "params": dict(params),
+    return {"kind": "cloud", "model": model_recipe(species, seed, detail, wire="exact"), "params": dict(params),
             "codecs": _codecs(wire, CLOUD_CODECS)}
 
 

@@ -133,17 +133,28 @@ class BillboardCloud:
     def to_bytes(self, codecs: dict | None = None) -> bytes:
         """The asset as one .npz. Every atlas is exact unless ``codecs`` names it: atlas name
         -> keyword arguments of :func:`shared.cloud.atlas_codec.encode_atlas` (``quality``,
-        ``planes``), which stores it as WebP with its alpha as a coverage mask."""
+        ``planes``, ``lossless``), which stores it as WebP with its alpha as a coverage mask,
+        and optionally ``alpha_of``: an atlas encoded before it (in :attr:`_ATLASES` order)
+        whose alpha it shares, stored once when the two are equal."""
         arrays = {k: getattr(self, k) for k in self._ARRAYS}
         entries = {}
-        for name, kwargs in (codecs or {}).items():
-            if name not in self._ATLASES:
-                raise ValueError(f"codecs name {name!r}, not one of the atlases {self._ATLASES}")
+        unknown = set(codecs or ()) - set(self._ATLASES)
+        if unknown:
+            raise ValueError(f"codecs name {sorted(unknown)}, not atlases of {self._ATLASES}")
+        for name in (n for n in self._ATLASES if n in (codecs or {})):
+            kwargs = dict(codecs[name])
+            alpha_of = kwargs.pop("alpha_of", None)
             img = arrays[name]
             if img.shape[:2] == (1, 1):  # an absent atlas: nothing to encode
                 continue
+            if alpha_of is not None and (alpha_of not in entries or "alpha_of" in entries[alpha_of]):
+                raise ValueError(f"{name}'s alpha_of {alpha_of!r} must be an atlas encoded before it with its "
+                                 f"own alpha (encoded so far: {sorted(entries)})")
             entries[name], parts = encode_atlas(img, **kwargs)
             del arrays[name]
+            if alpha_of is not None and np.array_equal(img[..., 3], getattr(self, alpha_of)[..., 3]):
+                entries[name]["alpha_of"] = alpha_of
+                del parts["alpha"]
             arrays.update({f"{name}.{k}": v for k, v in parts.items()})
         header = {"format": "cloudforest.cloud", "version": FORMAT_VERSION, "meta": self.meta, "atlases": entries}
         return npzio.dumps({"header": np.frombuffer(json.dumps(header, sort_keys=True).encode(), np.uint8), **arrays})
@@ -162,7 +173,11 @@ class BillboardCloud:
             arrays = {}
             for k in cls._ARRAYS:
                 if k in codecs:
-                    arrays[k] = decode_atlas(codecs[k], z[f"{k}.rgb"], z[f"{k}.alpha"])
+                    src = codecs[k].get("alpha_of", k)
+                    if src != k and (src not in codecs or "alpha_of" in codecs[src]
+                                     or codecs[src].get("alpha") != codecs[k].get("alpha")):
+                        raise ValueError(f"{k}'s alpha_of {src!r} names no atlas with its own {codecs[k].get('alpha')!r} alpha")
+                    arrays[k] = decode_atlas(codecs[k], z[f"{k}.rgb"], z[f"{src}.alpha"])
                 elif k not in OPTIONAL_ATLASES or k in z.files:
                     arrays[k] = z[k]
         except Exception as err:

@@ -18,13 +18,17 @@ COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
 CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024), (16, 512), (COARSE_BUDGET, COARSE_ATLAS), (2, 128))
 COARSE_LEVEL = 2
 
-# How a served asset's atlases are encoded (shared.cloud.atlas_codec.encode_atlas arguments).
-# A species cloud is seen up close (band and middle ring): its normals go as grey planes, since
-# WebP's half-resolution chroma turned them by 2 to 11 degrees and cut frame SSIM to 0.91.
+# How a served asset's atlases are encoded (shared.cloud.atlas_codec.encode_atlas arguments, and
+# alpha_of: the atlas whose equal alpha an atlas shares, stored once; see BillboardCloud.to_bytes).
+# A species cloud is seen up close (band and middle ring): its normals, flat per leaf, go lossless,
+# a third of the bytes of lossy grey planes (as chroma WebP turned them by 2 to 11 degrees and
+# cut frame SSIM to 0.91). Visibility (sky, and the sun's side as a gradient) goes as grey planes:
+# as chroma it lost 9.5 levels; at half resolution its mean error doubled (3 to 5.6 levels).
+# Back, pre-lit and visibility share the colour's coverage mask, stored once.
 # A horizon tile is seen from 600 m on: plain WebP at lower quality leaves frames at SSIM > 0.99.
-# Visibility (sky, and the sun's side as a gradient) goes as grey planes too: as chroma it lost 9.5 levels.
-CLOUD_CODECS = {"color": {"quality": 90}, "back": {"quality": 90}, "prelit": {"quality": 90},
-                "normal": {"quality": 80, "planes": True}, "visibility": {"quality": 80, "planes": True}}
+CLOUD_CODECS = {"color": {"quality": 90}, "back": {"quality": 90, "alpha_of": "color"},
+                "prelit": {"quality": 90, "alpha_of": "color"}, "normal": {"quality": 80, "lossless": True},
+                "visibility": {"quality": 80, "planes": True, "alpha_of": "color"}}
 HORIZON_CODECS = {"color": {"quality": 75}, "normal": {"quality": 50}, "visibility": {"quality": 60}}
 
 DEFAULTS = {

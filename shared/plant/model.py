@@ -17,12 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
+from shared.plant.mesh_codec import MESH_ARRAYS, decode_mesh, decode_texture, encode_mesh, encode_texture
 from shared.wire import npzio
 
 BARK = 0
 LEAF = 1
 KIND_NAMES = {BARK: "bark", LEAF: "leaf"}
 FORMAT_VERSION = 1
+COMPACT_VERSION = 2  # the same model, its mesh and textures packed by shared.plant.mesh_codec
 
 
 @dataclass(frozen=True, eq=False)
@@ -226,8 +228,21 @@ class PlantModel:
             h.update(np.ascontiguousarray(arr).tobytes())
         return h.hexdigest()
 
-    def to_bytes(self) -> bytes:
-        return npzio.dumps(self._payload())
+    def to_bytes(self, compact: bool = False) -> bytes:
+        """The model as one .npz: every array exact, or with ``compact`` its mesh quantised and
+        its textures lossless WebP (:mod:`shared.plant.mesh_codec`; a third of the bytes)."""
+        data = self._payload()
+        if not compact:
+            return npzio.dumps(data)
+        header = json.loads(bytes(data.pop("header")).decode())
+        header["version"] = COMPACT_VERSION
+        for k in MESH_ARRAYS:
+            del data[k]
+        for i in range(len(self.materials)):
+            data[f"texture_{i}.webp"] = encode_texture(data.pop(f"texture_{i}"))
+        data.update(encode_mesh(self.positions, self.normals, self.uvs, self.triangles))
+        data["header"] = np.frombuffer(json.dumps(header, sort_keys=True).encode(), dtype=np.uint8)
+        return npzio.dumps(data)
 
     def save(self, path: str | Path) -> Path:
         """Write one ``.npz`` file atomically (temp file + rename)."""
@@ -242,10 +257,23 @@ class PlantModel:
             raise ValueError(f"not a cloudforest plant file: {err}") from err
         if header.get("format") != "cloudforest.plant":
             raise ValueError(f"not a cloudforest plant file (format={header.get('format')!r})")
-        if header.get("version") != FORMAT_VERSION:
-            raise ValueError(f"plant file version {header.get('version')} is not supported (expected {FORMAT_VERSION})")
-        materials = tuple(Material(texture=z[f"texture_{i}"], **m) for i, m in enumerate(header["materials"]))
-        return cls(**{k: z[k] for k in cls._ARRAYS}, materials=materials, name=header["name"], meta=header["meta"])
+        version = header.get("version")
+        if version not in (FORMAT_VERSION, COMPACT_VERSION):
+            raise ValueError(f"plant file version {version} is not supported "
+                             f"(expected {FORMAT_VERSION}, or {COMPACT_VERSION}: compact)")
+        try:
+            if version == COMPACT_VERSION:
+                arrays = {**{k: z[k] for k in cls._ARRAYS if k not in MESH_ARRAYS}, **decode_mesh(z)}
+                textures = [decode_texture(z[f"texture_{i}.webp"]) for i in range(len(header["materials"]))]
+            else:
+                arrays = {k: z[k] for k in cls._ARRAYS}
+                textures = [z[f"texture_{i}"] for i in range(len(header["materials"]))]
+            materials = tuple(Material(texture=t, **m) for t, m in zip(textures, header["materials"]))
+            return cls(**arrays, materials=materials, name=header["name"], meta=header["meta"])
+        except ValueError as err:
+            raise ValueError(f"corrupt cloudforest plant file: {err}") from err
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"corrupt cloudforest plant file: missing or malformed {err}") from err
 
     @classmethod
     def load(cls, path: str | Path) -> "PlantModel":

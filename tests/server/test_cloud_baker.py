@@ -16,6 +16,7 @@ from shared.plant.model import BARK, LEAF, Material, PlantModel
 from shared.render.passes.billboards import BillboardPass
 from shared.gl.target import OffscreenTarget
 from shared.render.reference import render_model
+from shared.wire import npzio
 
 
 def leaf_card(tex_alpha) -> PlantModel:
@@ -260,8 +261,9 @@ def test_format_1_clouds_still_load(gl_ctx):
 
 
 def test_compact_atlases_round_trip(gl_ctx):
-    """A cloud stored with WebP atlases: same quads, exact alpha, close colour, fewer bytes;
-    a corrupt atlas inside the file is a ValueError."""
+    """A cloud stored with WebP atlases: same quads, exact alpha, close colour, exact normals in
+    fewer bytes than lossy planes, one coverage mask for four atlases; a corrupt atlas inside
+    the file is a ValueError."""
     from shared.cloud.params import CLOUD_CODECS
     cloud = build_cloud(generate("oak", detail=0.3), ctx=gl_ctx, n_billboards=16, atlas_size=256)
     exact, compact = cloud.to_bytes(), cloud.to_bytes(CLOUD_CODECS)
@@ -273,13 +275,16 @@ def test_compact_atlases_round_trip(gl_ctx):
         np.testing.assert_array_equal(a[..., 3], b[..., 3])
         inside = b[..., 3] > 0
         assert np.abs(a[..., :3].astype(int) - b[..., :3])[inside].mean() < 4.0, name
+    np.testing.assert_array_equal(back.normal, cloud.normal)
+    planes = cloud.to_bytes({**CLOUD_CODECS, "normal": {"quality": 80, "planes": True}})
+    assert len(compact) < len(planes) - 0.3 * len(npzio.loads(planes)["normal.rgb"])
+    assert sum(k.endswith(".alpha") for k in npzio.loads(compact).files) == 2  # colour's and the leaf flag
     assert BillboardCloud.from_bytes(exact).color.tobytes() == cloud.color.tobytes()
     with pytest.raises(ValueError, match="codecs name"):
         cloud.to_bytes({"colour": {"quality": 80}})
     import json
-    from shared.wire import npzio
     z = dict(npzio.loads(compact))
     z["color.rgb"] = z["color.rgb"][:100]
     with pytest.raises(ValueError, match="corrupt"):
         BillboardCloud.from_bytes(npzio.dumps(z))
-    assert json.loads(bytes(z["header"]).decode())["atlases"]["normal"]["codec"] == "webp-planes"
+    assert json.loads(bytes(z["header"]).decode())["atlases"]["normal"]["codec"] == "webp-lossless"

@@ -195,3 +195,23 @@ def test_exact_wire_recipes_differ_and_bad_modes_are_refused():
     assert recipes.asset_id(far["exact"]) != recipes.asset_id(far["compact"])
     with pytest.raises(ValueError, match="wire 'webp'"):
         Forest(w, AssetCache(tempfile.mkdtemp()), Bakery(1), wire="webp")
+    assert forests["exact"].species(w)[0].model != forests["compact"].species(w)[0].model
+
+
+def test_models_compact_on_the_default_wire_and_exact_as_before():
+    """The exact wire's model is the generated model's file byte for byte; the compact one
+    is its quantised form, and a cloud's recipe names the exact model whatever the wire."""
+    from server import jobs, recipes
+    from shared.plant.generator import generate
+    from shared.plant.model import PlantModel
+    exact, compact = (recipes.model_recipe("fern", wire=m) for m in ("exact", "compact"))
+    assert "format" not in exact and compact["format"] == "compact"
+    for wire in recipes.WIRE_MODES:
+        assert recipes.cloud_recipe("fern", recipes.CLOUD_PARAMS, wire=wire)["model"] == exact
+    model = generate("fern", seed=0, detail=recipes.MODEL_DETAIL)
+    assert jobs.run(exact) == model.to_bytes()
+    data = jobs.run(compact)
+    assert len(data) < 0.8 * len(model.to_bytes())
+    back = PlantModel.from_bytes(data)
+    np.testing.assert_array_equal(back.triangles, model.triangles)
+    assert np.abs(back.positions - model.positions).max() < 1e-3

@@ -81,3 +81,17 @@ def test_bad_input_is_a_value_error():
         decode_atlas({**entry, "shape": [64, 64]}, **parts)
     with pytest.raises(ValueError, match="unknown atlas entry"):
         decode_atlas({**entry, "codec": "jpeg"}, **parts)
+
+
+def test_lossless_keeps_every_texel():
+    """(Against lossy planes on a baked cloud's normals: tests/server/test_cloud_baker.py.)"""
+    n = normals_atlas()
+    img = np.dstack([n, np.full(n.shape[:2], 255, np.uint8)])
+    e, parts = encode_atlas(img, 80, lossless=True)
+    assert e["codec"] == "webp-lossless"
+    np.testing.assert_array_equal(decode_atlas(e, **parts), img)
+    assert len(parts["rgb"]) < n.nbytes / 4
+    with pytest.raises(ValueError, match="not both"):
+        encode_atlas(img, 80, planes=True, lossless=True)
+    with pytest.raises(ValueError, match="corrupt|WEBP"):
+        decode_atlas(e, parts["rgb"][:30], parts["alpha"])
