@@ -30,6 +30,9 @@ _GZ = np.ascontiguousarray(_GRAD[:, 1], dtype=np.float32)
 _S61 = np.uint64(61)     # the top 3 bits of a lattice hash pick its gradient
 _TABLE = 4096            # lattice points worth hashing once per call rather than per corner
 _POINTS = 10000          # points x octaves worth evaluating in one pass (measured)
+# Least points per span of many: 52,000 points of an endless block ran 1.7
+# times faster in 3 spans than whole, their temporaries in the caches (measured).
+_SPAN = 16384
 
 
 def _fade(t):
@@ -48,16 +51,15 @@ def _dfade(t):
     return np.float32(30) * t * t * (t * (t - np.float32(2)) + np.float32(1))
 
 
-def _corner_gradients(key: int, ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
-    """(8, N) gradients (x, z) of the corners 00, 10, 01, 11 of lattice cells (ix, iz).
+def _corner_gradients(key: int, ix: np.ndarray, iz: np.ndarray, ax: int, az: int, w: int, hgt: int) -> np.ndarray:
+    """(8, N) gradients (x, z) of the corners 00, 10, 01, 11 of lattice cells
+    (ix, iz), which lie in the w - 1 by hgt - 1 cells from (ax, az).
 
     The hash of a lattice point is hash_ints(key, i, k) on either path below
     and in :func:`_octave_corners`, so values never depend on which other
     points are evaluated with them.
     """
     n = ix.shape[0]
-    ax, az = int(ix.min()), int(iz.min())
-    w, hgt = int(ix.max()) - ax + 2, int(iz.max()) - az + 2
     if w * hgt <= max(_TABLE, n):
         # Points of a tile share few lattice points: hash those once and gather.
         lx = np.arange(ax, ax + w, dtype=np.int64)
@@ -77,22 +79,25 @@ def _corner_gradients(key: int, ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
     return out
 
 
-def _octave_corners(keys: tuple[int, ...], ix: np.ndarray, iz: np.ndarray) -> np.ndarray:
+def _octave_corners(keys: tuple[int, ...], ix: np.ndarray, iz: np.ndarray,
+                    lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """(8, O, N) corner gradients, as :func:`_corner_gradients` of each octave
-    row of ix, iz ((O, N) lattice cells, octave o hashed under keys[o]).
+    row of ix, iz ((O, N) lattice cells, octave o hashed under keys[o]);
+    lo, hi: (2, O) int64, the least and greatest cell (x, z) of each row.
 
     Where every octave's points share few lattice points (a tile's), the
     lattice points of all octaves are hashed in one call and gathered in one:
     the same values with a handful of numpy calls instead of a dozen per octave.
     """
     o, n = ix.shape
+    ax, az = lo
+    w, hgt = hi[0] - ax + 2, hi[1] - az + 2
     if o == 1:
-        return _corner_gradients(keys[0], ix[0], iz[0])[:, None, :]
-    ax, az = ix.min(axis=1), iz.min(axis=1)
-    w, hgt = ix.max(axis=1) - ax + 2, iz.max(axis=1) - az + 2
+        return _corner_gradients(keys[0], ix[0], iz[0], int(ax[0]), int(az[0]), int(w[0]), int(hgt[0]))[:, None, :]
     sizes = w * hgt
     if int(sizes.max()) > max(_TABLE, n):
-        return np.stack([_corner_gradients(k, ix[r], iz[r]) for r, k in enumerate(keys)], axis=1)
+        return np.stack([_corner_gradients(k, ix[r], iz[r], int(ax[r]), int(az[r]), int(w[r]), int(hgt[r]))
+                         for r, k in enumerate(keys)], axis=1)
     # Lattice points of every octave's box, flat, rows of z, one box after another.
     base = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     total = int(sizes.sum())
@@ -112,9 +117,10 @@ def _octave_corners(keys: tuple[int, ...], ix: np.ndarray, iz: np.ndarray) -> np
     return np.take(table, f.reshape(-1), axis=1).reshape(8, o, n)
 
 
-def _perlin(keys: tuple[int, ...], x: np.ndarray, z: np.ndarray, grad: bool):
+def _perlin(keys: tuple[int, ...], x: np.ndarray, z: np.ndarray, grad: bool, lo: np.ndarray, hi: np.ndarray):
     """2D gradient noise of each octave row: x, z (O, N) float64 lattice
-    coordinates, row o hashed under keys[o].
+    coordinates, row o hashed under keys[o]; lo, hi: (2, O), the least and
+    greatest x and z of each row.
 
     Returns n (O, N) float32, or (n, dn/dx, dn/dz) when ``grad``; |n| <= sqrt(2)/2.
     """
@@ -122,7 +128,8 @@ def _perlin(keys: tuple[int, ...], x: np.ndarray, z: np.ndarray, grad: bool):
     fz0 = np.floor(z)
     fx = (x - fx0).astype(np.float32)
     fz = (z - fz0).astype(np.float32)
-    corners = _octave_corners(keys, fx0.astype(np.int64), fz0.astype(np.int64))
+    corners = _octave_corners(keys, fx0.astype(np.int64), fz0.astype(np.int64),
+                              np.floor(lo).astype(np.int64), np.floor(hi).astype(np.int64))
     g00x, g00z, g10x, g10z, g01x, g01z, g11x, g11z = corners
     fx1 = fx - np.float32(1)
     fz1 = fz - np.float32(1)
@@ -205,17 +212,30 @@ def fbm(key: int, x, z, wavelength: float, octaves: int = 1, lacunarity: float =
     gz = np.zeros(x.shape) if grad else None
     # Few points (a tree rule's in a tile): all octaves in one pass, which
     # saves the per-call overhead of a dozen numpy calls per octave; many
-    # points: one octave at a time, whose temporaries stay small enough for
-    # the caches. Each point's value comes from the same float operations.
-    groups = [range(len(keys))] if len(keys) * x.shape[0] <= _POINTS else [range(o, o + 1) for o in range(len(keys))]
-    for group in groups:
-        f = freqs[group[0]] if len(group) == 1 else np.array([freqs[o] for o in group])[:, None]
-        res = _perlin(tuple(keys[o] for o in group), x[None, :] * f, z[None, :] * f, grad)
-        for row, o in enumerate(group):
-            total += amps[o] * (res[0][row] if grad else res[row])
-            if grad:
-                gx += (amps[o] * freqs[o]) * res[1][row]
-                gz += (amps[o] * freqs[o]) * res[2][row]
+    # points: one octave at a time, over spans of points, so that the
+    # temporaries stay small enough for the caches. Each point's value comes
+    # from the same float operations.
+    n = x.shape[0]
+    if len(keys) * n <= _POINTS:
+        groups, spans = [range(len(keys))], [slice(0, n)]
+    else:
+        groups = [range(o, o + 1) for o in range(len(keys))]
+        k = max(1, n // _SPAN)  # equal spans of at least _SPAN: a short one costs its calls for little work
+        spans = [slice(n * j // k, n * (j + 1) // k) for j in range(k)]
+    for span in spans:
+        xs, zs = x[span], z[span]
+        # The lattice bounds of every octave from the points' bounds, read
+        # once: x * f and floor are monotonic, so floor(min(x) * f) is the least cell.
+        lo, hi = np.array([[xs.min()], [zs.min()]]), np.array([[xs.max()], [zs.max()]])
+        for group in groups:
+            f = freqs[group[0]] if len(group) == 1 else np.array([freqs[o] for o in group])[:, None]
+            fr = np.array([freqs[o] for o in group])
+            res = _perlin(tuple(keys[o] for o in group), xs[None, :] * f, zs[None, :] * f, grad, lo * fr, hi * fr)
+            for row, o in enumerate(group):
+                total[span] += amps[o] * (res[0][row] if grad else res[row])
+                if grad:
+                    gx[span] += (amps[o] * freqs[o]) * res[1][row]
+                    gz[span] += (amps[o] * freqs[o]) * res[2][row]
     s = np.sqrt(2.0) / sum(amps)  # |perlin| <= sqrt(2)/2, so the sum stays in [-1, 1]
     if not grad:
         return (total * s).reshape(shape)

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable, Iterator
@@ -89,7 +90,9 @@ _SALT_PRIORITY = np.uint64(0x5851F42D4C957F2D)  # high 32 bits priority, low 32 
 _SALT_LOOK = np.uint64(0x2545F4914F6CDD1D)
 _LOW32 = np.uint64(0xFFFFFFFF)
 _LOW24_32 = np.uint32(0xFFFFFF)
-_S16, _S32, _S40 = np.uint64(16), np.uint64(32), np.uint64(40)
+_S16, _S32 = np.uint64(16), np.uint64(32)
+_S8_32 = np.uint32(8)
+_HIGH = 1 if sys.byteorder == "little" else 0  # the high uint32 half of a uint64 viewed as two
 _INV24 = np.float32(1.0 / 16777216.0)
 _BELOW_TWO_PI = np.nextafter(np.float32(2 * np.pi), np.float32(0))  # float32(2 pi) > 2 pi
 _MASK_OCTAVES = 3
@@ -99,6 +102,10 @@ _MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is
 _DENSE_COST = 3.0                       # a cell visited by _block against one by _near (measured)
 _BLOCK_CELLS = 2.5e5                    # candidate cells per block of tiles (2 x 2 tiles of mixed-300)
 _BLOCKS = 8                             # cached blocks of tiles: about 2 MiB each
+# Cells per band of rows in _candidates: the 2e5-cell fern grids of
+# mixed-300 blocks ran 1.4 times faster in bands of 16k to 64k cells
+# (measured); forest-1000's grids of 2e4 to 4e4 cells stay whole.
+_BAND_CELLS = 49152
 
 
 @dataclass(frozen=True)
@@ -187,14 +194,23 @@ def mask_value(world: WorldSpec, scale_m: float, x, z) -> np.ndarray:
     """
     if isinstance(scale_m, bool) or not isinstance(scale_m, numbers.Real) or not 0 < scale_m < math.inf:
         raise ValueError(f"mask_value: scale_m must be a positive finite number, got {scale_m!r}")
-    return _field(derive_key(world.seed, "mask", float(scale_m)), float(scale_m), x, z)
+    return _field(*_mask_field(world, scale_m), x, z)
+
+
+def _mask_field(world: WorldSpec, scale_m: float) -> tuple[int, float]:
+    """(hash key, scale) of the mask field of wavelength scale_m."""
+    return derive_key(world.seed, "mask", float(scale_m)), float(scale_m)
 
 
 def moisture_value(world: WorldSpec, x, z) -> np.ndarray:
     """The world's moisture in [0, 1] (about uniform) at x, z (broadcast shape):
     a field like :func:`mask_value`'s of wavelength ``world.moisture_scale``,
     with its own key, so it is independent of every mask."""
-    return _field(derive_key(world.seed, "moisture"), world.moisture_scale, x, z)
+    return _field(*_moisture_field(world), x, z)
+
+
+def _moisture_field(world: WorldSpec) -> tuple[int, float]:
+    return derive_key(world.seed, "moisture"), world.moisture_scale
 
 
 def clearing_value(world: WorldSpec, x, z) -> np.ndarray:
@@ -204,7 +220,71 @@ def clearing_value(world: WorldSpec, x, z) -> np.ndarray:
     if world.clearings is None:
         x, z = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(z, dtype=np.float64))
         return np.ones(x.shape)
-    return _field(derive_key(world.seed, "clearing", world.clearings[0]), world.clearings[0], x, z)
+    return _field(*_clearing_field(world), x, z)
+
+
+def _clearing_field(world: WorldSpec) -> tuple[int, float]:
+    return derive_key(world.seed, "clearing", world.clearings[0]), world.clearings[0]
+
+
+# Margin of the settled lattice cells of _field_keep: the interpolation of
+# float64 corner values in [0, 1] errs by about 1e-15 at most.
+_SETTLED = 1e-9
+_OUT, _IN, _UNSETTLED = 0, 1, 2
+# Below this many points interpolating them all costs no more than the
+# lookups (measured: even at 6,000 to 12,000 points, twice as fast at 20,000).
+_SETTLE_POINTS = 10000
+
+
+@lru_cache(maxsize=512)  # int8 chunks of 4 KiB: at most 2 MiB
+def _chunk_states(key: int, scale_m: float, cx: int, cz: int, lo: float, hi: float) -> np.ndarray:
+    """Per lattice cell of chunk (cx, cz) (C x C cells, rows of z, flat):
+    _IN where every value interpolated in it lies in [lo, hi], _OUT where
+    none does, by the margin _SETTLED; _UNSETTLED elsewhere. The bilinear
+    interpolation is a convex combination of the cell's four corners, so it
+    lies between their least and greatest value."""
+    v = _mask_chunk(key, scale_m, cx, cz).reshape(_CHUNK + 1, _CHUNK + 1).astype(np.float64)
+    corners = (v[:-1, :-1], v[:-1, 1:], v[1:, :-1], v[1:, 1:])
+    least = np.minimum(np.minimum(corners[0], corners[1]), np.minimum(corners[2], corners[3]))
+    most = np.maximum(np.maximum(corners[0], corners[1]), np.maximum(corners[2], corners[3]))
+    state = np.full(least.shape, _UNSETTLED, np.int8)
+    state[(least >= lo + _SETTLED) & (most <= hi - _SETTLED)] = _IN
+    state[(most < lo - _SETTLED) | (least > hi + _SETTLED)] = _OUT
+    state = state.ravel()
+    state.flags.writeable = False
+    return state
+
+
+def _field_keep(field: tuple[int, float], x: np.ndarray, z: np.ndarray, lo: float, hi: float,
+                exact: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """exact(_field(*field, x, z)) for 1-d x, z, where ``exact`` keeps
+    values inside [lo, hi] (ends either way) and drops those outside.
+
+    Most points lie in lattice cells whose four corners settle the test (all
+    well inside or all well outside, :func:`_chunk_states`); only the others
+    are interpolated, so the result is the same at a fraction of the cost.
+    """
+    key, scale_m = field
+    if x.size < _SETTLE_POINTS:
+        return exact(_field(key, scale_m, x, z))
+    step = scale_m / _MASK_STEPS
+    ix, iz = np.floor(x / step).astype(np.int64), np.floor(z / step).astype(np.int64)
+    cx0, cz0 = int(ix.min()) // _CHUNK, int(iz.min()) // _CHUNK
+    ncx, ncz = int(ix.max()) // _CHUNK - cx0 + 1, int(iz.max()) // _CHUNK - cz0 + 1
+    if ncx * ncz > 64:  # scattered points: interpolate them all
+        return exact(_field(key, scale_m, x, z))
+    w = ncx * _CHUNK
+    grid = np.empty((ncz * _CHUNK, w), np.int8)
+    for a in range(ncz):
+        for b in range(ncx):
+            grid[a * _CHUNK:(a + 1) * _CHUNK, b * _CHUNK:(b + 1) * _CHUNK] = \
+                _chunk_states(key, scale_m, cx0 + b, cz0 + a, lo, hi).reshape(_CHUNK, _CHUNK)
+    state = np.take(grid.ravel(), (iz - cz0 * _CHUNK) * w + (ix - cx0 * _CHUNK))
+    ok = state == _IN
+    open_ = np.flatnonzero(state == _UNSETTLED)
+    if open_.size:
+        ok[open_] = exact(_field(key, scale_m, np.take(x, open_), np.take(z, open_)))
+    return ok
 
 
 def _field(key: int, scale_m: float, x, z) -> np.ndarray:
@@ -260,10 +340,12 @@ def _candidates(plan: _Plan, box, blockers=()):
     """Steps 1-3 for one rule inside box = (x0, z0, x1, z1) (half-open), and
     the precedence checks ``blockers`` ((bx, bz, R): plants of a higher rule).
 
-    Returns (x, z, h, cells, geometry): float64 positions, uint64 cell
-    hashes and flat padded-grid cells of the M survivors, in cell order
-    (row-major z, x); geometry = (ix_first, iz_first, width, height) of the
-    padded grid, which the precedence check uses as a ready-made spatial index.
+    Returns (x, z, h, cells, geometry): float64 positions and flat
+    padded-grid cells of the M survivors, in cell order (row-major z, x), and
+    the uint64 hashes of the whole padded grid (the filters carry only cells;
+    a plant's hash is read at the end); geometry = (ix_first, iz_first, width,
+    height) of the padded grid, which the precedence check uses as a
+    ready-made spatial index.
     """
     x0, z0, x1, z1 = box
     c = plan.cell
@@ -274,66 +356,102 @@ def _candidates(plan: _Plan, box, blockers=()):
     w, n = nx + 2, (nx + 2) * (nz + 2)
     ix = np.arange(ix0 - 1, ix1 + 2, dtype=np.int64)
     iz = np.arange(iz0 - 1, iz1 + 2, dtype=np.int64)
-    h = hash_ints(plan.key, ix[None, :], iz[:, None]).reshape(-1)   # padded grid, flat
-    # Jitter as 24-bit fractions of the cell: exact in float32, so distances
-    # can be taken in cell units in float32 and stay exactly symmetric.
-    ux = (h >> _S40).astype(np.float32)
-    ux *= _INV24
-    uz = (h >> _S16).astype(np.uint32)
-    uz &= _LOW24_32
-    uz = uz.astype(np.float32)
-    uz *= _INV24
-    g = mix64(h ^ _SALT_PRIORITY)
-    prio = (g >> _S32).astype(np.uint32)
-    if plan.keep32 < 2**32:  # the low 32 bits, as uint32: half the memory traffic
-        dead = g.astype(np.uint32) >= np.uint32(plan.keep32)
-    else:
-        dead = np.zeros(n, bool)
-    del g  # freed before the scratch arrays below: a lower peak
+    # Every per-cell stage runs over bands of rows of about _BAND_CELLS
+    # cells, whose temporaries stay in the caches; each cell's values come
+    # from the same operations as over the whole grid.
+    rows = min(nz + 2, max(1, _BAND_CELLS // w))
+    bands = [(r, slice(r * w, min(r + rows, nz + 2) * w)) for r in range(0, nz + 2, rows)]
+    hashes = []   # of the padded grid, flat, band by band
+    ux, uz = np.empty(n, np.float32), np.empty(n, np.float32)
+    prio, dead = np.empty(n, np.uint32), np.empty(n, bool)
+    for r, band in bands:
+        hb = hash_ints(plan.key, ix[None, :], iz[r:r + rows, None]).reshape(-1)
+        hashes.append(hb)
+        # Jitter as 24-bit fractions of the cell: exact in float32, so
+        # distances can be taken in cell units in float32 and stay exactly
+        # symmetric. The top 24 bits through the high uint32 half, whose
+        # conversion to float32 is cheaper than uint64's; casting inside the
+        # multiply saves a pass.
+        np.multiply(hb.view(np.uint32)[_HIGH::2] >> _S8_32, _INV24, out=ux[band], dtype=np.float32)
+        t = (hb >> _S16).astype(np.uint32)
+        t &= _LOW24_32
+        np.multiply(t, _INV24, out=uz[band], dtype=np.float32)
+        g = mix64(hb ^ _SALT_PRIORITY)
+        np.right_shift(g, _S32, out=prio[band], casting="unsafe")  # the high 32 bits: exact in uint32
+        if plan.keep32 < 2**32:  # the low 32 bits, as uint32: half the memory traffic
+            np.greater_equal(g.astype(np.uint32), np.uint32(plan.keep32), out=dead[band])
+        else:
+            dead[band] = False
     # Each neighbour pair once, for both of its cells, on the flat grid: a
     # pair that wraps around a row end joins two ring cells, whose results
-    # are never read. Scratch arrays are reused by the four offsets.
-    t_buf, s_buf = np.empty(n, np.float32), np.empty(n, np.float32)
-    close_buf, kill_buf = np.empty(n, bool), np.empty(n, bool)
-    for dx, dz in _HALF:
-        o = dz * w + dx
-        m = n - o
-        t, s, close, kill = t_buf[:m], s_buf[:m], close_buf[:m], kill_buf[:m]
-        # (d + (u_b - u_a)) is exactly the negative of (-d + (u_a - u_b)).
-        np.subtract(ux[o:], ux[:m], out=t)
-        t += np.float32(dx)
-        t *= t
-        np.subtract(uz[o:], uz[:m], out=s)
-        s += np.float32(dz)
-        s *= s
-        t += s
-        np.less(t, plan.rho2, out=close)
-        pa, pb = prio[:m], prio[o:]
-        # >= : equal priorities remove both, which keeps the rule symmetric.
-        np.greater_equal(pb, pa, out=kill)
-        kill &= close
-        dead[:m] |= kill
-        np.greater_equal(pa, pb, out=kill)
-        kill &= close
-        dead[o:] |= kill
-    del t_buf, s_buf, close_buf, kill_buf  # likewise, before the positions
-    # Positions of every cell, exactly as a survivor's would be computed alone.
-    gx = ux.reshape(-1, w).astype(np.float64)
-    gx += ix[None, :]
-    gx *= c
-    gx = gx.reshape(-1)
-    gz = uz.reshape(-1, w).astype(np.float64)
-    gz += iz[:, None]
-    gz *= c
-    gz = gz.reshape(-1)
+    # are never read. A band holds the pairs from its cells; scratch arrays
+    # are reused by the bands and the four offsets.
+    t_buf, s_buf = np.empty(rows * w, np.float32), np.empty(rows * w, np.float32)
+    close_buf, kill_buf = np.empty(rows * w, bool), np.empty(rows * w, bool)
+    for _, band in bands:
+        for dx, dz in _HALF:
+            o = dz * w + dx
+            a, e = band.start, min(band.stop, n - o)
+            if e <= a:
+                continue
+            m = e - a
+            t, s, close, kill = t_buf[:m], s_buf[:m], close_buf[:m], kill_buf[:m]
+            # (d + (u_b - u_a)) is exactly the negative of (-d + (u_a - u_b)).
+            np.subtract(ux[a + o:e + o], ux[a:e], out=t)
+            if dx:  # adding 0 could only turn -0 into +0, which squares the same
+                t += np.float32(dx)
+            t *= t
+            np.subtract(uz[a + o:e + o], uz[a:e], out=s)
+            if dz:
+                s += np.float32(dz)
+            s *= s
+            t += s
+            np.less(t, plan.rho2, out=close)
+            pa, pb = prio[a:e], prio[a + o:e + o]
+            # >= : equal priorities remove both, which keeps the rule symmetric.
+            np.greater_equal(pb, pa, out=kill)
+            kill &= close
+            dead[a:e] |= kill
+            np.greater_equal(pa, pb, out=kill)
+            kill &= close
+            dead[a + o:e + o] |= kill
+    del t_buf, s_buf, close_buf, kill_buf  # freed before the positions: a lower peak
+    h = hashes[0] if len(hashes) == 1 else np.concatenate(hashes)
+    # Positions of every cell, exactly as a survivor's would be computed
+    # alone. float32 + int64 promotes both to float64 inside the add: the
+    # same sum as casting first, one pass fewer.
+    gx, gz = np.empty(n), np.empty(n)
+    for r, band in bands:
+        px, pz = gx[band].reshape(-1, w), gz[band].reshape(-1, w)
+        np.add(ux[band].reshape(-1, w), ix[None, :], out=px)
+        px *= c
+        np.add(uz[band].reshape(-1, w), iz[r:r + rows, None], out=pz)
+        pz *= c
     for bx, bz, rad in blockers:
         _block(dead, gx, gz, w, ix0 - 1, iz0 - 1, c, bx, bz, rad)
     ring = dead.reshape(-1, w)
     ring[0] = ring[-1] = ring[:, 0] = ring[:, -1] = True  # the ring only serves the dart throwing
+    _outside_box(ring, gx.reshape(-1, w), gz.reshape(-1, w), box)
     f = np.flatnonzero(~dead)
-    x, z = np.take(gx, f), np.take(gz, f)
-    f, x, z = _keep((x >= x0) & (x < x1) & (z >= z0) & (z < z1), f, x, z)
-    return x, z, np.take(h, f), f, (ix0 - 1, iz0 - 1, w, nz + 2)
+    return np.take(gx, f), np.take(gz, f), h, f, (ix0 - 1, iz0 - 1, w, nz + 2)
+
+
+def _outside_box(dead, gx, gz, box):
+    """Marks dead (in place) the cells of the padded grid (rows of z, ring
+    included; dead, gx, gz of shape (rows, w)) whose candidate lies outside
+    the half-open box (x0, z0, x1, z1) of the grid's cells.
+
+    Only the first real column and row and the last two can hold one: with
+    i0 = floor(x0 / c), x0 < (i0 + 1) c, so every candidate of a later cell
+    passes x >= x0 (rounding is monotonic); with i1 = floor(x1 / c), (i1 - 1) c
+    lies about c below x1, so the candidates of cells before i1 - 1 pass
+    x < x1; z likewise. The other cells need no comparison.
+    """
+    x0, z0, x1, z1 = box
+    dead[:, 1] |= gx[:, 1] < x0
+    dead[:, -3:-1] |= gx[:, -3:-1] >= x1
+    dead[1] |= gz[1] < z0
+    dead[-3:-1] |= gz[-3:-1] >= z1
 
 
 def _block(dead, gx, gz, w, ix_first, iz_first, c, bx, bz, rad):
@@ -350,14 +468,21 @@ def _block(dead, gx, gz, w, ix_first, iz_first, c, bx, bz, rad):
     r2 = rad * rad
     step = max(1, 65536 // d.size ** 2)   # points per pass: bounded memory whatever k
     for s in range(0, bx.shape[0], step):
-        px, pz = bx[s:s + step], bz[s:s + step]
+        px, pz = bx[s:s + step, None], bz[s:s + step, None]
         # Beyond the grid clip to its edge: those cells are visited twice, harmlessly.
-        ci = np.clip((np.floor(px / c).astype(np.int64) - ix_first)[:, None] + d, 0, w - 1)     # (P, 2k+1)
-        ck = np.clip((np.floor(pz / c).astype(np.int64) - iz_first)[:, None] + d, 0, hgt - 1)
-        f = ((ck * w)[:, :, None] + ci[:, None, :]).reshape(px.shape[0], -1)                  # (P, (2k+1)**2)
-        d2 = (np.take(gx, f) - px[:, None]) ** 2
-        d2 += (np.take(gz, f) - pz[:, None]) ** 2
-        dead[_keep(d2 < r2, f)[0]] = True
+        ci = np.clip((np.floor(px / c).astype(np.int64) - ix_first) + d, 0, w - 1)     # (P, 2k+1)
+        ck = np.clip((np.floor(pz / c).astype(np.int64) - iz_first) + d, 0, hgt - 1)
+        ck *= w
+        f = (ck[:, :, None] + ci[:, None, :]).reshape(px.shape[0], -1)                # (P, (2k+1)**2)
+        # (g - p)**2 in place on the gathered positions: the same float64 values.
+        d2 = np.take(gx, f)
+        d2 -= px
+        d2 *= d2
+        e = np.take(gz, f)
+        e -= pz
+        e *= e
+        d2 += e
+        dead[f[d2 < r2]] = True  # few hits: boolean indexing is the fast way here
 
 
 def _keep(ok: np.ndarray, *arrays: np.ndarray) -> tuple:
@@ -393,7 +518,8 @@ def _region_arrays(world: WorldSpec, tile, heights: bool = True):
     """Per rule index: (x, z, y, h) of the final plants in box ``tile`` =
     (x0, z0, x1, z1), half-open (float64, uint64). The plants of a box are
     exactly the union of those of the tiles it is made of. With ``heights``
-    False, y is None wherever the terrain filters did not need it (counting)."""
+    False (counting), y is None wherever the terrain filters did not need it,
+    and h is None."""
     if tile[0] >= tile[2] or tile[1] >= tile[3] or _clip(tile, world.extent) is None:
         return {}
     plans = [p for p in _plans(world) if world.species[p.index].density > 0.0]
@@ -422,20 +548,22 @@ def _region_arrays(world: WorldSpec, tile, heights: bool = True):
                     dense.append((bx, bz, rad))
                 else:
                     sparse.append((j, rad))
-        x, z, hh, cells, geometry = _candidates(plan, box, dense)
+        x, z, h, cells, geometry = _candidates(plan, box, dense)
         if rule.mask is not None and x.size:
             scale_m, threshold, invert = rule.mask
-            m = mask_value(world, scale_m, x, z)
-            ok = (m < threshold) if invert else (m >= threshold)
-            x, z, hh, cells = _keep(ok, x, z, hh, cells)
+            if invert:
+                ok = _field_keep(_mask_field(world, scale_m), x, z, -math.inf, threshold, lambda m: m < threshold)
+            else:
+                ok = _field_keep(_mask_field(world, scale_m), x, z, threshold, math.inf, lambda m: m >= threshold)
+            x, z, cells = _keep(ok, x, z, cells)
         ok = _landscape(world, rule, x, z) if x.size else None
         if ok is not None:
-            x, z, hh, cells = _keep(ok, x, z, hh, cells)
+            x, z, cells = _keep(ok, x, z, cells)
         for j, rad in sparse:
             if not x.size:
                 break
             free = ~_near(_grid_of(final[j]), x, z, rad)
-            x, z, hh, cells = _keep(free, x, z, hh, cells)
+            x, z, cells = _keep(free, x, z, cells)
         lo, hi = rule.elevation
         if world.water_level is not None:
             lo = max(lo, world.water_level)  # no plants in the water
@@ -449,16 +577,16 @@ def _region_arrays(world: WorldSpec, tile, heights: bool = True):
                 y = height(world, x, z)
                 ok = (y >= lo) & (y <= hi)
             if not ok.all():
-                x, z, y, hh, cells = _keep(ok, x, z, y, hh, cells)
+                x, z, y, cells = _keep(ok, x, z, y, cells)
         else:
             y = None  # the terrain cannot remove any: heights later, for the tile only
         if plan.targeted:
             final[i] = [x, z, cells, geometry, plan.cell]  # gridded on first use by _grid_of
         if g > 0.0:
             inside = (x >= tile[0]) & (x < tile[2]) & (z >= tile[1]) & (z < tile[3])
-            x, z, hh = _keep(inside, x, z, hh)
+            x, z, cells = _keep(inside, x, z, cells)
             y = None if y is None else _keep(inside, y)[0]
-        out[i] = (x, z, y, hh)
+        out[i] = (x, z, y, np.take(h, cells) if heights else None)
     later = [i for i in out if out[i][2] is None]
     if later and heights:
         ys = height(world, np.concatenate([out[i][0] for i in later]), np.concatenate([out[i][1] for i in later]))
@@ -476,19 +604,19 @@ def _landscape(world: WorldSpec, rule, x, z):
     ok = None
     lo, hi = rule.moisture
     if lo > 0.0 or hi < 1.0:
-        m = moisture_value(world, x, z)
-        ok = (m >= lo) & (m <= hi)
+        ok = _field_keep(_moisture_field(world), x, z, lo, hi, lambda m: (m >= lo) & (m <= hi))
     if rule.clearing != "any" and world.clearings is not None:
         _, threshold, edge = world.clearings
-        c = clearing_value(world, x, z)
+        field = _clearing_field(world)
         if rule.clearing == "outside":
-            keep = c >= threshold
+            keep = _field_keep(field, x, z, threshold, math.inf, lambda c: c >= threshold)
         elif rule.clearing == "forest":
-            keep = c >= threshold - edge
+            keep = _field_keep(field, x, z, threshold - edge, math.inf, lambda c: c >= threshold - edge)
         elif rule.clearing == "inside":
-            keep = c < threshold - edge
+            keep = _field_keep(field, x, z, -math.inf, threshold - edge, lambda c: c < threshold - edge)
         else:  # "edge"
-            keep = np.abs(c - threshold) <= edge
+            keep = _field_keep(field, x, z, threshold - edge, threshold + edge,
+                               lambda c: np.abs(c - threshold) <= edge)
         ok = keep if ok is None else ok & keep
     return ok
 
@@ -534,10 +662,10 @@ def _near(grid, x, z, rad):
     # is not buffered, about 15 % less time than fresh arrays.
     base = flat - (w + 1)
     p = x.shape[0]
-    hit, close = np.zeros(p, bool), np.empty(p, bool)
-    d2, e = np.empty(p), np.empty(p)
+    nearest, d2, e = np.full(p, np.inf), np.empty(p), np.empty(p)
     if p and not (int(base.min()) >= 0 and int(base.max()) + 2 * (w + 1) < gx.shape[0]):
         raise RuntimeError("_near: a point lies outside the padded grid it is checked against")
+    # The least squared distance, compared once: any d2 < r2 exactly when min d2 < r2.
     for off in (-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
         s = w + 1 + off
         np.take(gx[s:], base, out=d2, mode="clip")
@@ -547,9 +675,8 @@ def _near(grid, x, z, rad):
         e -= z
         e *= e
         d2 += e
-        np.less(d2, r2, out=close)
-        hit |= close
-    near[some] = hit
+        np.minimum(nearest, d2, out=nearest)
+    near[some] = nearest < r2
     return near
 
 

@@ -13,13 +13,15 @@ def test_fbm_of_a_point_does_not_depend_on_its_batch(grad, octaves):
     rng = np.random.default_rng(octaves)
     # A tile's few points go through all octaves at once; among many close
     # points, one octave at a time from a hashed lattice table; among
-    # scattered ones, hashing each corner: all three must agree bit for bit.
+    # scattered ones, hashing each corner: all must agree bit for bit.
     x, z = rng.uniform(1000.0, 1050.0, 300), rng.uniform(-3000.0, -2950.0, 300)
     assert octaves * x.size <= noise._POINTS
     cx, cz = rng.uniform(1000.0, 1200.0, noise._POINTS), rng.uniform(-3000.0, -2800.0, noise._POINTS)
     sx, sz = rng.uniform(-1e7, 1e7, (2, noise._POINTS))
+    # ... and a batch big enough to run in spans of points, x among the last.
+    bx, bz = rng.uniform(1000.0, 1200.0, 2 * noise._SPAN + 7), rng.uniform(-3000.0, -2800.0, 2 * noise._SPAN + 7)
     alone = fbm(17, x, z, 90.0, octaves, grad=grad)
-    for ox, oz in ((cx, cz), (sx, sz)):
+    for ox, oz in ((cx, cz), (sx, sz), (bx, bz)):
         many = fbm(17, np.concatenate([ox, x]), np.concatenate([oz, z]), 90.0, octaves, grad=grad)
         for a, b in zip(alone if grad else (alone,), many if grad else (many,)):
             np.testing.assert_array_equal(b[ox.size:], a)

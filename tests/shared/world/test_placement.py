@@ -134,6 +134,57 @@ def test_region_is_the_union_of_its_tiles():
     np.testing.assert_array_equal(tiles.rotation[key_t], region.rotation[key_r])
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.data())
+def test_candidates_of_a_box_are_those_of_a_larger_box_inside_it(data):
+    """_candidates compares positions with the box only in the border cells
+    that can lie outside it: the same candidates as comparing all of them,
+    for boxes anywhere (far out, where float rounding is coarse) and edges on
+    or next to cell bounds."""
+    plan = data.draw(st.sampled_from(P._plans(MIXED) + P._plans(FOREST)))
+    c = plan.cell
+    on_cell = st.integers(-4 * 10**7, 4 * 10**7).map(lambda i: i * c)
+    edge = st.one_of(st.floats(-MAX_ABS_COORD / 2, MAX_ABS_COORD / 2), on_cell,
+                     on_cell.map(lambda v: float(np.nextafter(v, -np.inf))),
+                     on_cell.map(lambda v: float(np.nextafter(v, np.inf))))
+    x0, z0 = data.draw(edge), data.draw(edge)
+    x1 = x0 + data.draw(st.sampled_from([c, 2 * c, 3 * c])) if data.draw(st.booleans()) else \
+        data.draw(st.floats(x0 + 0.01, x0 + 30.0))
+    z1 = data.draw(st.floats(z0 + 0.01, z0 + 30.0))
+    if not (x0 < x1 and z0 < z1):
+        return
+    x, z, _, _, _ = P._candidates(plan, (x0, z0, x1, z1))
+    g = 4 * c
+    bx, bz, _, _, _ = P._candidates(plan, (x0 - g, z0 - g, x1 + g, z1 + g))
+    inside = (bx >= x0) & (bx < x1) & (bz >= z0) & (bz < z1)
+    assert inside.any() or x.size == 0
+    np.testing.assert_array_equal(x, bx[inside])
+    np.testing.assert_array_equal(z, bz[inside])
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32), st.sampled_from([25.0, 120.0, 250.0]), st.floats(-1e6, 1e6),
+       st.sampled_from(["above", "below", "band", "node"]), st.floats(0.1, 0.9))
+def test_field_tests_settled_by_lattice_cells_match_the_interpolated_values(seed, scale, at, kind, t):
+    """_field_keep decides most points from their lattice cell's corners and
+    interpolates only the rest: the same booleans as testing every
+    interpolated value, also for thresholds equal to a node's value."""
+    world = dataclasses.replace(MIXED, seed=seed)
+    field = P._mask_field(world, scale)
+    rng = np.random.default_rng(seed)
+    x = at + rng.uniform(0.0, 6 * scale, 12000)
+    z = -at + rng.uniform(0.0, 6 * scale, 12000)
+    if kind == "node":  # a threshold right on a lattice node's value
+        t = float(P._mask_chunk(*field, int(x[0] // (scale / 16)) // 64, int(z[0] // (scale / 16)) // 64)[7])
+    lo, hi, exact = {"above": (t, math.inf, lambda v: v >= t), "below": (-math.inf, t, lambda v: v < t),
+                     "band": (t / 2, t, lambda v: (v >= t / 2) & (v <= t)),
+                     "node": (t, math.inf, lambda v: v >= t)}[kind]
+    got = P._field_keep(field, x, z, lo, hi, exact)
+    want = exact(P._field(*field, x, z))
+    assert 0 < want.sum() < want.size or kind == "node"
+    np.testing.assert_array_equal(got, want)
+
+
 def test_cached_blocks_give_the_tiles_generated_alone():
     """plants_in_tile serves sparse tiles from cached blocks of tiles: bit for
     bit the plants of the tile generated on its own, whatever was cached."""
