@@ -134,17 +134,23 @@ class LodConfig:
     cloud_fade: float = 0.12
     min_pixels: float = 10.0
     # Slices (HORIZON) replace merged far tiles where a level-0 slice texel, tile_size /
-    # horizon_texels metres, is no larger than a pixel: the FAR|HORIZON boundary follows the
-    # camera's focal length in pixels (see far_boundary), between middle_distance and
-    # far_distance. Across a band of ``slice_fade`` x that distance both are drawn, crossfading.
+    # horizon_texels metres, covers no more than ``slice_texel_px`` pixels: the FAR|HORIZON
+    # boundary follows the camera's focal length in pixels (see far_boundary), between
+    # middle_distance and far_distance. Across a band of ``slice_fade`` x that distance both are
+    # drawn, crossfading. Far tiles stack every plant's cards along the ray (forest-1000: 61
+    # fragments a pixel for the 150-260 m ring), slices a few quads a tile: at 1.8 px a texel the
+    # slices start at the middle ring's end at 1024 x 768, which cut the frames' fragments by 18 to
+    # 53 % and left their SSIM against full geometry unchanged at the third decimal
+    # (docs/results.md, frame budget).
     horizon_texels: int = 128
+    slice_texel_px: float = 1.8
     slice_fade: float = 0.2
 
     def __post_init__(self):
         object.__setattr__(self, "height_range", tuple(float(h) for h in self.height_range))
         for name in ("sse_threshold", "middle_error", "far_error", "horizon_error_ratio",
                      "near_distance", "middle_distance", "far_distance", "horizon_distance",
-                     "plant_near", "plant_band_ratio", "min_pixels"):
+                     "plant_near", "plant_band_ratio", "min_pixels", "slice_texel_px"):
             as_positive(name, getattr(self, name))
         if not 0 < self.cloud_fade < 1:
             raise ValueError(f"cloud_fade {self.cloud_fade!r} must be in (0, 1)")
@@ -196,11 +202,12 @@ class LodConfig:
     def far_boundary(self, focal_px: float, tile_size: float) -> float:
         """FAR|HORIZON distance for a camera of ``focal_px`` pixels per metre at 1 m.
 
-        A level-0 slice texel (tile_size / horizon_texels metres) covers one pixel at
-        texel * focal_px metres; nearer, slices would show their texels. Clamped to
+        A level-0 slice texel (tile_size / horizon_texels metres) covers ``slice_texel_px`` pixels
+        at texel * focal_px / slice_texel_px metres; nearer, it would cover more. Clamped to
         [middle_distance, far_distance].
         """
-        d = as_positive("tile_size", tile_size) / self.horizon_texels * as_positive("focal_px", focal_px)
+        d = (as_positive("tile_size", tile_size) / self.horizon_texels * as_positive("focal_px", focal_px)
+             / self.slice_texel_px)
         return float(min(max(d, self.middle_distance), self.far_distance))
 
     def boundaries_for(self, focal_px: float, tile_size: float) -> tuple[float, float, float]:

@@ -325,10 +325,16 @@ def test_slice_switch_follows_the_resolution_and_crossfades():
     cfg = LodConfig(frustum_cull=False)
     lo_res, hi_res = cam(viewport=(1024, 768)), cam(viewport=(2048, 1536))
     b_lo, b_hi = cfg.far_boundary(lo_res.focal_px, TS), cfg.far_boundary(hi_res.focal_px, TS)
-    # a level-0 slice texel (TS / horizon_texels) covers one pixel at the boundary
-    assert b_lo == pytest.approx(TS / cfg.horizon_texels * lo_res.focal_px)
-    assert b_hi == pytest.approx(min(2 * b_lo, cfg.far_distance))
-    assert cfg.far_boundary(1.0, TS) == cfg.middle_distance  # never inside the middle ring
+    # a level-0 slice texel (TS / horizon_texels) covers slice_texel_px pixels at the boundary,
+    # which is never inside the middle ring nor beyond far_distance
+    texel = TS / cfg.horizon_texels
+    assert texel * hi_res.focal_px / b_hi == pytest.approx(cfg.slice_texel_px)
+    assert b_lo == pytest.approx(max(texel * lo_res.focal_px / cfg.slice_texel_px, cfg.middle_distance))
+    assert cfg.far_boundary(1.0, TS) == cfg.middle_distance
+    assert cfg.far_boundary(1e6, TS) == cfg.far_distance
+    # one pixel a texel (the stricter setting) puts the slices twice as far as two pixels
+    one, two = LodConfig(slice_texel_px=1.0), LodConfig(slice_texel_px=2.0)
+    assert one.far_boundary(hi_res.focal_px, TS) == pytest.approx(2 * two.far_boundary(hi_res.focal_px, TS))
     for c, b in ((lo_res, b_lo), (hi_res, b_hi)):
         sel = select_tiles(c, TS, None, cfg)
         w = cfg.slice_fade * b
@@ -351,6 +357,7 @@ def test_slice_switch_follows_the_resolution_and_crossfades():
     (dict(cloud_switch_px=(60.0, 200.0)), "cloud_switch_px"), (dict(cloud_switch_px=(100.0, 95.0)), "cloud_switch_px"),
     (dict(cloud_fade=0.0), "cloud_fade"), (dict(horizon_texels=4), "horizon_texels"),
     (dict(horizon_texels=128.0), "horizon_texels"), (dict(slice_fade=1.5), "slice_fade"),
+    (dict(slice_texel_px=0.0), "slice_texel_px"),
     (dict(plant_near=40.0), "plant_near"), (dict(min_pixels=-1.0), "min_pixels"),
 ])
 def test_bad_lod_settings_name_the_field(kw, word):
