@@ -9,8 +9,7 @@ from __future__ import annotations
 import hashlib
 import json
 
-from shared.cloud.params import (CLOUD_CHAIN, CLOUD_CODECS, COARSE_LEVEL, HORIZON_CODECS, HORIZON_NEAR_CODECS,
-                                 build_params)
+from shared.cloud.params import CLOUD_CHAIN, CLOUD_CODECS, COARSE_LEVEL, HORIZON_CODECS, build_params
 from shared.world.tiles import LodConfig
 
 BAKE_VERSION = 6  # bump when a baker's output changes for the same recipe (6: compact wire, visibility atlases)
@@ -76,7 +75,6 @@ def far_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str], wi
 
 
 def horizon_recipe(world: dict, key: tuple[int, int, int], coarse_ids: list[str], wire: str = "compact") -> dict:
-    """Recipe of a horizon tile: a far tile's inputs plus the slicing settings and atlas encoding
-    (level 0, seen nearest, with its normals as grey planes)."""
+    """Recipe of a horizon tile: a far tile's inputs plus the slicing settings and atlas encoding."""
     return {"kind": "horizon", "world": world, "tile": list(key), "coarse": list(coarse_ids), **HORIZON,
-            "codecs": _codecs(wire, HORIZON_NEAR_CODECS if key[0] == 0 else HORIZON_CODECS)}
+            "codecs": _codecs(wire, HORIZON_CODECS)}

@@ -25,15 +25,11 @@ COARSE_LEVEL = 2
 # cut frame SSIM to 0.91). Visibility (sky, and the sun's side as a gradient) goes as grey planes:
 # as chroma it lost 9.5 levels; at half resolution its mean error doubled (3 to 5.6 levels).
 # Back, pre-lit and visibility share the colour's coverage mask, stored once.
-# A horizon tile of level 1 and up is seen from 600 m on: plain WebP at lower quality leaves frames
-# at SSIM > 0.99. Level-0 slices start at the middle ring's end (LodConfig.slice_texel_px), where
-# a texel covers up to 2 pixels: there their normals go as grey planes, since as chroma (4:2:0)
-# WebP misplaces them badly (PSNR 15 dB inside the coverage; planes 30 dB, for 1.6x the tile's bytes).
+# A horizon tile is seen from 600 m on: plain WebP at lower quality leaves frames at SSIM > 0.99.
 CLOUD_CODECS = {"color": {"quality": 90}, "back": {"quality": 90, "alpha_of": "color"},
                 "prelit": {"quality": 90, "alpha_of": "color"}, "normal": {"quality": 80, "lossless": True},
                 "visibility": {"quality": 80, "planes": True, "alpha_of": "color"}}
 HORIZON_CODECS = {"color": {"quality": 75}, "normal": {"quality": 50}, "visibility": {"quality": 60}}
-HORIZON_NEAR_CODECS = {**HORIZON_CODECS, "normal": {"quality": 50, "planes": True}}  # level 0
 
 DEFAULTS = {
     "method": "hierarchy",

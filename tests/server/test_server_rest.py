@@ -195,10 +195,6 @@ def test_exact_wire_recipes_differ_and_bad_modes_are_refused():
     with pytest.raises(ValueError, match="wire 'webp'"):
         Forest(w, AssetCache(tempfile.mkdtemp()), Bakery(1), wire="webp")
     assert forests["exact"].species(w)[0].model != forests["compact"].species(w)[0].model
-    # level-0 slices are seen nearest: their normals travel as grey planes, farther ones as one image
-    horizon = {lv: forests["compact"]._tile_recipe(w, TileKey(lv, 0, 0), "horizon") for lv in (0, 1)}
-    assert horizon[0]["codecs"]["normal"].get("planes") and not horizon[1]["codecs"]["normal"].get("planes")
-    assert forests["exact"]._tile_recipe(w, TileKey(0, 0, 0), "horizon")["codecs"] is None
 
 
 def test_models_compact_on_the_default_wire_and_exact_as_before():
