@@ -138,12 +138,11 @@ class LodConfig:
     # boundary follows the camera's focal length in pixels (see far_boundary), between
     # middle_distance and far_distance. Across a band of ``slice_fade`` x that distance both are
     # drawn, crossfading. Far tiles stack every plant's cards along the ray (forest-1000: 61
-    # fragments a pixel for the 150-260 m ring), slices a few quads a tile: at 1.8 px a texel the
-    # slices start at the middle ring's end at 1024 x 768, which cut the frames' fragments by 18 to
-    # 53 % and left their SSIM against full geometry unchanged at the third decimal
-    # (docs/results.md, frame budget).
+    # fragments a pixel for the 150-260 m ring), slices a few quads a tile. At 1.4 px a texel the
+    # slices start at 185 m at 1024 x 768 (docs/results.md, frame budget); at 1.8 px (150 m) their
+    # WebP-compressed normals showed as speckle (frames SSIM 0.977 against the exact wire's).
     horizon_texels: int = 128
-    slice_texel_px: float = 1.8
+    slice_texel_px: float = 1.4
     slice_fade: float = 0.2
 
     def __post_init__(self):
