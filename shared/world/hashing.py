@@ -14,10 +14,14 @@ import struct
 
 import numpy as np
 
+from shared.world.jit import kernel
+
 __all__ = [
     "GOLDEN",
     "derive_key",
+    "hash1",
     "hash_ints",
+    "mix1",
     "mix64",
 ]
 
@@ -94,3 +98,24 @@ def hash_ints(key: int | np.ndarray, *ints: np.ndarray) -> np.ndarray:
     for a in arrs[1:]:
         h = mix64(h ^ a.astype(np.uint64) * GOLDEN)
     return h
+
+
+# Scalar forms for the compiled kernels: the same uint64 operations as mix64
+# and hash_ints (every operand uint64: numba would promote a mix of uint64
+# and int64 to float64).
+
+@kernel
+def mix1(h):
+    """:func:`mix64` of one uint64."""
+    h ^= h >> _S30
+    h *= _M1
+    h ^= h >> _S27
+    h *= _M2
+    return h ^ (h >> _S31)
+
+
+@kernel
+def hash1(key, i):
+    """hash_ints(key, i) of one uint64 key and int64 i."""
+    return mix1(np.uint64(i) * GOLDEN ^ key)
+

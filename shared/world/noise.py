@@ -7,7 +7,9 @@ with its own key, so ``|fbm| <= 1``. It is a pure function of the key and the
 positions, and its gradient is evaluated analytically, so callers get exact
 derivatives, not finite differences. Lattice indices and cell fractions are
 float64 (exact at 1e9 m); the interpolation runs in float32 (relative error
-about 1e-7).
+about 1e-7). The octaves run as one compiled loop over the points
+(:mod:`shared.world.jit`), with the float32 and float64 operations of the
+formula in its order, so values are the same on every machine.
 """
 from __future__ import annotations
 
@@ -15,7 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from shared.world.hashing import GOLDEN, derive_key, hash_ints, mix64
+from shared.world.hashing import GOLDEN, derive_key, hash1, mix1
+from shared.world.jit import kernel
 
 __all__ = ["fbm"]
 
@@ -28,151 +31,95 @@ _GRAD = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [_D, _D], [-_D, _D], [_D, -_
 _GX = np.ascontiguousarray(_GRAD[:, 0], dtype=np.float32)
 _GZ = np.ascontiguousarray(_GRAD[:, 1], dtype=np.float32)
 _S61 = np.uint64(61)     # the top 3 bits of a lattice hash pick its gradient
-_TABLE = 4096            # lattice points worth hashing once per call rather than per corner
-_POINTS = 10000          # points x octaves worth evaluating in one pass (measured)
-# Least points per span of many: 52,000 points of an endless block ran 1.7
-# times faster in 3 spans than whole, their temporaries in the caches (measured).
-_SPAN = 16384
+_TABLE = 4096            # lattice points worth hashing once per octave rather than per corner
+# float32 constants: a Python float would promote the kernels' float32 maths to float64.
+_F1, _F2, _F6, _F10, _F15, _F30 = (np.float32(v) for v in (1, 2, 6, 10, 15, 30))
 
 
+@kernel
 def _fade(t):
-    """t**3 (t (6 t - 15) + 10), as ((t t) t) ((t (t 6 - 15)) + 10), in place on two buffers."""
-    a = t * t
-    a *= t
-    b = t * np.float32(6)
-    b -= np.float32(15)
-    b *= t
-    b += np.float32(10)
-    a *= b
-    return a
+    """t**3 (t (6 t - 15) + 10), as ((t t) t) ((t (t 6 - 15)) + 10), float32."""
+    return ((t * t) * t) * (((t * _F6 - _F15) * t) + _F10)
 
 
+@kernel
 def _dfade(t):
-    return np.float32(30) * t * t * (t * (t - np.float32(2)) + np.float32(1))
+    return ((_F30 * t) * t) * (t * (t - _F2) + _F1)
 
 
-def _corner_gradients(key: int, ix: np.ndarray, iz: np.ndarray, ax: int, az: int, w: int, hgt: int) -> np.ndarray:
-    """(8, N) gradients (x, z) of the corners 00, 10, 01, 11 of lattice cells
-    (ix, iz), which lie in the w - 1 by hgt - 1 cells from (ax, az).
+@kernel
+def _lattice(key, ax, az, w, hgt):
+    """(hgt, w) uint8 gradient indices of the lattice points from (ax, az):
+    hash_ints(key, i, k) >> 61, its first round once per column."""
+    table = np.empty((hgt, w), np.uint8)
+    for j in range(w):
+        hx = hash1(key, ax + j)
+        for i in range(hgt):
+            table[i, j] = np.uint8(mix1(hx ^ np.uint64(az + i) * GOLDEN) >> _S61)
+    return table
 
-    The hash of a lattice point is hash_ints(key, i, k) on either path below
-    and in :func:`_octave_corners`, so values never depend on which other
-    points are evaluated with them.
+
+@kernel
+def _octaves(keys, freqs, amps, damps, scale, x, z, grad, total, gx, gz):
+    """fbm of the points x, z ((N,) float64) into total, gx, gz ((N,) float64, zeros).
+
+    keys (O,) uint64, freqs (O,) float64 per octave; amps, damps (O,)
+    float32: each octave's noise enters the sum as float32(amp * n), its
+    gradient as float32(amp * freq * dn), then float64; the sum is scaled
+    by ``scale`` last. A lattice point's gradient is hash_ints(key, i, k) >> 61
+    whether it is read from a table of the octave's lattice box (points
+    sharing few lattice points: a tile's) or hashed per corner (scattered
+    points), so a value never depends on the other points.
     """
-    n = ix.shape[0]
-    if w * hgt <= max(_TABLE, n):
-        # Points of a tile share few lattice points: hash those once and gather.
-        lx = np.arange(ax, ax + w, dtype=np.int64)
-        lz = np.arange(az, az + hgt, dtype=np.int64)
-        g = (hash_ints(key, lx[None, :], lz[:, None]) >> _S61).astype(np.intp)
-        gx, gz = _GX[g], _GZ[g]
-        table = np.stack([gx[:-1, :-1], gz[:-1, :-1], gx[:-1, 1:], gz[:-1, 1:],
-                          gx[1:, :-1], gz[1:, :-1], gx[1:, 1:], gz[1:, 1:]]).reshape(8, -1)
-        return np.take(table, (iz - az) * (w - 1) + (ix - ax), axis=1)
-    out = np.empty((8, n), np.float32)
-    hx0 = hash_ints(key, ix)
-    hx1 = hash_ints(key, ix + 1)
-    for k, (hx, dz) in enumerate(((hx0, 0), (hx1, 0), (hx0, 1), (hx1, 1))):
-        g = (mix64(hx ^ (iz + dz).astype(np.uint64) * GOLDEN) >> _S61).astype(np.intp)
-        out[2 * k] = _GX[g]
-        out[2 * k + 1] = _GZ[g]
-    return out
-
-
-def _octave_corners(keys: tuple[int, ...], ix: np.ndarray, iz: np.ndarray,
-                    lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """(8, O, N) corner gradients, as :func:`_corner_gradients` of each octave
-    row of ix, iz ((O, N) lattice cells, octave o hashed under keys[o]);
-    lo, hi: (2, O) int64, the least and greatest cell (x, z) of each row.
-
-    Where every octave's points share few lattice points (a tile's), the
-    lattice points of all octaves are hashed in one call and gathered in one:
-    the same values with a handful of numpy calls instead of a dozen per octave.
-    """
-    o, n = ix.shape
-    ax, az = lo
-    w, hgt = hi[0] - ax + 2, hi[1] - az + 2
-    if o == 1:
-        return _corner_gradients(keys[0], ix[0], iz[0], int(ax[0]), int(az[0]), int(w[0]), int(hgt[0]))[:, None, :]
-    sizes = w * hgt
-    if int(sizes.max()) > max(_TABLE, n):
-        return np.stack([_corner_gradients(k, ix[r], iz[r], int(ax[r]), int(az[r]), int(w[r]), int(hgt[r]))
-                         for r, k in enumerate(keys)], axis=1)
-    # Lattice points of every octave's box, flat, rows of z, one box after another.
-    base = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    total = int(sizes.sum())
-    r = np.repeat(np.arange(o), sizes)
-    local = np.arange(total) - base[r]
-    lx = ax[r] + local % w[r]
-    lz = az[r] + local // w[r]
-    g = (hash_ints(np.repeat(np.array(keys, np.uint64), sizes), lx, lz) >> _S61).astype(np.intp)
-    # Per lattice point, the gradients of the cell it is corner 00 of (rows
-    # 00x, 00z, 10x, 10z, 01x, 01z, 11x, 11z); a box's last row and column are
-    # never a cell's corner 00, so their clipped entries are never read.
-    step = np.stack([np.zeros(o, np.int64), np.ones(o, np.int64), w, w + 1])[:, r]
-    c = np.minimum(np.arange(total) + step, total - 1)
-    gx, gz = _GX[g[c]], _GZ[g[c]]                                        # (4, L)
-    table = np.stack([gx, gz], axis=1).reshape(8, total)
-    f = (iz - az[:, None]) * w[:, None] + (ix - ax[:, None]) + base[:, None]
-    return np.take(table, f.reshape(-1), axis=1).reshape(8, o, n)
-
-
-def _perlin(keys: tuple[int, ...], x: np.ndarray, z: np.ndarray, grad: bool, lo: np.ndarray, hi: np.ndarray):
-    """2D gradient noise of each octave row: x, z (O, N) float64 lattice
-    coordinates, row o hashed under keys[o]; lo, hi: (2, O), the least and
-    greatest x and z of each row.
-
-    Returns n (O, N) float32, or (n, dn/dx, dn/dz) when ``grad``; |n| <= sqrt(2)/2.
-    """
-    fx0 = np.floor(x)
-    fz0 = np.floor(z)
-    fx = (x - fx0).astype(np.float32)
-    fz = (z - fz0).astype(np.float32)
-    corners = _octave_corners(keys, fx0.astype(np.int64), fz0.astype(np.int64),
-                              np.floor(lo).astype(np.int64), np.floor(hi).astype(np.int64))
-    g00x, g00z, g10x, g10z, g01x, g01z, g11x, g11z = corners
-    fx1 = fx - np.float32(1)
-    fz1 = fz - np.float32(1)
-    u = _fade(fx)
-    v = _fade(fz)
-    if not grad:
-        # The operations of the gradient path below, in place on the freshly
-        # gathered corners: no temporaries, the same float32 results.
-        for cx, cz, px, pz in ((g00x, g00z, fx, fz), (g10x, g10z, fx1, fz), (g01x, g01z, fx, fz1), (g11x, g11z, fx1, fz1)):
-            cx *= px
-            cz *= pz
-            cx += cz
-        n00, n10, n01, n11 = g00x, g10x, g01x, g11x
-        n10 -= n00        # d10
-        n10 *= u
-        n10 += n00        # a
-        n11 -= n01        # d11
-        n11 *= u
-        n11 += n01        # b
-        n11 -= n10        # b - a
-        n11 *= v
-        n11 += n10        # n
-        return n11
-    n00 = g00x * fx + g00z * fz
-    n10 = g10x * fx1 + g10z * fz
-    n01 = g01x * fx + g01z * fz1
-    n11 = g11x * fx1 + g11z * fz1
-    d10 = n10 - n00
-    d11 = n11 - n01
-    a = n00 + u * d10
-    b = n01 + u * d11
-    ba = b - a
-    n = a + v * ba
-    du = _dfade(fx)
-    dv = _dfade(fz)
-    # d/dx of the bilinear blend of the four corner planes.
-    ax = g00x + u * (g10x - g00x) + du * d10
-    bx = g01x + u * (g11x - g01x) + du * d11
-    az = g00z + u * (g10z - g00z)
-    bz = g01z + u * (g11z - g01z)
-    dnx = ax + v * (bx - ax)
-    dnz = az + v * (bz - az) + dv * ba
-    return n, dnx, dnz
+    n = x.shape[0]
+    xmin, xmax, zmin, zmax = x.min(), x.max(), z.min(), z.max()
+    for o in range(keys.shape[0]):
+        key, f = keys[o], freqs[o]
+        # x * f and floor are monotonic: floor(min(x) * f) is the least cell.
+        ax, az = np.int64(np.floor(xmin * f)), np.int64(np.floor(zmin * f))
+        w, hgt = np.int64(np.floor(xmax * f)) - ax + 2, np.int64(np.floor(zmax * f)) - az + 2
+        tabled = float(w) * float(hgt) <= max(_TABLE, n)
+        table = _lattice(key, ax, az, w, hgt) if tabled else np.empty((1, 1), np.uint8)
+        amp, damp = amps[o], damps[o]
+        for p in range(n):
+            px, pz = x[p] * f, z[p] * f
+            fx0, fz0 = np.floor(px), np.floor(pz)
+            fx, fz = np.float32(px - fx0), np.float32(pz - fz0)
+            ix, iz = np.int64(fx0), np.int64(fz0)
+            if tabled:
+                i, k = ix - ax, iz - az
+                g00, g10, g01, g11 = table[k, i], table[k, i + 1], table[k + 1, i], table[k + 1, i + 1]
+            else:
+                hx0, hx1 = hash1(key, ix), hash1(key, ix + 1)
+                k0, k1 = np.uint64(iz) * GOLDEN, np.uint64(iz + 1) * GOLDEN
+                g00, g10 = mix1(hx0 ^ k0) >> _S61, mix1(hx1 ^ k0) >> _S61
+                g01, g11 = mix1(hx0 ^ k1) >> _S61, mix1(hx1 ^ k1) >> _S61
+            g00x, g00z, g10x, g10z = _GX[g00], _GZ[g00], _GX[g10], _GZ[g10]
+            g01x, g01z, g11x, g11z = _GX[g01], _GZ[g01], _GX[g11], _GZ[g11]
+            fx1, fz1 = fx - _F1, fz - _F1
+            u, v = _fade(fx), _fade(fz)
+            n00 = g00x * fx + g00z * fz
+            n10 = g10x * fx1 + g10z * fz
+            n01 = g01x * fx + g01z * fz1
+            n11 = g11x * fx1 + g11z * fz1
+            d10, d11 = n10 - n00, n11 - n01
+            a = n00 + u * d10
+            ba = (n01 + u * d11) - a
+            total[p] += amp * (a + v * ba)
+            if grad:
+                du, dv = _dfade(fx), _dfade(fz)
+                # d/dx of the bilinear blend of the four corner planes.
+                ex = g00x + u * (g10x - g00x) + du * d10
+                bx = g01x + u * (g11x - g01x) + du * d11
+                ez = g00z + u * (g10z - g00z)
+                bz = g01z + u * (g11z - g01z)
+                gx[p] += damp * (ex + v * (bx - ex))
+                gz[p] += damp * (ez + v * (bz - ez) + dv * ba)
+    for p in range(n):
+        total[p] *= scale
+        if grad:
+            gx[p] *= scale
+            gz[p] *= scale
 
 
 @lru_cache(maxsize=256)
@@ -207,36 +154,10 @@ def fbm(key: int, x, z, wavelength: float, octaves: int = 1, lacunarity: float =
         freqs.append(freq)
         amp *= gain
         freq *= lacunarity
-    total = np.zeros(x.shape)
-    gx = np.zeros(x.shape) if grad else None
-    gz = np.zeros(x.shape) if grad else None
-    # Few points (a tree rule's in a tile): all octaves in one pass, which
-    # saves the per-call overhead of a dozen numpy calls per octave; many
-    # points: one octave at a time, over spans of points, so that the
-    # temporaries stay small enough for the caches. Each point's value comes
-    # from the same float operations.
-    n = x.shape[0]
-    if len(keys) * n <= _POINTS:
-        groups, spans = [range(len(keys))], [slice(0, n)]
-    else:
-        groups = [range(o, o + 1) for o in range(len(keys))]
-        k = max(1, n // _SPAN)  # equal spans of at least _SPAN: a short one costs its calls for little work
-        spans = [slice(n * j // k, n * (j + 1) // k) for j in range(k)]
-    for span in spans:
-        xs, zs = x[span], z[span]
-        # The lattice bounds of every octave from the points' bounds, read
-        # once: x * f and floor are monotonic, so floor(min(x) * f) is the least cell.
-        lo, hi = np.array([[xs.min()], [zs.min()]]), np.array([[xs.max()], [zs.max()]])
-        for group in groups:
-            f = freqs[group[0]] if len(group) == 1 else np.array([freqs[o] for o in group])[:, None]
-            fr = np.array([freqs[o] for o in group])
-            res = _perlin(tuple(keys[o] for o in group), xs[None, :] * f, zs[None, :] * f, grad, lo * fr, hi * fr)
-            for row, o in enumerate(group):
-                total[span] += amps[o] * (res[0][row] if grad else res[row])
-                if grad:
-                    gx[span] += (amps[o] * freqs[o]) * res[1][row]
-                    gz[span] += (amps[o] * freqs[o]) * res[2][row]
+    total, gx, gz = np.zeros(x.shape), np.zeros(x.shape if grad else 0), np.zeros(x.shape if grad else 0)
     s = np.sqrt(2.0) / sum(amps)  # |perlin| <= sqrt(2)/2, so the sum stays in [-1, 1]
+    _octaves(np.array(keys, np.uint64), np.array(freqs), np.array(amps, np.float32),
+             np.array([a * f for a, f in zip(amps, freqs)], np.float32), s, x, z, grad, total, gx, gz)
     if not grad:
-        return (total * s).reshape(shape)
-    return (total * s).reshape(shape), (gx * s).reshape(shape), (gz * s).reshape(shape)
+        return total.reshape(shape)
+    return total.reshape(shape), gx.reshape(shape), gz.reshape(shape)

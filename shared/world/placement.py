@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import sys
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Callable, Iterator
@@ -56,7 +55,8 @@ import numpy as np
 from scipy.special import ndtr
 
 from shared.wire.instances import TilePlants, check_tile_index
-from shared.world.hashing import derive_key, hash_ints, mix64
+from shared.world.hashing import GOLDEN, derive_key, hash1, mix1, mix64
+from shared.world.jit import kernel
 from shared.world.noise import fbm
 from shared.world.spec import MAX_ABS_COORD, WorldSpec
 from shared.world.terrain import height, height_and_gradient, height_bounds
@@ -82,17 +82,18 @@ _SURVIVAL = np.array([0.98029, 0.96643, 0.94752, 0.92320, 0.89309, 0.85714, 0.81
 _PACKING = _SURVIVAL * _RHO ** 2        # plants per r**2 reachable at each rho with q = 1
 _KEEP_TARGET = 0.85                     # aim thinning at <= 85 % so the grid never shows
 _OFFSETS = [(dx, dz) for dz in (-1, 0, 1) for dx in (-1, 0, 1) if (dx, dz) != (0, 0)]
-# Forward half of _OFFSETS: each neighbour pair is evaluated once, for both of its cells.
+# Forward half of _OFFSETS: each neighbour pair is evaluated once, for both
+# of its cells; as arrays for the kernel, float32 too for the distances.
 _HALF = [(1, 0), (-1, 1), (0, 1), (1, 1)]
+_HALF_DX, _HALF_DZ = (np.array(v) for v in zip(*_HALF))
+_HALF_FX, _HALF_FZ = _HALF_DX.astype(np.float32), _HALF_DZ.astype(np.float32)
 
 # Salts of the per-candidate hash streams (derived from the cell hash).
 _SALT_PRIORITY = np.uint64(0x5851F42D4C957F2D)  # high 32 bits priority, low 32 thinning
 _SALT_LOOK = np.uint64(0x2545F4914F6CDD1D)
 _LOW32 = np.uint64(0xFFFFFFFF)
-_LOW24_32 = np.uint32(0xFFFFFF)
-_S16, _S32 = np.uint64(16), np.uint64(32)
-_S8_32 = np.uint32(8)
-_HIGH = 1 if sys.byteorder == "little" else 0  # the high uint32 half of a uint64 viewed as two
+_LOW24 = np.uint64(0xFFFFFF)
+_S16, _S32, _S40 = np.uint64(16), np.uint64(32), np.uint64(40)
 _INV24 = np.float32(1.0 / 16777216.0)
 _BELOW_TWO_PI = np.nextafter(np.float32(2 * np.pi), np.float32(0))  # float32(2 pi) > 2 pi
 _MASK_OCTAVES = 3
@@ -102,10 +103,6 @@ _MASK_SIGMA = 0.1995                    # std of 3-octave fbm; Phi(n / sigma) is
 _DENSE_COST = 3.0                       # a cell visited by _block against one by _near (measured)
 _BLOCK_CELLS = 2.5e5                    # candidate cells per block of tiles (2 x 2 tiles of mixed-300)
 _BLOCKS = 8                             # cached blocks of tiles: about 2 MiB each
-# Cells per band of rows in _candidates: the 2e5-cell fern grids of
-# mixed-300 blocks ran 1.4 times faster in bands of 16k to 64k cells
-# (measured); forest-1000's grids of 2e4 to 4e4 cells stay whole.
-_BAND_CELLS = 49152
 
 
 @dataclass(frozen=True)
@@ -268,9 +265,7 @@ def _field_keep(field: tuple[int, float], x: np.ndarray, z: np.ndarray, lo: floa
     if x.size < _SETTLE_POINTS:
         return exact(_field(key, scale_m, x, z))
     step = scale_m / _MASK_STEPS
-    ix, iz = np.floor(x / step).astype(np.int64), np.floor(z / step).astype(np.int64)
-    cx0, cz0 = int(ix.min()) // _CHUNK, int(iz.min()) // _CHUNK
-    ncx, ncz = int(ix.max()) // _CHUNK - cx0 + 1, int(iz.max()) // _CHUNK - cz0 + 1
+    cx0, cz0, ncx, ncz = _chunk_range(x, z, step)
     if ncx * ncz > 64:  # scattered points: interpolate them all
         return exact(_field(key, scale_m, x, z))
     w = ncx * _CHUNK
@@ -279,12 +274,48 @@ def _field_keep(field: tuple[int, float], x: np.ndarray, z: np.ndarray, lo: floa
         for b in range(ncx):
             grid[a * _CHUNK:(a + 1) * _CHUNK, b * _CHUNK:(b + 1) * _CHUNK] = \
                 _chunk_states(key, scale_m, cx0 + b, cz0 + a, lo, hi).reshape(_CHUNK, _CHUNK)
-    state = np.take(grid.ravel(), (iz - cz0 * _CHUNK) * w + (ix - cx0 * _CHUNK))
+    state = np.empty(x.shape[0], np.int8)
+    _cell_states(grid.ravel(), w, cx0 * _CHUNK, cz0 * _CHUNK, step, x, z, state)
     ok = state == _IN
     open_ = np.flatnonzero(state == _UNSETTLED)
     if open_.size:
         ok[open_] = exact(_field(key, scale_m, np.take(x, open_), np.take(z, open_)))
     return ok
+
+
+def _chunk_range(x, z, step):
+    """(cx0, cz0, ncx, ncz): the chunks of lattice spacing step covering the
+    points (x, z): x / step and floor are monotonic, so the least cell is
+    floor(min(x) / step)."""
+    ix0, ix1 = math.floor(x.min() / step), math.floor(x.max() / step)
+    iz0, iz1 = math.floor(z.min() / step), math.floor(z.max() / step)
+    cx0, cz0 = ix0 // _CHUNK, iz0 // _CHUNK
+    return cx0, cz0, ix1 // _CHUNK - cx0 + 1, iz1 // _CHUNK - cz0 + 1
+
+
+@kernel
+def _cell_states(grid, w, ox, oz, step, x, z, state):
+    """state (N,) int8: the entry of each point's lattice cell (floor(x /
+    step), floor(z / step)) in grid (rows of w cells from cell (ox, oz), flat)."""
+    for p in range(x.shape[0]):
+        i, k = np.int64(np.floor(x[p] / step)) - ox, np.int64(np.floor(z[p] / step)) - oz
+        state[p] = grid[k * w + i]
+
+
+@kernel
+def _interpolate(grid, w, ox, oz, step, x, z, out):
+    """out (N,) float64: the bilinear interpolation at the points (x, z) of
+    grid (rows of w float64 nodes from node (ox, oz), flat, spacing step):
+    a = v00 + fx (v10 - v00), b likewise, a + fz (b - a)."""
+    for p in range(x.shape[0]):
+        gx, gz = x[p] / step, z[p] / step
+        fx0, fz0 = np.floor(gx), np.floor(gz)
+        fx, fz = gx - fx0, gz - fz0
+        f = (np.int64(fz0) - oz) * w + (np.int64(fx0) - ox)
+        v00, v10, v01, v11 = grid[f], grid[f + 1], grid[f + w], grid[f + w + 1]
+        a = (v10 - v00) * fx + v00
+        b = (v11 - v01) * fx + v01
+        out[p] = (b - a) * fz + a
 
 
 def _field(key: int, scale_m: float, x, z) -> np.ndarray:
@@ -295,29 +326,26 @@ def _field(key: int, scale_m: float, x, z) -> np.ndarray:
     if x.size == 0:
         return np.zeros(shape)
     step = scale_m / _MASK_STEPS
-    gx, gz = x / step, z / step
-    fx0, fz0 = np.floor(gx), np.floor(gz)
-    fx, fz = gx - fx0, gz - fz0
-    ix, iz = fx0.astype(np.int64), fz0.astype(np.int64)
-    cx0, cz0 = int(ix.min()) // _CHUNK, int(iz.min()) // _CHUNK
-    ncx, ncz = int(ix.max()) // _CHUNK - cx0 + 1, int(iz.max()) // _CHUNK - cz0 + 1
+    cx0, cz0, ncx, ncz = _chunk_range(x, z, step)
     if ncx * ncz <= 64:
         # Stitch the cached chunks covering the points (they share edge nodes).
         w, hgt = ncx * _CHUNK + 1, ncz * _CHUNK + 1
-        grid = np.empty((hgt, w))  # float64: the interpolation below stays float64
+        grid = np.empty((hgt, w))  # float64: the interpolation stays float64
         for a in range(ncz):
             for b in range(ncx):
                 chunk = _mask_chunk(key, scale_m, cx0 + b, cz0 + a).reshape(_CHUNK + 1, _CHUNK + 1)
                 grid[a * _CHUNK:(a + 1) * _CHUNK + 1, b * _CHUNK:(b + 1) * _CHUNK + 1] = chunk
-        grid = grid.ravel()
-        f = (iz - cz0 * _CHUNK) * w + (ix - cx0 * _CHUNK)
-        # Corners through shifted views of the grid: no index array per corner.
-        v00, v10, v01, v11 = (np.take(grid[o:], f) for o in (0, 1, w, w + 1))
-    else:  # scattered points: evaluate their corner nodes directly (same values)
-        v00, v10, v01, v11 = (_mask_nodes(key, scale_m, ix + a, iz + b).astype(np.float64)
-                              for a, b in ((0, 0), (1, 0), (0, 1), (1, 1)))
-    # a = v00 + fx (v10 - v00), b likewise, a + fz (b - a): in place on the
-    # fresh corner arrays, the same float64 operations.
+        out = np.empty(x.shape[0])
+        _interpolate(grid.ravel(), w, cx0 * _CHUNK, cz0 * _CHUNK, step, x, z, out)
+        return out.reshape(shape)
+    # Scattered points: evaluate their corner nodes directly (the same values)
+    # and interpolate as _interpolate does, in place on the corner arrays.
+    gx, gz = x / step, z / step
+    fx0, fz0 = np.floor(gx), np.floor(gz)
+    fx, fz = gx - fx0, gz - fz0
+    ix, iz = fx0.astype(np.int64), fz0.astype(np.int64)
+    v00, v10, v01, v11 = (_mask_nodes(key, scale_m, ix + a, iz + b).astype(np.float64)
+                          for a, b in ((0, 0), (1, 0), (0, 1), (1, 1)))
     v10 -= v00
     v10 *= fx
     v10 += v00
@@ -334,6 +362,64 @@ def _check_tile(world: WorldSpec, tx, tz):
     if not isinstance(world, WorldSpec):
         raise ValueError(f"world must be a WorldSpec, got {type(world).__name__}")
     return check_tile_index(world.tile_size, tx, tz)
+
+
+@kernel
+def _throw(key, ix_first, iz_first, w, hgt, c, rho2, keep32, h, gx, gz, dead):
+    """Steps 1-3 on a padded grid of hgt rows of w cells from cell (ix_first,
+    iz_first), size c, into its flat (hgt * w,) arrays: h the uint64 cell
+    hashes, gx, gz the float64 candidate positions, dead whether step 2 or 3
+    removes the candidate (ring cells' flags are not meaningful).
+
+    rho2 float32, keep32 uint64: :class:`_Plan`'s. The hash of cell (i, k) is
+    hash_ints(key, i, k), whichever grid it is part of.
+    """
+    n = w * hgt
+    ux, uz, prio = np.empty(n, np.float32), np.empty(n, np.float32), np.empty(n, np.uint64)
+    cols = np.empty(w, np.uint64)
+    for j in range(w):
+        cols[j] = hash1(key, ix_first + j)  # hash_ints' first round, once per column
+    for r in range(hgt):
+        kz = np.uint64(iz_first + r) * GOLDEN
+        for j in range(w):
+            a = r * w + j
+            hb = mix1(cols[j] ^ kz)
+            h[a] = hb
+            # Jitter as 24-bit fractions of the cell: exact in float32, so
+            # distances can be taken in cell units in float32 and stay
+            # exactly symmetric.
+            ux[a] = np.float32(hb >> _S40) * _INV24
+            uz[a] = np.float32((hb >> _S16) & _LOW24) * _INV24
+            g = mix1(hb ^ _SALT_PRIORITY)
+            prio[a] = g >> _S32
+            dead[a] = (g & _LOW32) >= keep32
+            # float32 jitter + integer cell, in float64, times the cell size.
+            gx[a] = (np.float64(ux[a]) + np.float64(ix_first + j)) * c
+            gz[a] = (np.float64(uz[a]) + np.float64(iz_first + r)) * c
+    # Each neighbour pair once, for both of its cells, on the flat grid: a
+    # pair that wraps around a row end joins two ring cells, whose results
+    # are never read. One offset at a time and without branches (whether a
+    # pair is close is a coin toss), so the compiler vectorises each loop.
+    ka, kb = np.empty(n, np.bool_), np.empty(n, np.bool_)
+    for q in range(4):
+        dx, dz, fx, fz = _HALF_DX[q], _HALF_DZ[q], _HALF_FX[q], _HALF_FZ[q]
+        o = dz * w + dx
+        m = n - o
+        for a in range(m):
+            t = ux[a + o] - ux[a]
+            if dx:  # adding 0 could only turn -0 into +0, which squares the same
+                t += fx
+            s = uz[a + o] - uz[a]
+            if dz:
+                s += fz
+            close = t * t + s * s < rho2
+            # >= : equal priorities remove both, which keeps the rule symmetric.
+            ka[a] = close & (prio[a + o] >= prio[a])
+            kb[a] = close & (prio[a] >= prio[a + o])
+        for a in range(m):
+            dead[a] |= ka[a]
+        for a in range(m):
+            dead[a + o] |= kb[a]
 
 
 def _candidates(plan: _Plan, box, blockers=()):
@@ -354,81 +440,10 @@ def _candidates(plan: _Plan, box, blockers=()):
     nx, nz = ix1 - ix0 + 1, iz1 - iz0 + 1
     # One ring of extra cells: the neighbours that the dart throwing reads.
     w, n = nx + 2, (nx + 2) * (nz + 2)
-    ix = np.arange(ix0 - 1, ix1 + 2, dtype=np.int64)
-    iz = np.arange(iz0 - 1, iz1 + 2, dtype=np.int64)
-    # Every per-cell stage runs over bands of rows of about _BAND_CELLS
-    # cells, whose temporaries stay in the caches; each cell's values come
-    # from the same operations as over the whole grid.
-    rows = min(nz + 2, max(1, _BAND_CELLS // w))
-    bands = [(r, slice(r * w, min(r + rows, nz + 2) * w)) for r in range(0, nz + 2, rows)]
-    hashes = []   # of the padded grid, flat, band by band
-    ux, uz = np.empty(n, np.float32), np.empty(n, np.float32)
-    prio, dead = np.empty(n, np.uint32), np.empty(n, bool)
-    for r, band in bands:
-        hb = hash_ints(plan.key, ix[None, :], iz[r:r + rows, None]).reshape(-1)
-        hashes.append(hb)
-        # Jitter as 24-bit fractions of the cell: exact in float32, so
-        # distances can be taken in cell units in float32 and stay exactly
-        # symmetric. The top 24 bits through the high uint32 half, whose
-        # conversion to float32 is cheaper than uint64's; casting inside the
-        # multiply saves a pass.
-        np.multiply(hb.view(np.uint32)[_HIGH::2] >> _S8_32, _INV24, out=ux[band], dtype=np.float32)
-        t = (hb >> _S16).astype(np.uint32)
-        t &= _LOW24_32
-        np.multiply(t, _INV24, out=uz[band], dtype=np.float32)
-        g = mix64(hb ^ _SALT_PRIORITY)
-        np.right_shift(g, _S32, out=prio[band], casting="unsafe")  # the high 32 bits: exact in uint32
-        if plan.keep32 < 2**32:  # the low 32 bits, as uint32: half the memory traffic
-            np.greater_equal(g.astype(np.uint32), np.uint32(plan.keep32), out=dead[band])
-        else:
-            dead[band] = False
-    # Each neighbour pair once, for both of its cells, on the flat grid: a
-    # pair that wraps around a row end joins two ring cells, whose results
-    # are never read. A band holds the pairs from its cells; scratch arrays
-    # are reused by the bands and the four offsets.
-    t_buf, s_buf = np.empty(rows * w, np.float32), np.empty(rows * w, np.float32)
-    close_buf, kill_buf = np.empty(rows * w, bool), np.empty(rows * w, bool)
-    for _, band in bands:
-        for dx, dz in _HALF:
-            o = dz * w + dx
-            a, e = band.start, min(band.stop, n - o)
-            if e <= a:
-                continue
-            m = e - a
-            t, s, close, kill = t_buf[:m], s_buf[:m], close_buf[:m], kill_buf[:m]
-            # (d + (u_b - u_a)) is exactly the negative of (-d + (u_a - u_b)).
-            np.subtract(ux[a + o:e + o], ux[a:e], out=t)
-            if dx:  # adding 0 could only turn -0 into +0, which squares the same
-                t += np.float32(dx)
-            t *= t
-            np.subtract(uz[a + o:e + o], uz[a:e], out=s)
-            if dz:
-                s += np.float32(dz)
-            s *= s
-            t += s
-            np.less(t, plan.rho2, out=close)
-            pa, pb = prio[a:e], prio[a + o:e + o]
-            # >= : equal priorities remove both, which keeps the rule symmetric.
-            np.greater_equal(pb, pa, out=kill)
-            kill &= close
-            dead[a:e] |= kill
-            np.greater_equal(pa, pb, out=kill)
-            kill &= close
-            dead[a + o:e + o] |= kill
-    del t_buf, s_buf, close_buf, kill_buf  # freed before the positions: a lower peak
-    h = hashes[0] if len(hashes) == 1 else np.concatenate(hashes)
-    # Positions of every cell, exactly as a survivor's would be computed
-    # alone. float32 + int64 promotes both to float64 inside the add: the
-    # same sum as casting first, one pass fewer.
-    gx, gz = np.empty(n), np.empty(n)
-    for r, band in bands:
-        px, pz = gx[band].reshape(-1, w), gz[band].reshape(-1, w)
-        np.add(ux[band].reshape(-1, w), ix[None, :], out=px)
-        px *= c
-        np.add(uz[band].reshape(-1, w), iz[r:r + rows, None], out=pz)
-        pz *= c
+    h, gx, gz, dead = np.empty(n, np.uint64), np.empty(n), np.empty(n), np.empty(n, bool)
+    _throw(np.uint64(plan.key), ix0 - 1, iz0 - 1, w, nz + 2, c, plan.rho2, np.uint64(plan.keep32), h, gx, gz, dead)
     for bx, bz, rad in blockers:
-        _block(dead, gx, gz, w, ix0 - 1, iz0 - 1, c, bx, bz, rad)
+        _block(dead, gx, gz, w, ix0 - 1, iz0 - 1, c, bx, bz, rad, math.ceil(rad / c))
     ring = dead.reshape(-1, w)
     ring[0] = ring[-1] = ring[:, 0] = ring[:, -1] = True  # the ring only serves the dart throwing
     _outside_box(ring, gx.reshape(-1, w), gz.reshape(-1, w), box)
@@ -454,35 +469,29 @@ def _outside_box(dead, gx, gz, box):
     dead[-3:-1] |= gz[-3:-1] >= z1
 
 
-def _block(dead, gx, gz, w, ix_first, iz_first, c, bx, bz, rad):
+@kernel
+def _block(dead, gx, gz, w, ix_first, iz_first, c, bx, bz, rad, k):
     """Marks dead (in place) the cells whose candidate lies closer than rad to
-    one of the points (bx, bz), visiting the (2k + 1)**2 cells around each
-    point; k * c >= rad, so no candidate closer than rad is missed.
+    one of the points (bx, bz) ((P,) float64), visiting the (2k + 1)**2
+    cells around each point; k * c >= rad, so no candidate closer than rad
+    is missed. Beyond the grid the cells clip to its edge.
 
     dead, gx, gz: flat padded grid (rows of w cells from cell (ix_first,
     iz_first), size c) of flags and candidate positions.
     """
     hgt = dead.shape[0] // w
-    k = math.ceil(rad / c)
-    d = np.arange(-k, k + 1)
     r2 = rad * rad
-    step = max(1, 65536 // d.size ** 2)   # points per pass: bounded memory whatever k
-    for s in range(0, bx.shape[0], step):
-        px, pz = bx[s:s + step, None], bz[s:s + step, None]
-        # Beyond the grid clip to its edge: those cells are visited twice, harmlessly.
-        ci = np.clip((np.floor(px / c).astype(np.int64) - ix_first) + d, 0, w - 1)     # (P, 2k+1)
-        ck = np.clip((np.floor(pz / c).astype(np.int64) - iz_first) + d, 0, hgt - 1)
-        ck *= w
-        f = (ck[:, :, None] + ci[:, None, :]).reshape(px.shape[0], -1)                # (P, (2k+1)**2)
-        # (g - p)**2 in place on the gathered positions: the same float64 values.
-        d2 = np.take(gx, f)
-        d2 -= px
-        d2 *= d2
-        e = np.take(gz, f)
-        e -= pz
-        e *= e
-        d2 += e
-        dead[f[d2 < r2]] = True  # few hits: boolean indexing is the fast way here
+    for p in range(bx.shape[0]):
+        px, pz = bx[p], bz[p]
+        ci, ck = np.int64(np.floor(px / c)) - ix_first, np.int64(np.floor(pz / c)) - iz_first
+        i0, i1 = min(max(ci - k, 0), w - 1), min(max(ci + k, 0), w - 1)
+        k0, k1 = min(max(ck - k, 0), hgt - 1), min(max(ck + k, 0), hgt - 1)
+        for row in range(k0, k1 + 1):
+            for col in range(i0, i1 + 1):
+                f = row * w + col
+                dx, dz = gx[f] - px, gz[f] - pz
+                if dx * dx + dz * dz < r2:
+                    dead[f] = True
 
 
 def _keep(ok: np.ndarray, *arrays: np.ndarray) -> tuple:
@@ -644,40 +653,35 @@ def _grid_of(entry):
 
 
 def _near(grid, x, z, rad):
-    """Whether a plant of the gridded rule is closer than rad to each (x, z).
-
-    rad <= the gridded rule's min_distance < its cell size (rho <= 0.9), so
-    the 3 x 3 cells around the point hold every candidate closer than rad;
-    points with none there are free without a distance.
-    """
+    """Whether a plant of the gridded rule is closer than rad to each (x, z) ((N,) float64)."""
     gx, gz, any9, ix_first, iz_first, w, cell = grid
-    flat = (np.floor(z / cell).astype(np.int64) - iz_first) * w + (np.floor(x / cell).astype(np.int64) - ix_first)
-    near = np.zeros(x.shape[0], bool)
-    some = np.flatnonzero(np.take(any9, flat))
-    flat, x, z = np.take(flat, some), np.take(x, some), np.take(z, some)
-    r2 = rad * rad
-    # Each neighbour is read through a shifted view of the grid with the
-    # same indices, and every pass reuses its scratch arrays: take with
-    # ``out`` and mode "clip" (the indices always lie in the padded grid)
-    # is not buffered, about 15 % less time than fresh arrays.
-    base = flat - (w + 1)
-    p = x.shape[0]
-    nearest, d2, e = np.full(p, np.inf), np.empty(p), np.empty(p)
-    if p and not (int(base.min()) >= 0 and int(base.max()) + 2 * (w + 1) < gx.shape[0]):
-        raise RuntimeError("_near: a point lies outside the padded grid it is checked against")
-    # The least squared distance, compared once: any d2 < r2 exactly when min d2 < r2.
-    for off in (-w - 1, -w, -w + 1, -1, 0, 1, w - 1, w, w + 1):
-        s = w + 1 + off
-        np.take(gx[s:], base, out=d2, mode="clip")
-        d2 -= x
-        d2 *= d2
-        np.take(gz[s:], base, out=e, mode="clip")
-        e -= z
-        e *= e
-        d2 += e
-        np.minimum(nearest, d2, out=nearest)
-    near[some] = nearest < r2
+    near = np.empty(x.shape[0], bool)
+    _near_kernel(gx, gz, any9, ix_first, iz_first, w, cell, x, z, rad, near)
     return near
+
+
+@kernel
+def _near_kernel(gx, gz, any9, ix_first, iz_first, w, cell, x, z, rad, near):
+    """:func:`_near` into near. rad <= the gridded rule's min_distance < its
+    cell size (rho <= 0.9), so the 3 x 3 cells around a point hold every
+    candidate closer than rad; points with none there are free without a distance."""
+    r2 = rad * rad
+    for p in range(x.shape[0]):
+        near[p] = False
+        flat = (np.int64(np.floor(z[p] / cell)) - iz_first) * w + (np.int64(np.floor(x[p] / cell)) - ix_first)
+        # Compiled code checks no bounds: a point off the grid is an error here.
+        if flat < 0 or flat >= any9.shape[0]:
+            raise RuntimeError("_near: a point lies outside the padded grid it is checked against")
+        if not any9[flat]:
+            continue
+        if flat - (w + 1) < 0 or flat + w + 1 >= gx.shape[0]:
+            raise RuntimeError("_near: a point lies outside the padded grid it is checked against")
+        for q in range(9):  # the 3 x 3 cells, until one holds a plant closer than rad
+            f = flat + (q // 3 - 1) * w + (q % 3 - 1)
+            ex, ez = gx[f] - x[p], gz[f] - z[p]
+            if ex * ex + ez * ez < r2:
+                near[p] = True
+                break
 
 
 def _looks(world: WorldSpec, index: int, h: np.ndarray):
