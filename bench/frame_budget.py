@@ -8,9 +8,12 @@ and CPU ms of the LOD frame, the Python part of it (scene split), quads, draw
 calls, fragments rasterised per pixel (fragment shader invocations) and passed
 per pixel (survived alpha and depth tests); per pass the same, as medians over
 the path; and, in the same run, the full-geometry frame of the same camera
-(every near and middle plant as geometry): its time, the LOD frame's SSIM and
-mean colour error against it, and the pop measure (mean absolute difference
-between consecutive frames, LOD against geometry).
+(every near and middle plant as geometry): its time and the speed-up; the LOD
+frame's SSIM and mean colour error against that frame with, in addition, the far
+ring's level-0 tiles up to RING_REACH drawn as their plants, each as a
+16-billboard cloud (SSIM against the geometry frame alone, which draws the same
+far and horizon tiles as the LOD one, is printed too), and the pop measure (mean
+absolute difference between consecutive frames, LOD against that reference).
 
 The sun's shadow map is cached across frames (drawn again only when the camera
 leaves its snap margin or the sun moves), so the timed frame reuses the map the
@@ -43,6 +46,45 @@ from shared.render.lighting import Light
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from table1 import geometry_frame, settle  # noqa: E402
+
+from shared.world.far_tile import far_species_mask  # noqa: E402
+from shared.world.placement import plants_in_tile  # noqa: E402
+
+# The reference draws the far ring's level-0 tiles (far tiles and slices) up to this distance as
+# their plants, each as this chain level's cloud (16 billboards: finer than any far representation),
+# so that its SSIM sees what happens beyond the middle ring; farther tiles stay as the LOD draws them.
+RING_REACH = 400.0
+RING_LEVEL = 1
+
+
+def ring_reference(client, frame, eye):
+    """Replace ``frame``'s level-0 far and horizon tiles within RING_REACH of ``eye`` by their plants
+    as instanced clouds of chain level RING_LEVEL (implicit forest: the plants come from the seed)."""
+    world, scene = client.scene.world, client.scene
+    keep_species = far_species_mask(scene.heights, 0)
+    replaced, rows = set(), [[] for _ in world.species]
+    for kind in ("far", "horizon"):
+        for ref, _ in getattr(frame, kind):
+            if ref.level != 0 or ref.key in replaced:
+                continue
+            centre = (np.array([ref.x, ref.z]) + 0.5) * world.tile_size
+            if np.hypot(*(centre - np.asarray(eye)[[0, 2]])) > RING_REACH:
+                continue
+            replaced.add(ref.key)
+            p = plants_in_tile(world, ref.x, ref.z)
+            for s in np.flatnonzero(keep_species):
+                m = p.species == s
+                if np.any(m):
+                    rows[s].append(np.column_stack([p.positions[m], p.scale[m], np.cos(p.rotation[m]),
+                                                    np.sin(p.rotation[m]), np.full(int(m.sum()), 0.5)]))
+    frame.far = [(r, t) for r, t in frame.far if r.key not in replaced]
+    frame.horizon = [(r, t) for r, t in frame.horizon if r.key not in replaced]
+    for s, parts in enumerate(rows):
+        if parts:
+            extra = np.concatenate(parts).astype(np.float32)
+            old = frame.billboards[s][RING_LEVEL]
+            frame.billboards[s][RING_LEVEL] = extra if old is None else np.concatenate([old, extra])
+    return frame
 
 LUM = np.array([0.2126, 0.7152, 0.0722])
 
@@ -102,14 +144,20 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         if shadows:
             row.update(plain_wall_ms=plain_wall, plain_cpu_ms=plain_cpu)
         if reference:
-            def geo():
+            def geo(ring=False):
                 target.use(clear=(0, 0, 0, 1))
-                return client.renderer.draw(geometry_frame(client, client.scene.frame(cam.position, vp, focal)),
+                f = geometry_frame(client, client.scene.frame(cam.position, vp, focal))
+                return client.renderer.draw(ring_reference(client, f, cam.position) if ring else f,
                                             cam, light, aspect, opt)
+            # timed as the speed-up's reference: near and middle plants as geometry, the rest as drawn
             _, gwall, gcpu = timed(ctx, geo)
+            mid = target.read()[..., :3].astype(np.float32) / 255
+            # compared against: the far ring's plants too (drawn untimed)
+            geo(ring=True)
             ref = target.read()[..., :3].astype(np.float32) / 255
             row.update(geo_wall_ms=gwall, geo_cpu_ms=gcpu,
                        ssim=float(structural_similarity(img @ LUM, ref @ LUM, data_range=1.0)),
+                       ssim_middle=float(structural_similarity(img @ LUM, mid @ LUM, data_range=1.0)),
                        color_error=float(np.abs(img - ref).mean() * 255))
             if pictures is not None and i in (0, frames // 2, frames - 1):
                 Image.fromarray(np.hstack([(img * 255).astype(np.uint8), (ref * 255).astype(np.uint8)])).save(
@@ -121,7 +169,8 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         rows.append(row)
         print(f"  {name} {w}x{h} frame {i + 1}/{frames}: {wall:.0f} ms wall, {cpu:.0f} ms CPU, "
               f"{row['rasterised_px']:.1f} frag/px" + (f", geometry {row['geo_wall_ms']:.0f} ms, SSIM "
-                                                        f"{row['ssim']:.3f}" if reference else ""), flush=True)
+                                                        f"{row['ssim']:.3f} (middle only {row['ssim_middle']:.3f})"
+                                                        if reference else ""), flush=True)
     prof.release()
     target.release()
     return rows, passes
@@ -161,8 +210,8 @@ def report(rows, passes, size_px):
     print("\nSummary:\n")
     print("| world | size | median fps | worst / median frame | rasterised/px median / max | shadow redraw ms "
           "(share of a redrawn frame) | CPU with / without shadows (map cached) | geometry median ms "
-          "| speed-up vs geometry | SSIM mean | colour err mean | pop LOD / geo |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "| speed-up vs geometry | SSIM mean | SSIM mean, middle only | colour err mean | pop LOD / geo |")
+    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     summary = []
     for (world, size), _ in groups.items():
         rs = [r for r in rows if r["world"] == world and r["size"] == size]
@@ -180,6 +229,7 @@ def report(rows, passes, size_px):
             pops = [(r["pop_lod"], r["pop_geo"]) for r in rs if "pop_lod" in r]
             s.update(geo_median_ms=float(np.median(gw)), speedup=float(np.median(gw / wall)),
                      ssim=float(np.mean([r["ssim"] for r in rs])),
+                     ssim_middle=float(np.mean([r["ssim_middle"] for r in rs])),
                      color_error=float(np.mean([r["color_error"] for r in rs])),
                      pop_ratio=float(np.mean([p[0] for p in pops]) / max(np.mean([p[1] for p in pops]), 1e-9))
                      if pops else float("nan"))
@@ -189,7 +239,8 @@ def report(rows, passes, size_px):
               f"{s['rasterised_median']:.1f} / {s['rasterised_max']:.1f} | "
               f"{s['shadow_redraw_ms']:.0f} ({100 * s['shadow_share']:.0f}%) | {g('shadow_cpu_ratio', '{:.2f}')} | "
               f"{g('geo_median_ms', '{:.0f}')} | "
-              f"{g('speedup', '{:.1f}x')} | {g('ssim', '{:.3f}')} | {g('color_error', '{:.1f}')} | "
+              f"{g('speedup', '{:.1f}x')} | {g('ssim', '{:.3f}')} | {g('ssim_middle', '{:.3f}')} | "
+              f"{g('color_error', '{:.1f}')} | "
               f"{g('pop_ratio', '{:.2f}')} |")
     return summary
 
