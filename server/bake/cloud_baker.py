@@ -38,10 +38,13 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     """
     p = build_params(**params)
     timings = {}
+    lo, hi = model.bounds()
+    target = p["texels_across"] / max(float(np.linalg.norm(hi - lo)), 1e-6)
     t0 = time.perf_counter()
     plans, info = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
                                   flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
-                                  box_method=p["box_method"])
+                                  box_method=p["box_method"], refine=p["refine"],
+                                  texels=(p["atlas_size"] ** 2, target))
     timings["plan_s"] = time.perf_counter() - t0
     if progress:
         progress("plan", 1, 1)
@@ -49,8 +52,6 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     normals = np.array([pl.normal for pl in plans])
     ext = np.stack([np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1),
                     np.linalg.norm(corners[:, 3] - corners[:, 0], axis=1)], 1)
-    lo, hi = model.bounds()
-    target = p["texels_across"] / max(float(np.linalg.norm(hi - lo)), 1e-6)
     size = atlas_size_for(np.maximum(ext, 1e-3), target, p["min_atlas_size"], p["atlas_size"])
     rects_px, density = layout(np.maximum(ext, 1e-3), atlas_size=size, max_density=target)
 

@@ -216,8 +216,11 @@ def baseline_planes(model, n_clusters: int, random_state=0) -> list[BillboardPla
 
 
 def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_threshold: float = 0.25,
-                    crossed_triangles: str = "best", box_method: str = "jitter") -> tuple[list[BillboardPlan], dict]:
-    """Billboards for ``model`` within a budget of ``n_billboards``; returns (plans, info)."""
+                    crossed_triangles: str = "best", box_method: str = "jitter",
+                    refine: bool = True, texels: tuple[int, float] | None = None) -> tuple[list[BillboardPlan], dict]:
+    """Billboards for ``model`` within a budget of ``n_billboards``; returns (plans, info).
+    ``refine``, ``texels``: refinement of the default planner (``crossed_triangles="best"``)
+    and the atlas it has, :func:`best_plane_billboards`."""
     if method not in METHODS:
         raise ValueError(f"method {method!r} must be one of {METHODS}")
     if not isinstance(n_billboards, (int, np.integer)) or n_billboards < 1:
@@ -234,7 +237,8 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
         return plans, {"n_clusters": len(plans)}
 
     if crossed_triangles == "best":
-        return best_plane_billboards(model, method, n_billboards, random_state, box_method, flat_threshold)
+        return best_plane_billboards(model, method, n_billboards, random_state, box_method, flat_threshold,
+                                     refine=refine, texels=texels)
     from shared.cloud.boxes import fit_boxes
     from shared.cloud.clustering import make_clusterer
 
@@ -302,19 +306,56 @@ def plans_from_fits(vertices, members, fits) -> list[BillboardPlan]:
     return plans
 
 
+# Labellings tried, as fractions of the budget (0: one cluster, the whole plant). Without
+# refinement a cluster has at most 3 planes, so a third of the budget or more; with it the
+# chains spend the budget on depth, and one cluster won on 8 of the 9 test models at 64
+# quads (the fern, 14 fronds, took the third); half and more never won.
+FIRST_FRACTIONS = (1 / 3, 1 / 2, 2 / 3, 1.0)
+REFINED_FRACTIONS = (0.0, 1 / 3)
+
+
+# The fraction of an atlas the shelf packer (server.bake.atlas.layout) fills with rectangles.
+PACKED_FILL = 0.7
+
+
+def texel_error(tris, plans: list[BillboardPlan], texels: tuple[int, float]) -> float:
+    """The error the atlas adds: every leaf edge moves by up to a texel, half a texel
+    where the bake rasterises it and half where the draw samples it, which costs as a
+    depth offset of one texel would (:mod:`shared.cloud.planes`); the texel's size is
+    what the plans' rectangles leave of the atlas at most at the target density.
+
+    tris : shared.cloud.planes.Triangles of the whole plant; texels : (atlas texels, texels per metre wanted).
+    """
+    capacity, target = float(texels[0]), float(texels[1])
+    if capacity <= 0 or target <= 0:
+        raise ValueError(f"texels {texels!r} must be positive (atlas texels, texels per metre)")
+    area = sum(float(np.linalg.norm(np.cross(p.corners[1] - p.corners[0], p.corners[3] - p.corners[0]))) for p in plans)
+    density = min(target, float(np.sqrt(PACKED_FILL * capacity / max(area, 1e-12))))
+    return float(tris.depth_weight.sum()) / density
+
+
 def best_plane_billboards(model, method: str, n_billboards: int, random_state=0, box_method: str = "jitter",
-                          flat_threshold: float = 0.25, cluster_fractions=(1 / 3, 1 / 2, 2 / 3, 1.0)):
+                          flat_threshold: float = 0.25, cluster_fractions=None, refine: bool = True,
+                          texels: tuple[int, float] | None = None):
     """Cluster, then put every triangle on the best of its cluster's 1 to 3 planes
     (:mod:`shared.cloud.planes`), the planes per cluster chosen by the error they
-    save (one plane only for a box flatter than ``flat_threshold``). Tried with as many clusters as each of ``cluster_fractions`` of the
-    budget; the labelling whose allocation has the least error wins."""
+    save (one plane only for a box flatter than ``flat_threshold``). With ``refine``
+    the quads left go to more planes where the error is largest (:mod:`shared.cloud.refine`).
+    Tried with as many clusters as each of ``cluster_fractions`` of the budget (default
+    :data:`REFINED_FRACTIONS` or :data:`FIRST_FRACTIONS`); the labelling with the least
+    error wins. With ``texels`` (atlas texels, texels per metre wanted) the error includes
+    the atlas's (:func:`texel_error`), and a labelling's refinement is kept only where it
+    lowers that sum: layers that span the crown need more texels than the atlas holds."""
     from shared.cloud.clustering import make_clusterer
     from shared.cloud.planes import allocate, leaf_groups, triangles_of
+    from shared.cloud.refine import polish, refine_allocation
 
     vertices = model.positions[model.triangles].astype(np.float64)
     is_leaf = np.array([m.is_leaf for m in model.materials])[model.material]
     axis = np.where(is_leaf[:, None], 0.0, model.axis[model.branch])
     tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)), axis)
+    if cluster_fractions is None:
+        cluster_fractions = REFINED_FRACTIONS if refine else FIRST_FRACTIONS
     best = None
     for k in sorted({max(1, int(round(f * n_billboards))) for f in cluster_fractions}):
         est = make_clusterer(method, n_clusters=k, random_state=random_state).fit(model)
@@ -325,12 +366,24 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
             continue
         choice = allocate(options, n_billboards)
         fits = [opts[j] for opts, j in zip(options, choice)]
-        error = sum(f.error for f in fits)
-        if best is None or error < best[0]:
-            info = {"n_clusters": int(est.n_clusters_), "plane_error": float(error / tris.area.sum()),
-                    **({"level": int(est.level_)} if hasattr(est, "level_") else {})}
-            best = (error, members, fits, info)
+        first = sum(f.error for f in fits)
+        tried = [(first, fits, False)]
+        if refine:
+            refined, error = refine_allocation([tris[m] for m in members], options, choice, n_billboards)
+            if error < first:
+                tried.append((error, refined, True))
+        for error, fits, refined in tried:
+            tex = texel_error(tris, plans_from_fits(vertices, members, fits), texels) if texels else 0.0
+            if best is None or error + tex < best[0]:
+                info = {"n_clusters": int(est.n_clusters_), "plane_error": float(error / tris.area.sum()),
+                        "first_error": float(first / tris.area.sum()), "refined": refined,
+                        **({"texel_error": tex / float(tris.area.sum())} if texels else {}),
+                        **({"level": int(est.level_)} if hasattr(est, "level_") else {})}
+                best = (error + tex, members, fits, info)
     if best is None:
         raise ValueError(f"method {method!r} makes more clusters than the budget of {n_billboards}")
     _, members, fits, info = best
+    if info["refined"]:
+        fits, error = polish([tris[m] for m in members], fits)
+        info["plane_error"] = float(error / tris.area.sum())
     return plans_from_fits(vertices, members, fits), info

@@ -13,8 +13,8 @@ COARSE_BUDGET = 6           # billboards of the coarse cloud (outer middle ring,
 COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
 # A plant's cloud LOD chain, finest first: (billboards, atlas texels per side). The client
 # picks a level by projected height (shared.world.tiles.LodConfig.cloud_switch_px); far tiles
-# merge the coarse level. Nested by construction: the hierarchy method cuts the same
-# branch hierarchy at the level that meets each budget.
+# merge the coarse level. Each level is planned for its own budget (one cluster refined
+# into layers, or the branch hierarchy cut at a level: shared.cloud.billboards).
 CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024), (16, 512), (COARSE_BUDGET, COARSE_ATLAS), (2, 128))
 COARSE_LEVEL = 2
 
@@ -38,6 +38,7 @@ DEFAULTS = {
     "random_state": 0,
     "flat_threshold": 0.25,
     "crossed_triangles": "best",  # each triangle on its best plane; "all": the paper's crossed planes
+    "refine": True,             # then more planes where the error is largest (shared.cloud.refine)
     "box_method": "jitter",
     "prelit_sun": (35.0, 50.0),  # azimuth, elevation in degrees
 }
@@ -61,6 +62,7 @@ def build_params(**overrides) -> dict:
     if not p["texels_across"] > 0:
         raise ValueError(f"texels_across {p['texels_across']!r} must be > 0")
     p["turn_leaves"] = bool(p["turn_leaves"])
+    p["refine"] = bool(p["refine"])
     if not 0.5 <= p["leaf_grow"] <= 2.0:
         raise ValueError(f"leaf_grow {p['leaf_grow']!r} must be within 0.5..2")
     p["leaf_grow"] = float(p["leaf_grow"])

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -41,7 +42,7 @@ class PlaneFit:
 
     normals (P, 3) unit; offsets (P,) so that plane p is normals[p] . x = offsets[p];
     owner (t,) plane index of each of the cluster's triangles; errors (t,) each
-    triangle's epsilon on its plane; error: sum of area * epsilon.
+    triangle's area * epsilon on its plane; error: their sum.
     """
 
     normals: np.ndarray
@@ -73,6 +74,31 @@ class Triangles:
     def __len__(self) -> int:
         return len(self.area)
 
+    # Derived once per set: the k-planes loop asks for them on every step.
+    @cached_property
+    def leaf(self) -> np.ndarray:
+        """(T,) float, 1 for a leaf, 0 for bark."""
+        return (~np.any(self.axis != 0, axis=1)).astype(np.float64)
+
+    @cached_property
+    def direction(self) -> np.ndarray:
+        """(T, 3) what the tilt measures a plane against: a leaf's normal, the bark's axis."""
+        return np.where(self.leaf[:, None] > 0, self.normal, self.axis)
+
+    @cached_property
+    def depth_weight(self) -> np.ndarray:
+        """(T,) the depth term's factor: pi * area / size."""
+        return np.pi * self.area / self.size
+
+    @cached_property
+    def moment_features(self) -> tuple[np.ndarray, np.ndarray]:
+        """(reference point (3,), (T, 10) area-weighted 1, x, upper x x^T of the centroids about it)."""
+        ref = self.centroid.mean(0)  # moments about a point inside: no cancellation in the covariance
+        x = self.centroid - ref
+        iu, ju = np.triu_indices(3)
+        feats = np.hstack([np.ones((len(x), 1)), x, x[:, iu] * x[:, ju]]) * (self.area + 1e-30)[:, None]
+        return ref, np.ascontiguousarray(feats.T).T  # column-major: :func:`_refit` sums column by column
+
 
 def triangle_areas(vertices: np.ndarray) -> np.ndarray:
     """(T,) areas of (T, 3, 3) triangle vertices."""
@@ -99,33 +125,52 @@ def plane_errors(tris: Triangles, normals: np.ndarray, offsets: np.ndarray) -> n
     """(T, P) error of each triangle on each plane (P, 3), (P,), as the module docstring defines it."""
     # A leaf wants a plane parallel to it; bark (a cylinder) one that holds its branch's
     # axis, where the projection keeps the branch's full width whatever way its facets face.
-    bark = np.any(tris.axis != 0, axis=1)[:, None]
-    tilt = np.where(bark, np.abs(tris.axis @ normals.T), 1.0 - np.abs(tris.normal @ normals.T))
-    depth = np.abs(tris.centroid @ normals.T - np.asarray(offsets)[None])
-    return tris.area[:, None] * (tilt + np.pi * depth / tris.size[:, None])
+    # Both as one product: tilt = | |d . m| - leaf | with d the leaf's normal or the bark's axis.
+    tilt = np.abs(tris.direction @ normals.T)
+    tilt -= tris.leaf[:, None]
+    np.abs(tilt, out=tilt)
+    tilt *= tris.area[:, None]
+    depth = tris.centroid @ normals.T
+    depth -= np.asarray(offsets)[None]
+    np.abs(depth, out=depth)
+    depth *= tris.depth_weight[:, None]
+    tilt += depth
+    return tilt
+
+
+_CHUNK = 1 << 16  # (triangles x planes) per block: many planes over a whole plant stay in cache
 
 
 def _assign(tris: Triangles, normals, offsets) -> PlaneFit:
-    e = plane_errors(tris, normals, offsets)
-    owner = np.argmin(e, axis=1)
-    err = e[np.arange(len(e)), owner]
+    rows = max(1, _CHUNK // max(len(normals), 1))
+    owner = np.empty(len(tris), np.int64)
+    err = np.empty(len(tris))
+    for a in range(0, len(tris), rows):
+        e = plane_errors(tris if rows >= len(tris) else tris[a:a + rows], normals, offsets)
+        owner[a:a + rows] = np.argmin(e, axis=1)
+        err[a:a + rows] = e[np.arange(len(e)), owner[a:a + rows]]
     return PlaneFit(normals, offsets, owner, err, float(err.sum()))
 
 
 def _refit(tris: Triangles, fit: PlaneFit) -> tuple[np.ndarray, np.ndarray]:
     """Each plane moved to the area-weighted least-squares plane of the triangle centroids it owns."""
     normals, offsets = fit.normals.copy(), fit.offsets.copy()
-    for p in range(fit.n_planes):
-        own = fit.owner == p
-        if own.sum() < 3:
-            continue
-        pts, w = tris.centroid[own], tris.area[own] + 1e-30
-        mu = (pts * w[:, None]).sum(0) / w.sum()
-        q = pts - mu
-        n = np.linalg.eigh((q * w[:, None]).T @ q)[1][:, 0]
-        if n @ normals[p] < 0:  # keep the side: the quad's front stays where it was
-            n = -n
-        normals[p], offsets[p] = n, float(n @ mu)
+    n_planes = fit.n_planes
+    ref, feats = tris.moment_features
+    iu, ju = np.triu_indices(3)
+    moments = np.stack([np.bincount(fit.owner, weights=f, minlength=n_planes) for f in feats.T], 1)  # (P, 10)
+    ok = np.bincount(fit.owner, minlength=n_planes) >= 3
+    if not ok.any():
+        return normals, offsets
+    total, mu = moments[ok, 0], moments[ok, 1:4] / moments[ok, :1]
+    second = np.zeros((int(ok.sum()), 3, 3))
+    second[:, iu, ju] = moments[ok, 4:]
+    second[:, ju, iu] = moments[ok, 4:]
+    cov = second - total[:, None, None] * mu[:, :, None] * mu[:, None, :]
+    n = np.linalg.eigh(cov)[1][:, :, 0]
+    # Keep the side: the quad's front stays where it was.
+    n *= np.where((n * normals[ok]).sum(1) < 0, -1.0, 1.0)[:, None]
+    normals[ok], offsets[ok] = n, (n * (mu + ref)).sum(1)
     return normals, offsets
 
 

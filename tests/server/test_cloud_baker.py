@@ -263,7 +263,9 @@ def test_compact_atlases_round_trip(gl_ctx):
     """A cloud stored with WebP atlases: same quads, exact alpha, close colour, fewer bytes;
     a corrupt atlas inside the file is a ValueError."""
     from shared.cloud.params import CLOUD_CODECS
-    cloud = build_cloud(generate("oak", detail=0.3), ctx=gl_ctx, n_billboards=16, atlas_size=256)
+    # Unrefined: its atlases are denser, as in a plain image. (Refined layers scatter leaves over
+    # larger quads; deflate squeezes the empty texels too and WebP saves less, docs/quality.md.)
+    cloud = build_cloud(generate("oak", detail=0.3), ctx=gl_ctx, n_billboards=16, atlas_size=256, refine=False)
     exact, compact = cloud.to_bytes(), cloud.to_bytes(CLOUD_CODECS)
     assert len(compact) * 2 < len(exact)
     back = BillboardCloud.from_bytes(compact)

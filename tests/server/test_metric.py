@@ -33,3 +33,17 @@ def test_floor_of_a_plant_and_a_cloud_below_it(gl_ctx):
     q = metric.score(build_cloud(m, ctx=gl_ctx, n_billboards=8, atlas_size=256), per_view=True)
     assert len(q["views"]) == 4 and 0.2 < q["iou"] < metric.floor["iou"]
     assert q["worst_iou"] == min(v["iou"] for v in q["views"])
+
+
+@pytest.mark.parametrize("plant,budget", [("fern", 32), ("hazel", 24)])
+def test_refinement_brings_the_cloud_closer_to_its_plant(gl_ctx, plant, budget):
+    """Refinement lowers the plane error by construction; the pictures must agree."""
+    from server.bake.cloud_baker import build_cloud
+
+    m = generate(plant, seed=0, detail=0.5)
+    metric = AlbedoMetric(gl_ctx, m, n_views=8, size=96)
+    plain = build_cloud(m, ctx=gl_ctx, n_billboards=budget, atlas_size=512, refine=False)
+    refined = build_cloud(m, ctx=gl_ctx, n_billboards=budget, atlas_size=512)
+    assert refined.n_billboards <= budget
+    assert refined.meta["plane_error"] < plain.meta["plane_error"]
+    assert metric.score(refined)["iou"] > metric.score(plain)["iou"] + 0.02
