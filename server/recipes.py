@@ -16,7 +16,7 @@ BAKE_VERSION = 6  # bump when a baker's output changes for the same recipe (6: c
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 # The full parameter sets: a cloud's recipe, and so its id, covers every parameter.
-CHAIN_PARAMS = tuple(build_params(n_billboards=n, atlas_size=a) for n, a in CLOUD_CHAIN)
+CHAIN_PARAMS = tuple(build_params(n_billboards=n, atlas_size=a, refine=r) for n, a, r in CLOUD_CHAIN)
 CLOUD_PARAMS = CHAIN_PARAMS[0]
 COARSE_PARAMS = CHAIN_PARAMS[COARSE_LEVEL]
 MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle

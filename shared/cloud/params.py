@@ -11,11 +11,15 @@ from shared.cloud.billboards import METHODS
 BILLBOARD_BUDGET = 64       # billboards of a plant's full cloud (near band and middle ring)
 COARSE_BUDGET = 6           # billboards of the coarse cloud (outer middle ring, far tiles)
 COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
-# A plant's cloud LOD chain, finest first: (billboards, atlas texels per side). The client
-# picks a level by projected height (shared.world.tiles.LodConfig.cloud_switch_px); far tiles
-# merge the coarse level. Each level is planned for its own budget (one cluster refined
-# into layers, or the branch hierarchy cut at a level: shared.cloud.billboards).
-CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024), (16, 512), (COARSE_BUDGET, COARSE_ATLAS), (2, 128))
+# A plant's cloud LOD chain, finest first: (billboards, atlas texels per side, refined). The
+# client picks a level by projected height (shared.world.tiles.LodConfig.cloud_switch_px); far
+# tiles merge the coarse level. Each level is planned for its own budget (the branch hierarchy
+# cut at a level, shared.cloud.billboards). Only the finest level is refined into layers
+# (shared.cloud.refine): refined layers span the crown, large sparse quads that rasterise about
+# twice the fragments (forest-1000, every level refined: 229 -> 454 a pixel at 1024 x 768), and
+# the coarser levels are drawn where plants are small and stacked deep.
+CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024, True), (16, 512, False), (COARSE_BUDGET, COARSE_ATLAS, False),
+               (2, 128, False))
 COARSE_LEVEL = 2
 
 # How a served asset's atlases are encoded (shared.cloud.atlas_codec.encode_atlas arguments, and
