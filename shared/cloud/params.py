@@ -14,11 +14,13 @@ COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
 # A plant's cloud LOD chain, finest first: (billboards, atlas texels per side, refined). The
 # client picks a level by projected height (shared.world.tiles.LodConfig.cloud_switch_px); far
 # tiles merge the coarse level. Each level is planned for its own budget (the branch hierarchy
-# cut at a level, shared.cloud.billboards). Only the finest level is refined into layers
-# (shared.cloud.refine): refined layers span the crown, large sparse quads that rasterise about
-# twice the fragments (forest-1000, every level refined: 229 -> 454 a pixel at 1024 x 768), and
-# the coarser levels are drawn where plants are small and stacked deep.
-CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024, True), (16, 512, False), (COARSE_BUDGET, COARSE_ATLAS, False),
+# cut at a level, shared.cloud.billboards). No served level is refined into layers
+# (shared.cloud.refine, the default of a cloud built on its own): refined layers span the crown,
+# large sparse quads, and on a CPU rasteriser every fragment they cover costs. Measured with
+# bench/frame_budget.py at 1024 x 768: the refined 64-billboard level made the near frames of the
+# small-forest-300 walk rasterise 62 and 144 fragments a pixel instead of 34 and 55 (1.8 to 2.6x)
+# for SSIM +0.012 and +0.005; every level refined, forest-1000 rasterised 454 instead of 229.
+CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024, False), (16, 512, False), (COARSE_BUDGET, COARSE_ATLAS, False),
                (2, 128, False))
 COARSE_LEVEL = 2
 
