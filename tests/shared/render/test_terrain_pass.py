@@ -11,22 +11,30 @@ from shared.world.spec import load_world
 from shared.world.terrain import height
 
 
-def test_ground_under_the_water_level_is_a_flat_blue_lake(gl_ctx):
-    world = load_world("mixed-300")
-    bx, bz, radius, _ = world.terrain.basins[0]
-    assert float(height(world, bx, bz)) < world.water_level  # the basin's floor is under water
-    tp = TerrainPass(gl_ctx)
-    tiles = [tp.upload(world, 0, tx, tz) for tx in (-3, -2, -1) for tz in (-2, -1, 0)]
-    cam = Camera(position=(bx, world.water_level + 120.0, bz + 1.0), target=(bx, world.water_level, bz),
-                 fov=60.0, near=1.0, far=1000.0)
-    with OffscreenTarget(gl_ctx, (96, 96), samples=0) as t:
+def lake_from_above(ctx, world, txs, tzs, altitude, offset, fov, size):
+    """(size, size, 3) int picture of the terrain tiles txs x tzs seen from ``altitude`` m above the
+    water, over the first basin (``offset`` m south of its centre), and the camera."""
+    bx, bz, _, _ = world.terrain.basins[0]
+    tp = TerrainPass(ctx)
+    tiles = [tp.upload(world, 0, tx, tz) for tx in txs for tz in tzs]
+    cam = Camera(position=(bx, world.water_level + altitude, bz + offset), target=(bx, world.water_level, bz),
+                 fov=fov, near=1.0, far=1000.0)
+    with OffscreenTarget(ctx, (size, size), samples=0) as t:
         t.use(clear=(0, 0, 0, 1))
-        gl_ctx.enable(moderngl.DEPTH_TEST)
+        ctx.enable(moderngl.DEPTH_TEST)
         tp.begin(view_uniforms(cam, Light(), 1.0))
         for g in tiles:
             tp.draw(g)
         img = t.read()[..., :3].astype(int)
     tp.release_all()
+    return img, cam
+
+
+def test_ground_under_the_water_level_is_a_flat_blue_lake(gl_ctx):
+    world = load_world("mixed-300")
+    bx, bz, radius, _ = world.terrain.basins[0]
+    assert float(height(world, bx, bz)) < world.water_level  # the basin's floor is under water
+    img, _ = lake_from_above(gl_ctx, world, (-3, -2, -1), (-2, -1, 0), 120.0, 1.0, 60.0, 96)
     centre = img[44:52, 44:52].reshape(-1, 3).mean(0)
     corner = img[:6, :6].reshape(-1, 3).mean(0)  # about 70 m from the centre: dry ground
     assert centre[2] > centre[1], f"the lake should read blue, got {centre}"
@@ -42,20 +50,8 @@ def test_the_shore_follows_the_ground_not_the_grid(gl_ctx):
     a stair-stepped shore, several times the mismatch.)
     """
     world = load_world("mixed-300")
-    bx, bz, radius, _ = world.terrain.basins[0]
-    tp = TerrainPass(gl_ctx)
-    tiles = [tp.upload(world, 0, tx, tz) for tx in range(-4, 1) for tz in range(-3, 2)]
     size = 160
-    cam = Camera(position=(bx, world.water_level + 150.0, bz + 0.01), target=(bx, world.water_level, bz),
-                 fov=50.0, near=1.0, far=1000.0)
-    with OffscreenTarget(gl_ctx, (size, size), samples=0) as t:
-        t.use(clear=(0, 0, 0, 1))
-        gl_ctx.enable(moderngl.DEPTH_TEST)
-        tp.begin(view_uniforms(cam, Light(), 1.0))
-        for g in tiles:
-            tp.draw(g)
-        img = t.read()[..., :3].astype(int)
-    tp.release_all()
+    img, cam = lake_from_above(gl_ctx, world, range(-4, 1), range(-3, 2), 150.0, 0.01, 50.0, size)
     rendered = img[..., 2] > 0.7 * img[..., 1]  # water, shallow too, is blue-green; moss has half the blue
     # the point of the water plane each pixel centre sees (row 0 is the top of the picture)
     inv = np.linalg.inv(cam.projection(1.0) @ cam.view())
