@@ -98,12 +98,12 @@ def timed(ctx, fn):
     return out, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
 
 
-def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None):
+def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None, surfaces=True):
     path = CameraPath.load(path or name)
     w, h = size
     aspect, px = w / h, w * h
     target = OffscreenTarget(ctx, size, samples=0)
-    light, opt = Light(), RenderOptions(shadows=shadows)
+    light, opt = Light(), RenderOptions(shadows=shadows, surfaces=surfaces)
     unshadowed = replace(opt, shadows=False)
     prof = PassProfiler(ctx)
     rows, passes, prev = [], [], {}
@@ -116,7 +116,8 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
 
         def lod(o=opt):
             hidden = client.renderer.hidden_tiles(cam, o)  # last frame's occlusion queries
-            frame, py_ms = timed_py(lambda: client.scene.frame(cam.position, vp, focal, hidden))
+            boxes = client.renderer.surface_boxes() if o.surfaces else None
+            frame, py_ms = timed_py(lambda: client.scene.frame(cam.position, vp, focal, hidden, boxes))
             target.use(clear=(0, 0, 0, 1))
             return client.renderer.draw(frame, cam, light, aspect, o), py_ms
 
@@ -129,7 +130,8 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         prof.reset()
         client.renderer.shadow_map.invalidate()  # the profiled frame pays for a fresh shadow map
         target.use(clear=(0, 0, 0, 1))
-        client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.hidden_tiles(cam, opt)),
+        client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.hidden_tiles(cam, opt),
+                                                client.renderer.surface_boxes() if opt.surfaces else None),
                              cam, light, aspect, opt, profiler=prof)
         passes.append({k: vars(v).copy() for k, v in prof.passes.items()})
         # per screen pixel: the shadow map's fragments are its own texels', not the screen's
@@ -259,6 +261,7 @@ def main():
     ap.add_argument("--cloud-switch", default=None,
                     help="override the LOD config's cloud_switch_px, e.g. 400,200,60 (the chain's switch heights)")
     ap.add_argument("--path", default=None, help="fly this camera path file instead of each world's own")
+    ap.add_argument("--no-surfaces", action="store_true", help="no canopy surfaces (the frames of before)")
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     pictures = Path(args.pictures) if args.pictures else None
@@ -277,7 +280,7 @@ def main():
                                            cloud_switch_px=tuple(float(v) for v in args.cloud_switch.split(",")))
             for size in sizes:
                 r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures,
-                           shadows=not args.no_shadows, path=args.path)
+                           shadows=not args.no_shadows, path=args.path, surfaces=not args.no_surfaces)
                 rows += r
                 passes += p
             client.close()

@@ -22,6 +22,9 @@ from .renderer import ForestRenderer, RenderOptions
 from .scene import Scene
 from .stream import StreamClient
 
+# what a surface bake counts against the per-frame upload budget: about its textures' bytes
+SURFACE_BAKE_BYTES = 1 << 20
+
 
 class ForestClient:
     """Stream, scene and renderer for one server: the whole client behind two calls a frame.
@@ -122,7 +125,7 @@ class ForestClient:
                 self.decoder.submit(ref, lod, data)
             self._backlog.clear()
             for d in self.decoder.take():
-                self.scene.put(d.ref, d.lod, d.payload, d.nbytes, d.bounds, d.canopy)
+                self.scene.put(d.ref, d.lod, d.payload, d.nbytes, d.bounds, d.canopy, d.surface)
         if self.scene is not None:
             evicted = self.scene.evict()
             for ref in evicted:
@@ -136,6 +139,7 @@ class ForestClient:
         if self.scene is None or self.renderer.far_pass is None:
             return
         budget = self.upload_budget
+        due = self._surfaces_due()
         for ref, lod, dist in self.scene.wanted:
             if budget <= 0:
                 break
@@ -144,6 +148,30 @@ class ForestClient:
             if ref.kind in ("far", "horizon") and ref in self.scene.tiles and not self.renderer.has(ref.kind, ref):
                 tile = self.scene.tiles[ref]
                 budget -= self.renderer.upload(ref.kind, ref, tile.payload, tile.canopy)
+            if ref in due and not self.renderer.has_surface(ref):
+                self.renderer.bake_surface(ref, due[ref], self.scene.lod.surface_texels)
+                budget -= SURFACE_BAKE_BYTES
+
+    def _surfaces_due(self) -> dict:
+        """{TileRef: FarTile} of the tiles on hand whose canopy surface the camera may call for soon:
+        instance and far tiles reaching beyond 0.8 x the surface distance, with the eye above the
+        middle of their crowns' height range (from below, their surface never shows)."""
+        cam = self._last_cam
+        if cam is None or self.renderer.far_pass is None:
+            return {}
+        ts = self.scene.world.tile_size
+        start = 0.8 * self.scene.lod.surface_distance(cam.focal_px, ts)
+        eye_y = float(cam.position[1])
+        due = {}
+        for ref, _, dist in self.scene.wanted:
+            tile = self.scene.tiles.get(ref)
+            # dist is the tile's nearest point: its plants reach a diagonal further
+            if tile is None or dist + 1.5 * ts * 2 ** ref.level < start or ref.kind not in ("instances", "far"):
+                continue
+            src = tile.surface if ref.kind == "instances" else tile.payload
+            if src is not None and eye_y > 0.5 * float(src.bounds[0][1] + src.bounds[1][1]):
+                due[ref] = src
+        return due
 
     def complete(self) -> bool:
         """Every tile of the current tile set (for the latest camera) is on hand and uploaded."""
@@ -154,12 +182,13 @@ class ForestClient:
                 return False
             if ref.kind in ("far", "horizon") and not self.renderer.has(ref.kind, ref):
                 return False
-        return True
+        return all(self.renderer.has_surface(r) for r in self._surfaces_due())
 
     def render(self, camera: Camera, light: Light, aspect: float, options: RenderOptions, focal_px: float):
         """Draw the current scene into the bound framebuffer; returns the renderer's FrameStats."""
         hidden = self.renderer.hidden_tiles(camera, options)
-        frame = self.scene.frame(camera.position, camera.projection(aspect) @ camera.view(), focal_px, hidden)
+        frame = self.scene.frame(camera.position, camera.projection(aspect) @ camera.view(), focal_px, hidden,
+                                 self.renderer.surface_boxes() if options.surfaces else None)
         stats = self.renderer.draw(frame, camera, light, aspect, options)
         stats.plants = frame.plants
         return stats

@@ -20,7 +20,7 @@ from shared.cloud.asset import BillboardCloud
 from shared.render.canopy import card_fill, cloud_canopy, far_tile_canopy
 from shared.wire.instances import decode_instances
 from shared.wire.messages import TileRef
-from shared.world.far_tile import decode_far_tile
+from shared.world.far_tile import decode_far_tile, merge_far_tile
 
 log = logging.getLogger("cloudforest.client")
 
@@ -36,6 +36,7 @@ class Decoded:
     nbytes: int
     bounds: np.ndarray
     canopy: tuple | None = None   # shared.render.canopy's (grid, lo, size, height)
+    surface: object = None        # an instance tile's plants merged as a far tile: what its canopy surface bakes
 
 
 def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, ref: TileRef, lod: int,
@@ -46,7 +47,7 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, ref: Tile
     ``coarse`` is every species' coarse cloud, which a far tile's plant list merges, and
     ``fills`` their cards' covered fractions (:func:`shared.render.canopy.card_fill`).
     """
-    canopy = None
+    canopy = surface = None
     if ref.kind == "instances":
         p = decode_instances(world, ref.x, ref.z, data)
         payload = {"pos": p.positions.astype(np.float32), "scale": p.scale.astype(np.float32),
@@ -58,6 +59,9 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, ref: Tile
         lo = p.positions.min(0) - [reach, 0.5, reach] if len(p) else np.zeros(3)
         hi = p.positions.max(0) + [reach, 2 * reach, reach] if len(p) else np.ones(3)
         nbytes = sum(a.nbytes for a in payload.values())
+        if len(p):  # 2 to 20 ms a tile: here, not on the render thread when its surface is baked
+            surface = merge_far_tile(coarse, p.positions, p.rotation, p.scale, p.species)
+            nbytes += surface.nbytes
     elif ref.kind == "far":
         payload = decode_far_tile(data, coarse)
         lo, hi = payload.bounds
@@ -74,7 +78,7 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, ref: Tile
     else:
         raise ValueError(f"unknown tile kind {ref.kind!r}")
     return Decoded(ref, int(lod), payload, int(nbytes), np.stack([np.asarray(lo, float), np.asarray(hi, float)]),
-                   canopy)
+                   canopy, surface)
 
 
 class TileDecoder:

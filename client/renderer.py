@@ -28,6 +28,7 @@ from shared.render.passes.billboards import BillboardPass, GpuCloud
 from shared.render.passes.far_tiles import FarTilePass
 from shared.render.passes.geometry import GeometryPass, GpuPlant
 from shared.render.passes.shadow_map import ShadowMap
+from shared.render.passes.surfaces import SurfacePass
 from shared.render.passes.terrain import TerrainPass
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
@@ -36,7 +37,8 @@ from .profiler import NoProfiler
 
 DEBUG_COLORS = {  # LOD debug view: near red, band orange, middle green, far blue, horizon violet
     "near": (0.9, 0.15, 0.1), "band": (1.0, 0.6, 0.0), "middle": (0.2, 0.8, 0.2),
-    "far": (0.15, 0.35, 0.95), "horizon": (0.6, 0.2, 0.8), "terrain": (0.45, 0.42, 0.38)}
+    "far": (0.15, 0.35, 0.95), "horizon": (0.6, 0.2, 0.8), "terrain": (0.45, 0.42, 0.38),
+    "surface": (0.1, 0.75, 0.85)}
 
 
 @dataclass
@@ -48,6 +50,7 @@ class RenderOptions:
     middle: bool = True
     far: bool = True
     horizon: bool = True
+    surfaces: bool = True         # canopy surfaces for tiles seen from above (shared/render/surface.py)
     terrain: bool = True
     lighting: str = "normal"      # normal | prelit | color
     debug_lod: bool = False
@@ -65,7 +68,7 @@ class FrameStats:
     draw_calls: int = 0
     triangles: int = 0
     plants: dict = field(default_factory=lambda: {"near": 0, "band": 0, "middle": 0})
-    tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "terrain": 0})
+    tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "surface": 0, "terrain": 0})
 
 
 class _Counter:
@@ -97,6 +100,7 @@ class ForestRenderer:
         self.cloud_pass = BillboardPass(ctx, instanced=True)
         self.horizon_pass = BillboardPass(ctx)
         self.terrain_pass = TerrainPass(ctx)
+        self.surface_pass = SurfacePass(ctx)
         self.far_pass: FarTilePass | None = None
         self.culler = OcclusionCuller(ctx)
         self.shadow_map = ShadowMap(ctx)
@@ -106,6 +110,7 @@ class ForestRenderer:
         self.far: dict = {}
         self.horizon: dict = {}
         self.terrain: dict = {}
+        self.surfaces: dict = {}   # TileRef (instances or far) -> GpuSurface, None for a tile with nothing to show
         self.canopy: dict = {}     # (kind, (level, x, z)) -> GpuCanopy of a far or horizon tile's ground
         self._fills: list[float] = []
 
@@ -124,6 +129,7 @@ class ForestRenderer:
             self.far_pass.release_all()
         for kind, key in [k for k in self.canopy if k[0] == "far"]:
             self._drop_canopy(kind, key)
+        self._release_surfaces()
         self.far = {}
         self.far_pass = FarTilePass(self.ctx, coarse)
         self._fills = [card_fill(c) for c in coarse]
@@ -134,6 +140,27 @@ class ForestRenderer:
             for g in s.chain:
                 self.cloud_pass.release(g)
         self.species = []
+
+    def _release_surfaces(self) -> None:
+        for g in self.surfaces.values():
+            if g is not None:
+                self.surface_pass.release(g)
+        self.surfaces = {}
+
+    def has_surface(self, ref) -> bool:
+        """Whether tile ``ref``'s canopy surface was baked (an empty one counts)."""
+        return ref in self.surfaces
+
+    def bake_surface(self, ref, tile, texels: int) -> None:
+        """Bake the canopy surface of tile ``ref`` from its plants merged as a far tile (``tile``)."""
+        old = self.surfaces.pop(ref, None)
+        if old is not None:
+            self.surface_pass.release(old)
+        self.surfaces[ref] = self.surface_pass.bake(self.far_pass, tile, texels)
+
+    def surface_boxes(self) -> dict:
+        """{TileRef: ((2, 3) box, crown top y)} of the surfaces that have something to draw (the scene's choice)."""
+        return {r: (g.bounds, g.top) for r, g in self.surfaces.items() if g is not None}
 
     def has(self, kind: str, key) -> bool:
         """Whether tile ``key`` of ``kind`` (far, horizon or terrain) is on the GPU."""
@@ -175,6 +202,9 @@ class ForestRenderer:
         """Release one tile's GPU objects (nothing when it is not on the GPU)."""
         if kind in ("far", "horizon"):
             self._drop_canopy(kind, key)
+        surface = self.surfaces.pop(key, None)
+        if surface is not None:
+            self.surface_pass.release(surface)
         passes = {"far": self.far_pass, "horizon": self.horizon_pass, "terrain": self.terrain_pass}
         tiles = {"far": self.far, "horizon": self.horizon, "terrain": self.terrain}.get(kind)
         if tiles is not None and key in tiles:
@@ -208,6 +238,17 @@ class ForestRenderer:
                 self._draw_billboards([rows[level] if level < len(rows) else None for rows in frame.billboards],
                                       [s.chain[level] for s in self.species], common, opt, mode, dbg,
                                       _Counter(st, cost))
+        with prof.section("surfaces") as cost:
+            count = _Counter(st, cost)
+            if opt.surfaces and frame.surfaces and self.far_pass is not None:
+                self.surface_pass.follow_sun(light.sun_dir)
+                self.surface_pass.begin({**common, "debug_color": dbg("surface"), "surface_ramp": frame.surface_ramp},
+                                        self.far_pass.materials, "color" if mode != "normal" else mode)
+                for ref, share in frame.surfaces:
+                    g = self.surfaces.get(ref)
+                    if g is not None:
+                        count.add(self.surface_pass.draw(g, share, camera.position), g.n_indices // 3)
+                        st.tiles["surface"] += 1
         occlude = opt.occlusion
         if occlude:
             self.culler.begin(common)
@@ -321,6 +362,8 @@ class ForestRenderer:
         self.geometry_pass.release_all()
         self.cloud_pass.release_all()
         self.terrain_pass.release_all()
+        self._release_surfaces()
+        self.surface_pass.release_all()
         self.sky_vao.release()
         self.culler.release()
         self.shadow_map.release()

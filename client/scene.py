@@ -30,6 +30,7 @@ class Tile:
     nbytes: int
     bounds: np.ndarray    # (2, 3) box, for culling
     canopy: tuple | None = None  # a far or horizon tile's leaf-area grid (client.decode)
+    surface: object = None       # an instance tile's plants as a FarTile, for its canopy surface (client.decode)
 
 
 @dataclass
@@ -39,7 +40,11 @@ class Frame:
     Per-species instance rows are (N, 7) float32: x, y, z, scale, cos yaw, sin yaw and
     the crossfade value (keep fraction for geometry, alpha threshold for billboards).
     ``far`` and ``horizon`` list (:class:`TileRef`, alpha threshold) pairs, 0.5 unless the tile
-    is crossfading between far tile and slices; ``terrain`` lists (level, x, z) keys.
+    is crossfading between far tile and slices; ``surfaces`` (:class:`TileRef`, share) pairs of
+    the canopy surfaces drawn, nearest first: share in (0, 1] is their part of the crossfade with
+    the tile's plants or far tile beyond ``surface_ramp`` (start, width) metres from the eye,
+    over which each fragment's share rises from 0 (``LodConfig.surface_fade_t``);
+    ``terrain`` lists (level, x, z) keys.
     """
 
     geometry: list        # per species (N, 7) float32 or None
@@ -47,6 +52,8 @@ class Frame:
     middle: list = field(default_factory=list)  # (TileRef, (2, 3) bounds) of middle-ring tiles in view
     far: list = field(default_factory=list)
     horizon: list = field(default_factory=list)
+    surfaces: list = field(default_factory=list)
+    surface_ramp: tuple = (0.0, 1.0)
     terrain: list = field(default_factory=list)
     plants: dict = field(default_factory=dict)
     casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
@@ -92,12 +99,13 @@ class Scene:
         self.bytes = 0
 
     # ---- tiles ---------------------------------------------------------------------
-    def put(self, ref: TileRef, lod: int, payload, nbytes: int, bounds: np.ndarray, canopy=None) -> Tile:
+    def put(self, ref: TileRef, lod: int, payload, nbytes: int, bounds: np.ndarray, canopy=None,
+            surface=None) -> Tile:
         """Keep one decoded tile (:mod:`client.decode`), replacing an older copy."""
         old = self.tiles.pop(ref, None)
         if old is not None:
             self.bytes -= old.nbytes
-        t = Tile(ref, int(lod), payload, int(nbytes), np.asarray(bounds, float), canopy)
+        t = Tile(ref, int(lod), payload, int(nbytes), np.asarray(bounds, float), canopy, surface)
         self.tiles[ref] = t
         self.bytes += t.nbytes
         return t
@@ -128,36 +136,71 @@ class Scene:
         return list(self.tiles)
 
     # ---- per frame -------------------------------------------------------------------
-    def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, hidden=frozenset()) -> Frame:
+    def surface_shares(self, refs: list, camera_pos, focal_px: float, surfaces: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Canopy surface shares of tiles ``refs`` (0 where none is on hand), (N,) each: at the tile's
+        nearest point (1: the surface alone) and by the eye's rise above its crowns alone (what the
+        share reaches beyond the distance ramp). ``surfaces``: ref -> (the surface's (2, 3) box, the
+        height its crowns' tops reach)."""
+        have = np.array([r in surfaces for r in refs], bool)
+        nearest, rise = np.zeros(len(refs)), np.zeros(len(refs))
+        if not have.any():
+            return nearest, rise
+        eye = np.asarray(camera_pos, np.float64)
+        boxes = np.array([surfaces[r][0] for r, h in zip(refs, have) if h], np.float64)   # (M, 2, 3)
+        tops = np.array([surfaces[r][1] for r, h in zip(refs, have) if h], np.float64)
+        dist = np.linalg.norm(np.maximum(np.maximum(boxes[:, 0] - eye, eye - boxes[:, 1]), 0.0), axis=1)
+        nearest[have] = self.lod.surface_fade_t(dist, eye[1] - tops, focal_px, self.world.tile_size)
+        rise[have] = self.lod.surface_fade_t(np.inf, eye[1] - tops, focal_px, self.world.tile_size)
+        return nearest, rise
+
+    def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, hidden=frozenset(),
+              surfaces=None) -> Frame:
         """Split the tiles in view into per-species instance rows and tile lists.
 
         camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m;
-        ``hidden``: instance tiles an occlusion test found hidden (left out).
+        ``hidden``: instance tiles an occlusion test found hidden (left out); ``surfaces``:
+        {TileRef: ((2, 3) box, crown top y)} of the canopy surfaces on hand (the renderer's), which replace
+        their tile's plants or far tile where :meth:`surface_shares` says.
         All plants of the visible instance tiles go through one vectorised pass.
         """
+        surfaces = surfaces or {}
         planes = frustum_planes(view_proj)
         n_species, n_levels = len(self.heights), self.levels
         out = Frame([None] * n_species, [[None] * n_levels for _ in range(n_species)])
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
         inst = [(k, lod) for k, lod, _ in self.wanted if k.kind == "instances" and k in self.tiles]
-        tiles = []
+        tiles, floors = [], []
         if inst:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
-            for (k, lod), v in zip(inst, boxes_visible(planes, lo, hi)):
+            nearest, rise = self.surface_shares([k for k, _ in inst], cam, focal_px, surfaces)
+            for (k, lod), v, t, r in zip(inst, boxes_visible(planes, lo, hi), nearest, rise):
                 if not v or not len(self.tiles[k].payload["pos"]):
                     continue
+                if r > 0:
+                    out.surfaces.append((k, float(r)))
+                if t >= 1:
+                    continue  # the surface alone
                 if lod != NEAR:  # the near ring is never culled: it is what hides the rest
                     out.middle.append((k, self.tiles[k].bounds))
                 if k not in hidden:
                     tiles.append(self.tiles[k].payload)
+                    floors.append((len(self.tiles[k].payload["pos"]), float(r)))
         if tiles:
             pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
                                         for f in ("pos", "scale", "cos", "sin", "species"))
             dist = np.linalg.norm(pos - cam, axis=1)
+            # Plants give way to their tile's surface by their own distance, as its fragments do in
+            # surface.frag: the clouds' alpha threshold rises as the surface shows, and gone beyond
+            rise_p = np.repeat([r for _, r in floors], [n for n, _ in floors])
+            # measured to the crown's top, as the surface's fragments are (its base lies further down)
+            top = pos + np.outer(self.heights[sp] * scale, [0.0, 1.0, 0.0]).astype(np.float32)
+            t_p = (self.lod.surface_fade_t(np.linalg.norm(top - cam, axis=1), np.inf, focal_px, self.world.tile_size)
+                   * rise_p)
+            floor = 0.5 + 0.5 * t_p
             size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
-            alive = size_px >= self.lod.min_pixels
+            alive = (size_px >= self.lod.min_pixels) & (t_p < 1.0)
             # per-species rings: the state is computed in units of each species' band
             state = band_state((dist - self.near[sp]) / self.band[sp], 0.0, 1.0)
             geo = alive & (state < 5)
@@ -165,7 +208,7 @@ class Scene:
             counts["near"] = int(np.count_nonzero(geo & (state == 0)))
             counts["band"] = int(np.count_nonzero(geo & (state > 0)))
             counts["middle"] = int(np.count_nonzero(bb & (state == 5)))
-            base = alpha_threshold(state)
+            base = np.maximum(alpha_threshold(state), floor)
             level, fade = cloud_levels(size_px, self.lod.cloud_switch_px[:n_levels - 1], self.lod.cloud_fade)
             both = bb & (fade > 0)  # crossfading between two chain levels
             i_geo, i_bb, i_next = np.flatnonzero(geo), np.flatnonzero(bb), np.flatnonzero(both)
@@ -198,10 +241,20 @@ class Scene:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in entries])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in entries])
             fade = self.lod.slice_fade_t([d for _, d in entries], focal_px, self.world.tile_size)
-            for (k, _), v, f in zip(entries, boxes_visible(planes, lo, hi), fade):
-                if v:
-                    thr = 0.5 if k.key not in both else (0.5 + 0.5 * f if kind == "far" else 1.0 - 0.5 * f)
-                    lst.append((k, float(thr)))
+            nearest, rise = (self.surface_shares([k for k, _ in entries], cam, focal_px, surfaces) if kind == "far"
+                             else (np.zeros(len(entries)),) * 2)
+            for (k, _), v, f, t, r in zip(entries, boxes_visible(planes, lo, hi), fade, nearest, rise):
+                if not v:
+                    continue
+                f = f if k.key in both else 0.0
+                if r > 0 and f < 1:  # the surface takes the far tile's part of the slice crossfade
+                    out.surfaces.append((k, float(r * (1.0 - f))))
+                if t >= 1:
+                    continue
+                thr = 0.5 if k.key not in both else (0.5 + 0.5 * f if kind == "far" else 1.0 - 0.5 * f)
+                lst.append((k, float(max(thr, 0.5 + 0.5 * t) if kind == "far" else thr)))
+        b = self.lod.surface_distance(focal_px, self.world.tile_size)
+        out.surface_ramp = (b, self.lod.surface_fade * b)
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts
         out.casters = ShadowCasters(self)

@@ -144,12 +144,26 @@ class LodConfig:
     horizon_texels: int = 128
     slice_texel_px: float = 1.4
     slice_fade: float = 0.2
+    # Canopy surfaces (the client's, shared/render/surface.py): seen from above, a tile's crowns
+    # become one opaque height field with the colour, normal and visibility of their top, baked
+    # at ``surface_texels`` texels a side. A tile's plants (or merged far tile) give way to it
+    # beyond the distance where such a texel covers ``surface_texel_px`` pixels (surface_distance),
+    # over a band of ``surface_fade`` x that distance, and only while the eye is above the
+    # tile's crowns: fully ``surface_rise`` metres above the height most of their tops reach
+    # (the 90th percentile of the surface's heights). Under the canopy nothing
+    # changes (the trunks show). Stacked crowns cost 100 to 250 fragments a pixel across a
+    # forest's canopy; the surface costs one or two.
+    surface_texels: int = 256
+    surface_texel_px: float = 3.0
+    surface_fade: float = 0.25
+    surface_rise: float = 2.0
 
     def __post_init__(self):
         object.__setattr__(self, "height_range", tuple(float(h) for h in self.height_range))
         for name in ("sse_threshold", "middle_error", "far_error", "horizon_error_ratio",
                      "near_distance", "middle_distance", "far_distance", "horizon_distance",
-                     "plant_near", "plant_band_ratio", "min_pixels", "slice_texel_px"):
+                     "plant_near", "plant_band_ratio", "min_pixels", "slice_texel_px", "surface_texel_px",
+                     "surface_rise"):
             as_positive(name, getattr(self, name))
         if not 0 < self.cloud_fade < 1:
             raise ValueError(f"cloud_fade {self.cloud_fade!r} must be in (0, 1)")
@@ -163,6 +177,10 @@ class LodConfig:
             raise ValueError(f"horizon_texels {self.horizon_texels!r} must be an int in 8..4096")
         if not 0 <= self.slice_fade < 1:
             raise ValueError(f"slice_fade {self.slice_fade!r} must be in [0, 1)")
+        if not isinstance(self.surface_texels, int) or not 16 <= self.surface_texels <= 2048:
+            raise ValueError(f"surface_texels {self.surface_texels!r} must be an int in 16..2048")
+        if not 0 < self.surface_fade < 1:
+            raise ValueError(f"surface_fade {self.surface_fade!r} must be in (0, 1)")
         if self.plant_near * (1 + self.plant_band_ratio) > self.near_distance + self.band:
             raise ValueError(f"plant_near {self.plant_near} with its band ({self.plant_band_ratio} x) must end "
                              f"inside the NEAR tiles (near_distance + band = {self.near_distance + self.band})")
@@ -220,6 +238,25 @@ class LodConfig:
         if w <= 0:
             return (np.asarray(distance, np.float64) > b).astype(np.float64)
         return np.clip((np.asarray(distance, np.float64) - (b - w / 2)) / w, 0.0, 1.0)
+
+    def surface_distance(self, focal_px: float, tile_size: float) -> float:
+        """Where a canopy surface texel (tile_size / surface_texels m) covers ``surface_texel_px`` pixels,
+        clamped to [near_distance + band, far_distance]: the start of the surface's fade band."""
+        d = (as_positive("tile_size", tile_size) / self.surface_texels * as_positive("focal_px", focal_px)
+             / self.surface_texel_px)
+        return float(min(max(d, self.near_distance + self.band), self.far_distance))
+
+    def surface_fade_t(self, distance, rise, focal_px: float, tile_size: float):
+        """(N,) share of canopy surface, 0 plants only .. 1 surface only (arrays broadcast).
+
+        ``distance``: the tile's nearest point from the eye (m); ``rise``: the eye's height above
+        the tile's crowns (m). Both ramps must be up: near tiles and tiles seen from below keep
+        their plants.
+        """
+        b = self.surface_distance(focal_px, tile_size)
+        t_d = np.clip((np.asarray(distance, np.float64) - b) / (self.surface_fade * b), 0.0, 1.0)
+        t_h = np.clip(np.asarray(rise, np.float64) / self.surface_rise, 0.0, 1.0)
+        return np.minimum(t_d, t_h)
 
     def geometric_error(self, lod, level, tile_size: float):
         """Geometric error in metres of class(es) ``lod`` at ``level``; broadcasts like numpy."""
