@@ -41,9 +41,9 @@ class Frame:
     the crossfade value (keep fraction for geometry, alpha threshold for billboards).
     ``far`` and ``horizon`` list (:class:`TileRef`, alpha threshold) pairs, 0.5 unless the tile
     is crossfading between far tile and slices; ``surfaces`` (:class:`TileRef`, share) pairs of
-    the canopy surfaces drawn, nearest first: share in (0, 1] is their part of the crossfade with
-    the tile's plants or far tile beyond ``surface_ramp`` (start, width) metres from the eye,
-    over which each fragment's share rises from 0 (``LodConfig.surface_fade_t``);
+    the canopy surfaces drawn, nearest first: share in (0, 1] is their part of the slice
+    crossfade, and each fragment's share of the crossfade with the plants follows its distance
+    and dip over ``surface_ramp`` (``LodConfig.surface_ramp``, ``surface_fade_t``);
     ``terrain`` lists (level, x, z) keys.
     """
 
@@ -53,7 +53,7 @@ class Frame:
     far: list = field(default_factory=list)
     horizon: list = field(default_factory=list)
     surfaces: list = field(default_factory=list)
-    surface_ramp: tuple = (0.0, 1.0)
+    surface_ramp: tuple = (0.0, 1.0, 0.0, 1.0)
     terrain: list = field(default_factory=list)
     plants: dict = field(default_factory=dict)
     casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
@@ -136,22 +136,30 @@ class Scene:
         return list(self.tiles)
 
     # ---- per frame -------------------------------------------------------------------
-    def surface_shares(self, refs: list, camera_pos, focal_px: float, surfaces: dict) -> tuple[np.ndarray, np.ndarray]:
-        """Canopy surface shares of tiles ``refs`` (0 where none is on hand), (N,) each: at the tile's
-        nearest point (1: the surface alone) and by the eye's rise above its crowns alone (what the
-        share reaches beyond the distance ramp). ``surfaces``: ref -> (the surface's (2, 3) box, the
-        height its crowns' tops reach)."""
+    def surface_tiles(self, refs: list, camera_pos, focal_px: float, surfaces: dict) -> tuple[np.ndarray, np.ndarray]:
+        """Which of tiles ``refs`` draw their canopy surface and which need no plant of theirs: (N,)
+        bool each. ``surfaces``: ref -> (the surface's (2, 3) box, the height 90 % of its crowns'
+        tops stay under); tiles without one do neither.
+
+        Drawn: some part of the box lies beyond the surface's distance and the eye above most
+        crowns. Alone: the surface's share (LodConfig.surface_fade_t) is whole even at the box's
+        nearest point and at its farthest with its highest crown (the shallowest dip).
+        """
         have = np.array([r in surfaces for r in refs], bool)
-        nearest, rise = np.zeros(len(refs)), np.zeros(len(refs))
+        draw, alone = np.zeros(len(refs), bool), np.zeros(len(refs), bool)
         if not have.any():
-            return nearest, rise
+            return draw, alone
         eye = np.asarray(camera_pos, np.float64)
         boxes = np.array([surfaces[r][0] for r, h in zip(refs, have) if h], np.float64)   # (M, 2, 3)
         tops = np.array([surfaces[r][1] for r, h in zip(refs, have) if h], np.float64)
-        dist = np.linalg.norm(np.maximum(np.maximum(boxes[:, 0] - eye, eye - boxes[:, 1]), 0.0), axis=1)
-        nearest[have] = self.lod.surface_fade_t(dist, eye[1] - tops, focal_px, self.world.tile_size)
-        rise[have] = self.lod.surface_fade_t(np.inf, eye[1] - tops, focal_px, self.world.tile_size)
-        return nearest, rise
+        near = np.linalg.norm(np.maximum(np.maximum(boxes[:, 0] - eye, eye - boxes[:, 1]), 0.0), axis=1)
+        far = np.linalg.norm(np.maximum(np.abs(boxes[:, 0] - eye), np.abs(boxes[:, 1] - eye)), axis=1)
+        b = self.lod.surface_distance(focal_px, self.world.tile_size)
+        draw[have] = (far > b) & (eye[1] > tops)
+        fade = self.lod.surface_fade_t
+        alone[have] = np.minimum(fade(near, np.inf, focal_px, self.world.tile_size),
+                                 fade(far, eye[1] - boxes[:, 1, 1], focal_px, self.world.tile_size)) >= 1.0
+        return draw, alone
 
     def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, hidden=frozenset(),
               surfaces=None) -> Frame:
@@ -174,30 +182,31 @@ class Scene:
         if inst:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
-            nearest, rise = self.surface_shares([k for k, _ in inst], cam, focal_px, surfaces)
-            for (k, lod), v, t, r in zip(inst, boxes_visible(planes, lo, hi), nearest, rise):
+            drawn, alone = self.surface_tiles([k for k, _ in inst], cam, focal_px, surfaces)
+            for (k, lod), v, d, a in zip(inst, boxes_visible(planes, lo, hi), drawn, alone):
                 if not v or not len(self.tiles[k].payload["pos"]):
                     continue
-                if r > 0:
-                    out.surfaces.append((k, float(r)))
-                if t >= 1:
+                if d:
+                    out.surfaces.append((k, 1.0))
+                if d and a:
                     continue  # the surface alone
                 if lod != NEAR:  # the near ring is never culled: it is what hides the rest
                     out.middle.append((k, self.tiles[k].bounds))
                 if k not in hidden:
                     tiles.append(self.tiles[k].payload)
-                    floors.append((len(self.tiles[k].payload["pos"]), float(r)))
+                    floors.append((len(self.tiles[k].payload["pos"]), bool(d)))
         if tiles:
             pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
                                         for f in ("pos", "scale", "cos", "sin", "species"))
             dist = np.linalg.norm(pos - cam, axis=1)
-            # Plants give way to their tile's surface by their own distance, as its fragments do in
-            # surface.frag: the clouds' alpha threshold rises as the surface shows, and gone beyond
-            rise_p = np.repeat([r for _, r in floors], [n for n, _ in floors])
-            # measured to the crown's top, as the surface's fragments are (its base lies further down)
-            top = pos + np.outer(self.heights[sp] * scale, [0.0, 1.0, 0.0]).astype(np.float32)
-            t_p = (self.lod.surface_fade_t(np.linalg.norm(top - cam, axis=1), np.inf, focal_px, self.world.tile_size)
-                   * rise_p)
+            # Plants give way to their tile's surface by the distance and dip of their crown's top, as
+            # its fragments do in surface.frag: the clouds' alpha threshold rises as the surface
+            # shows, and they are gone where it is whole
+            with_surface = np.repeat([d for _, d in floors], [n for n, _ in floors])
+            top_y = pos[:, 1] + self.heights[sp] * scale
+            top_d = np.linalg.norm(pos + np.outer(self.heights[sp] * scale, [0.0, 1.0, 0.0]) - cam, axis=1)
+            t_p = np.where(with_surface, self.lod.surface_fade_t(top_d, cam[1] - top_y, focal_px,
+                                                                 self.world.tile_size), 0.0)
             floor = 0.5 + 0.5 * t_p
             size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
             alive = (size_px >= self.lod.min_pixels) & (t_p < 1.0)
@@ -241,20 +250,21 @@ class Scene:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in entries])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in entries])
             fade = self.lod.slice_fade_t([d for _, d in entries], focal_px, self.world.tile_size)
-            nearest, rise = (self.surface_shares([k for k, _ in entries], cam, focal_px, surfaces) if kind == "far"
-                             else (np.zeros(len(entries)),) * 2)
-            for (k, _), v, f, t, r in zip(entries, boxes_visible(planes, lo, hi), fade, nearest, rise):
+            drawn, alone = (self.surface_tiles([k for k, _ in entries], cam, focal_px, surfaces) if kind == "far"
+                            else (np.zeros(len(entries), bool),) * 2)
+            for (k, _), v, f, d, a in zip(entries, boxes_visible(planes, lo, hi), fade, drawn, alone):
                 if not v:
                     continue
                 f = f if k.key in both else 0.0
-                if r > 0 and f < 1:  # the surface takes the far tile's part of the slice crossfade
-                    out.surfaces.append((k, float(r * (1.0 - f))))
-                if t >= 1:
+                if d and f < 1:  # the surface takes the far tile's part of the slice crossfade
+                    out.surfaces.append((k, float(1.0 - f)))
+                if d and a:
                     continue
+                # a far tile is one draw, its merged plants cannot fade one by one: drawn whole until
+                # its surface is, it hides nothing of it (the surface lies on its crowns' tops)
                 thr = 0.5 if k.key not in both else (0.5 + 0.5 * f if kind == "far" else 1.0 - 0.5 * f)
-                lst.append((k, float(max(thr, 0.5 + 0.5 * t) if kind == "far" else thr)))
-        b = self.lod.surface_distance(focal_px, self.world.tile_size)
-        out.surface_ramp = (b, self.lod.surface_fade * b)
+                lst.append((k, float(thr)))
+        out.surface_ramp = self.lod.surface_ramp(focal_px, self.world.tile_size)
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts
         out.casters = ShadowCasters(self)

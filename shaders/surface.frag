@@ -13,7 +13,7 @@ uniform sampler2D texture1;   // world normal * 0.5 + 0.5 x coverage, leaf flag
 uniform sampler2D texture2;   // visibility (sky, sun gradient) x coverage
 uniform sampler2D texture3;   // relief: sky and sun past the neighbouring crowns, height-field normal x, z
 uniform float share;          // the surface's part of its crossfade with the plants, (0, 1]
-uniform vec2 surface_ramp;    // metres from the eye: where the share starts to rise, over what width
+uniform vec4 surface_ramp;    // where the share starts to rise, over what width (m); dip lo, hi (degrees)
 uniform vec3 camera_pos;
 uniform vec3 leaf_material;
 uniform vec4 debug_color;
@@ -34,9 +34,14 @@ void main() {
     vec2 px = v_uv * vec2(textureSize(texture0, 0));
     float lod = max(0.0, log2(min(length(dFdx(px)), length(dFdy(px)))));
     // The crossfade, then coverage: everything below is wasted on a dropped fragment.
-    // as the plants' clouds fade out by their distance (client/scene.py); the surface is whole by
-    // the middle of the band, so that it is there wherever the thinning clouds leave a hole
-    float t = clamp((length(v_world - camera_pos) - surface_ramp.x) / surface_ramp.y, 0.0, 1.0) * share;
+    // as the plants' clouds fade out by the distance and dip of their crowns' tops (client/scene.py,
+    // LodConfig.surface_fade_t); the surface is whole by the middle of the ramps, so that it is
+    // there wherever the thinning clouds leave a hole
+    vec3 ray = v_world - camera_pos;
+    float d = length(ray);
+    float dip = degrees(asin(clamp(-ray.y / max(d, 1e-6), -1.0, 1.0)));
+    float t = min(clamp((d - surface_ramp.x) / surface_ramp.y, 0.0, 1.0),
+                  clamp((dip - surface_ramp.z) / (surface_ramp.w - surface_ramp.z), 0.0, 1.0)) * share;
     if (dither(gl_FragCoord.xy) >= 2.0 * t) discard;
     vec4 albedo = textureLod(texture0, v_uv, lod);
     if (albedo.a < 0.5) discard;

@@ -146,24 +146,25 @@ class LodConfig:
     slice_fade: float = 0.2
     # Canopy surfaces (the client's, shared/render/surface.py): seen from above, a tile's crowns
     # become one opaque height field with the colour, normal and visibility of their top, baked
-    # at ``surface_texels`` texels a side. A tile's plants (or merged far tile) give way to it
-    # beyond the distance where such a texel covers ``surface_texel_px`` pixels (surface_distance),
-    # over a band of ``surface_fade`` x that distance, and only while the eye is above the
-    # tile's crowns: fully ``surface_rise`` metres above the height most of their tops reach
-    # (the 90th percentile of the surface's heights). Under the canopy nothing
-    # changes (the trunks show). Stacked crowns cost 100 to 250 fragments a pixel across a
-    # forest's canopy; the surface costs one or two.
+    # at ``surface_texels`` texels a side. A plant (or a fragment of the surface) gives way from
+    # plant to surface beyond the distance where such a texel covers ``surface_texel_px`` pixels
+    # (surface_distance) over a band of ``surface_fade`` x that distance, and only where the eye
+    # looks down on its crown top by more than ``surface_dip`` degrees (a ramp, lo to hi): across
+    # the canopy at a grazing angle a height field shows as a draped sheet with the crowns'
+    # spikes smoothed away, so skylines and views from under the canopy keep their plants.
+    # Stacked crowns cost 100 to 250 fragments a pixel across a forest's canopy; the surface
+    # costs one or two.
     surface_texels: int = 256
     surface_texel_px: float = 3.0
     surface_fade: float = 0.25
-    surface_rise: float = 2.0
+    surface_dip: tuple[float, float] = (8.0, 14.0)
 
     def __post_init__(self):
         object.__setattr__(self, "height_range", tuple(float(h) for h in self.height_range))
+        object.__setattr__(self, "surface_dip", tuple(float(h) for h in self.surface_dip))
         for name in ("sse_threshold", "middle_error", "far_error", "horizon_error_ratio",
                      "near_distance", "middle_distance", "far_distance", "horizon_distance",
-                     "plant_near", "plant_band_ratio", "min_pixels", "slice_texel_px", "surface_texel_px",
-                     "surface_rise"):
+                     "plant_near", "plant_band_ratio", "min_pixels", "slice_texel_px", "surface_texel_px"):
             as_positive(name, getattr(self, name))
         if not 0 < self.cloud_fade < 1:
             raise ValueError(f"cloud_fade {self.cloud_fade!r} must be in (0, 1)")
@@ -181,6 +182,8 @@ class LodConfig:
             raise ValueError(f"surface_texels {self.surface_texels!r} must be an int in 16..2048")
         if not 0 < self.surface_fade < 1:
             raise ValueError(f"surface_fade {self.surface_fade!r} must be in (0, 1)")
+        if len(self.surface_dip) != 2 or not 0 <= self.surface_dip[0] < self.surface_dip[1] <= 90:
+            raise ValueError(f"surface_dip {self.surface_dip!r} must be (lo, hi) degrees, 0 <= lo < hi <= 90")
         if self.plant_near * (1 + self.plant_band_ratio) > self.near_distance + self.band:
             raise ValueError(f"plant_near {self.plant_near} with its band ({self.plant_band_ratio} x) must end "
                              f"inside the NEAR tiles (near_distance + band = {self.near_distance + self.band})")
@@ -246,17 +249,25 @@ class LodConfig:
              / self.surface_texel_px)
         return float(min(max(d, self.near_distance + self.band), self.far_distance))
 
-    def surface_fade_t(self, distance, rise, focal_px: float, tile_size: float):
+    def surface_fade_t(self, distance, drop, focal_px: float, tile_size: float):
         """(N,) share of canopy surface, 0 plants only .. 1 surface only (arrays broadcast).
 
-        ``distance``: the tile's nearest point from the eye (m); ``rise``: the eye's height above
-        the tile's crowns (m). Both ramps must be up: near tiles and tiles seen from below keep
-        their plants.
+        ``distance``: metres from the eye to the crown top (or the surface's point); ``drop``: how
+        far that point lies below the eye (m). Both ramps must be up: the distance's beyond
+        :meth:`surface_distance` and the dip's (the angle the eye looks down at the point) over
+        ``surface_dip``.
         """
         b = self.surface_distance(focal_px, tile_size)
-        t_d = np.clip((np.asarray(distance, np.float64) - b) / (self.surface_fade * b), 0.0, 1.0)
-        t_h = np.clip(np.asarray(rise, np.float64) / self.surface_rise, 0.0, 1.0)
-        return np.minimum(t_d, t_h)
+        d = np.asarray(distance, np.float64)
+        t_d = np.clip((d - b) / (self.surface_fade * b), 0.0, 1.0)
+        dip = np.degrees(np.arcsin(np.clip(np.asarray(drop, np.float64) / np.maximum(d, 1e-6), -1.0, 1.0)))
+        lo, hi = self.surface_dip
+        return np.minimum(t_d, np.clip((dip - lo) / (hi - lo), 0.0, 1.0))
+
+    def surface_ramp(self, focal_px: float, tile_size: float) -> tuple[float, float, float, float]:
+        """The ramps of :meth:`surface_fade_t` for a shader: start and width (m), dip lo and hi (degrees)."""
+        b = self.surface_distance(focal_px, tile_size)
+        return (b, self.surface_fade * b, *self.surface_dip)
 
     def geometric_error(self, lod, level, tile_size: float):
         """Geometric error in metres of class(es) ``lod`` at ``level``; broadcasts like numpy."""

@@ -53,8 +53,8 @@ def test_surface_covers_what_the_plants_cover_seen_from_above(gl_ctx, setup):
     opt = RenderOptions(terrain=False, horizon=False, occlusion=False, shadows=False, fog_density=0.0)
     empty = top_view(gl_ctx, renderer, Frame([None], [[None]]), opt)
     plants = top_view(gl_ctx, renderer, Frame([None], [[None]], far=[(ref, 0.5)]), opt)
-    surface = top_view(gl_ctx, renderer, Frame([None], [[None]], surfaces=[(ref, 1.0)], surface_ramp=(0.0, 1.0)), opt)
-    off = top_view(gl_ctx, renderer, Frame([None], [[None]], surfaces=[(ref, 1.0)], surface_ramp=(0.0, 1.0)),
+    surface = top_view(gl_ctx, renderer, Frame([None], [[None]], surfaces=[(ref, 1.0)], surface_ramp=(0.0, 1.0, 0.0, 1.0)), opt)
+    off = top_view(gl_ctx, renderer, Frame([None], [[None]], surfaces=[(ref, 1.0)], surface_ramp=(0.0, 1.0, 0.0, 1.0)),
                    RenderOptions(**{**vars(opt), "surfaces": False}))
     a = np.abs(plants - empty).sum(2) > 30
     b = np.abs(surface - empty).sum(2) > 30
@@ -112,11 +112,21 @@ def test_in_the_band_plants_thin_as_the_surface_grows_in():
     lod = LodConfig()
     b = lod.surface_distance(FOCAL, 50.0)
     top = get_species(load_world("forest-1000").species[0].species).height
-    # the middle plant's crown top halfway into the band: the ramp is measured to the top, as the surface's is
+    # the middle plant's crown top halfway into the distance band, looked down on steeply
     slant = b + 0.5 * lod.surface_fade * b
     _, frame, rows = scene_with_tile(eye_y=40.0, distance=np.sqrt(slant ** 2 - (40.0 - top) ** 2) - 2.0)
-    assert [s for _, s in frame.surfaces] == [1.0] and frame.surface_ramp == pytest.approx((b, lod.surface_fade * b))
+    assert [s for _, s in frame.surfaces] == [1.0]
+    assert frame.surface_ramp == pytest.approx((b, lod.surface_fade * b, *lod.surface_dip))
     assert len(rows) == 5 and np.all(np.abs(rows[:, 6] - 0.75) < 0.03), rows[:, 6]
+
+
+def test_across_the_canopy_at_a_grazing_angle_the_plants_stay():
+    """A height field seen edge-on is a draped sheet: the skyline keeps its crowns."""
+    lod = LodConfig()
+    # 12 m above the crowns' tops, 300 m away: a dip of about 2 degrees, below the ramp
+    _, frame, rows = scene_with_tile(eye_y=22.0, distance=300.0)
+    assert len(rows) == 5 and np.all(rows[:, 6] == pytest.approx(0.5))
+    assert lod.surface_dip[0] > np.degrees(np.arctan(12.0 / 300.0))
 
 
 def test_surface_distance_follows_the_camera_and_is_clamped():
@@ -125,9 +135,13 @@ def test_surface_distance_follows_the_camera_and_is_clamped():
     assert lod.surface_distance(5000.0, 50.0) == pytest.approx(50.0 / lod.surface_texels * 5000.0 / lod.surface_texel_px)
     assert lod.surface_distance(100.0, 50.0) == near
     assert lod.surface_distance(1e9, 50.0) == lod.far_distance
-    t = lod.surface_fade_t(np.array([0.0, 1e4, 1e4, 1e4]), np.array([10.0, 10.0, -1.0, 0.5 * lod.surface_rise]),
-                           665.0, 50.0)
-    assert t.tolist() == [0.0, 1.0, 0.0, 0.5]
+    lo, hi = lod.surface_dip
+    d = 1e3
+    drops = d * np.sin(np.radians([90.0, 90.0, -10.0, 0.5 * (lo + hi), lo]))
+    t = lod.surface_fade_t(np.array([0.0, d, d, d, d]), drops, 665.0, 50.0)
+    assert t == pytest.approx([0.0, 1.0, 0.0, 0.5, 0.0])
+    with pytest.raises(ValueError, match="surface_dip"):
+        LodConfig(surface_dip=(9.0, 5.0))
     with pytest.raises(ValueError, match="surface_fade"):
         LodConfig(surface_fade=1.5)
     assert LodConfig.from_dict(LodConfig(surface_texels=128).to_dict()).surface_texels == 128
