@@ -33,6 +33,11 @@ log = logging.getLogger("cloudforest.stream")
 SEND_QUEUE = 16           # frames waiting for a slow client, at most
 HELLO_TIMEOUT = 10.0
 MAX_ERRORS = 100          # a client that sends only garbage is dropped after this many
+# A camera update whose last selection had at most this many tiles, with the same fov, viewport
+# and far plane, is selected on the event loop: 0.2 ms for mixed-300's 23 tiles, under 1 ms for 257
+# (bench/bench_tiles.py), against 0.1 ms for a thread hop, whose GIL handoffs hold up the loop's
+# sends besides. Bigger selections (a huge viewport or far plane) go to a thread.
+INLINE_TILES = 300
 
 
 class Session:
@@ -47,6 +52,7 @@ class Session:
         self.have: set[TileRef] = set()
         self.world = None
         self.selection = None
+        self.optics = None  # (fov_y, viewport, far) of the camera self.selection was made for
         self.producer: asyncio.Task | None = None
         self.errors = 0
         self.failed: asyncio.Future | None = None  # set by supervise(): a close code ends the session
@@ -204,13 +210,18 @@ class Session:
 
     async def produce(self, cam: dict) -> None:
         """Send the tile set of one camera, then its tiles nearest first (cancelled by the next camera)."""
+        view, prev = cam["camera"], self.selection
+        optics = (view.fov_y, view.viewport, view.far)
+        args = (view, self.world.tile_size, self.world.extent, self.forest.lod, prev)
         try:
-            sel = await asyncio.to_thread(select_tiles, cam["camera"], self.world.tile_size, self.world.extent,
-                                          config=self.forest.lod, previous=self.selection)
+            if prev is not None and optics == self.optics and len(prev.tiles) <= INLINE_TILES:
+                sel = select_tiles(*args)
+            else:
+                sel = await asyncio.to_thread(select_tiles, *args)
         except ValueError as err:
             await self.error("bad_camera", str(err))
             return
-        self.selection = sel
+        self.selection, self.optics = sel, optics
         streamed = [t for t in sel.streamed() if t[0].level <= P.MAX_BAKE_LEVEL]
         dropped = len(sel.tiles) - len({t[0] for t in streamed})
         if dropped:  # only an extreme viewport or fov selects such coarse tiles

@@ -100,15 +100,22 @@ class CameraView:
 
     def frustum_planes(self) -> np.ndarray:
         """(4, 3) inward normals of the side planes through the eye (right, left, top, bottom)."""
-        f = self.direction
-        s = np.cross(f, [0.0, 1.0, 0.0])
-        if np.linalg.norm(s) < 1e-9:  # straight up/down: same fallback up as look_at
-            s = np.cross(f, [0.0, 0.0, -1.0])
-        s /= np.linalg.norm(s)
-        u = np.cross(s, f)
+        # in plain floats, the operations numpy's cross and norm do (a camera update calls this once:
+        # on 3-vectors numpy's call overhead was most of the cost); the norm stays numpy's dot
+        f0, f1, f2 = self.direction.tolist()
+        s = [f1 * 0.0 - f2 * 1.0, f2 * 0.0 - f0 * 0.0, f0 * 1.0 - f1 * 0.0]  # f x (0, 1, 0)
+        n = math.sqrt(np.dot(s, s))
+        if n < 1e-9:  # straight up/down: same fallback up as look_at
+            s = [f1 * -1.0 - f2 * 0.0, f2 * 0.0 - f0 * -1.0, f0 * 0.0 - f1 * 0.0]  # f x (0, 0, -1)
+            n = math.sqrt(np.dot(s, s))
+        s0, s1, s2 = s[0] / n, s[1] / n, s[2] / n
+        u = (s1 * f2 - s2 * f1, s2 * f0 - s0 * f2, s0 * f1 - s1 * f0)  # s x f
         ty = math.tan(math.radians(self.fov_y) / 2.0)
         tx = ty * self.viewport[0] / self.viewport[1]
-        return np.stack([tx * f - s, tx * f + s, ty * f - u, ty * f + u])
+        return np.array([[tx * f - v for f, v in zip((f0, f1, f2), (s0, s1, s2))],
+                         [tx * f + v for f, v in zip((f0, f1, f2), (s0, s1, s2))],
+                         [ty * f - v for f, v in zip((f0, f1, f2), u)],
+                         [ty * f + v for f, v in zip((f0, f1, f2), u)]])
 
     def to_wire(self) -> dict:
         return {"position": [float(x) for x in self.position], "direction": [float(x) for x in self.direction],

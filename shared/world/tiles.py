@@ -21,7 +21,7 @@ import math
 from collections import namedtuple
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import Iterator
+from typing import Iterator, NamedTuple
 
 import numpy as np
 
@@ -246,8 +246,7 @@ class Selection:
     classes: dict
     tile_size: float
     fades: dict = field(default_factory=dict)  # TileKey -> slice crossfade in (0, 1): send far and horizon
-    _leaves: dict = field(default_factory=dict, repr=False)  # level -> (sorted codes (N,), classes (N,))
-    _refined: dict = field(default_factory=dict, repr=False)  # level -> sorted codes (M,)
+    _refined: frozenset = field(default_factory=frozenset, repr=False)  # (level, x, z) of the tiles split
 
     def streamed(self) -> list[tuple]:
         """[(TileKey, Lod, kind, distance)] nearest first: what a client must hold for this view.
@@ -267,32 +266,19 @@ class Selection:
         return {lod: n for lod, n in zip(Lod, np.bincount(list(self.classes.values()), minlength=4).tolist())}
 
 
-def _codes(x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """(N,) uint64 packing of int64 indices, valid by the INDEX_LIMIT bound."""
-    return ((x + INDEX_LIMIT).astype(np.uint64) << np.uint64(32)) | (z + INDEX_LIMIT).astype(np.uint64)
+def _classify(d: np.ndarray, level: np.ndarray, bounds, h: float, prev: np.ndarray | None = None) -> np.ndarray:
+    """(N,) classes of tiles at distances d (N,) and levels (N,); prev (N,) previous classes or -1 (unknown)."""
+    # row p + 1: the boundaries for a tile of previous class p; they move away from it, so that
+    # leaving it takes an extra h * b (row 0, no previous class: the boundaries themselves)
+    rows = np.array([bounds] + [[b * (1 + h) if p <= k else b * (1 - h) for k, b in enumerate(bounds)]
+                                for p in _LODS])
+    cls = (d[:, None] > rows[0 if prev is None else prev + 1]).sum(axis=1)
+    return np.where(level > 0, np.maximum(cls, FAR), cls)  # only base tiles hold plants
 
 
-def _member(codes: np.ndarray, table) -> np.ndarray:
-    """(N,) whether each code is in the sorted (M,) table (searchsorted: tables are sorted anyway)."""
-    if table is None or not len(table):
-        return np.zeros(codes.shape, bool)
-    return table[np.minimum(np.searchsorted(table, codes), len(table) - 1)] == codes
-
-
-def _classify(d: np.ndarray, level, bounds, h: float, prev: np.ndarray | None = None) -> np.ndarray:
-    """(N,) classes of tiles at distances d (N,); prev (N,) previous classes or -1 (unknown)."""
-    b = np.broadcast_to(np.asarray(bounds, dtype=np.float64), (d.size, 3))
-    if prev is not None:
-        # the boundary moves away from the previous class: leaving it takes an extra h * b
-        inner = prev[:, None] <= np.arange(3)[None, :]
-        b = np.where(prev[:, None] < 0, b, np.where(inner, b * (1 + h), b * (1 - h)))
-    cls = (d[:, None] > b).sum(axis=1)
-    return np.where(np.asarray(level) > 0, np.maximum(cls, FAR), cls)  # only base tiles hold plants
-
-
-def _cover(lo: float, hi: float, side: float) -> np.ndarray:
-    """(N,) indices of the half-open tiles of ``side`` metres meeting [lo, hi)."""
-    return np.arange(math.floor(lo / side), math.ceil(hi / side), dtype=np.int64) if lo < hi else np.zeros(0, int)
+def _cover(lo: float, hi: float, side: float) -> range:
+    """Indices of the half-open tiles of ``side`` metres meeting [lo, hi)."""
+    return range(math.floor(lo / side), math.ceil(hi / side)) if lo < hi else range(0)
 
 
 def _extent(extent):
@@ -304,23 +290,73 @@ def _extent(extent):
     return e
 
 
-def _measure(X, Z, side, ext, camera, config, radius, planes):
-    """(N,) distances of the level tiles X, Z (N,) and (N,) whether to keep them."""
-    (y0, y1), eye = config.height_range, camera.position
-    box = np.stack([X * side, Z * side, (X + 1) * side, (Z + 1) * side], axis=1)  # (N, 4) x0 z0 x1 z1
-    if ext is not None:  # measure only the part of a tile that is in the world
-        box = np.clip(box, ext[[0, 1, 0, 1]], ext[[2, 3, 2, 3]])
-    dx = np.maximum(np.maximum(box[:, 0] - eye[0], eye[0] - box[:, 2]), 0.0)
-    dz = np.maximum(np.maximum(box[:, 1] - eye[2], eye[2] - box[:, 3]), 0.0)
-    d = np.hypot(np.hypot(dx, dz), max(y0 - eye[1], eye[1] - y1, 0.0))
-    keep = (d <= radius) & (box[:, 2] > box[:, 0]) & (box[:, 3] > box[:, 1])
-    if planes is not None:  # a box is out when all of it is behind one side plane
-        n = len(d)
-        centre = np.stack([box[:, 0] + box[:, 2], np.full(n, y0 + y1), box[:, 1] + box[:, 3]], 1) / 2
-        half = np.stack([box[:, 2] - box[:, 0], np.full(n, y1 - y0), box[:, 3] - box[:, 1]], 1) / 2
-        reach = (centre - eye) @ planes.T + half @ np.abs(planes).T  # (N, 4) max over the box's corners
-        keep &= (d <= config.near_distance) | ~np.any(reach < 0, axis=1)
+_CHILD_X, _CHILD_Z = np.array([0, 1, 0, 1]), np.array([0, 0, 1, 1])
+
+
+def _children(L: np.ndarray, X: np.ndarray, Z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(4N,) level, x, z of the 4 children of each tile (L, X, Z) (N,), x fastest."""
+    return np.repeat(L - 1, 4), (2 * X[:, None] + _CHILD_X).ravel(), (2 * Z[:, None] + _CHILD_Z).ravel()
+
+
+class _Walk(NamedTuple):
+    """What every pass of one select_tiles call shares, worked out once."""
+
+    camera: CameraView
+    tile_size: float
+    radius: float
+    eye_xz: np.ndarray  # (2, 1)
+    dy: float  # vertical distance from the eye to height_range
+    clip: tuple | None  # (4, 1) lowest and highest x0 z0 x1 z1 inside the extent
+    reach: tuple | None  # per frustum side plane (4, 1): factors of the box centre x, z and half sides x, z; the rest
+    near: float
+    forced: float  # level 0 within this distance
+    far_bound: float  # FAR|HORIZON
+    errors: np.ndarray  # (2, top + 1) geometric error of FAR (row 0) and HORIZON tiles per level
+    thresholds: tuple  # sse_threshold for a tile new to the walk, one split last frame, a leaf last frame
+    previous: Selection | None
+
+
+def _measure(L, X, Z, w: _Walk):
+    """(N,) distances of the tiles (L, X, Z) (N,), of any levels, and (N,) whether to keep them.
+
+    Element by element (no matrix products, whose rounding depends on how many rows share a
+    call), so a tile's answer does not depend on which other tiles are measured with it.
+    """
+    box = np.array([X, Z, X + 1, Z + 1]) * np.ldexp(w.tile_size, L)  # (4, N) x0 z0 x1 z1
+    if w.clip is not None:  # measure only the part of a tile that is in the world
+        np.minimum(np.maximum(box, w.clip[0], out=box), w.clip[1], out=box)
+    lo, hi = box[:2], box[2:]
+    dxz = np.maximum(np.maximum(lo - w.eye_xz, w.eye_xz - hi), 0.0)
+    d = np.hypot(np.hypot(dxz[0], dxz[1]), w.dy)
+    keep = (d <= w.radius) & (hi[0] > lo[0]) & (hi[1] > lo[1])
+    if w.reach is not None:  # a box is out when all of it is behind one side plane
+        (cx, cz, hx, hz, rest), c, half = w.reach, (lo + hi) / 2 - w.eye_xz, (hi - lo) / 2
+        reach = cx * c[0] + cz * c[1] + hx * half[0] + hz * half[1] + rest  # (4, N) max over the box's corners
+        keep &= (d <= w.near) | (reach.min(axis=0) >= 0)
     return d, keep
+
+
+def _visit(L, X, Z, w: _Walk):
+    """Measure the candidate tiles (L, X, Z) (N,), of any levels: (N,) distances, (N,) kept, and
+    (N,) split: the kept tiles above level 0 that are refined (the other kept tiles are leaves)."""
+    d, keep = _measure(L, X, Z, w)
+    split = np.zeros(len(d), bool)
+    i = np.flatnonzero(keep & (L > 0))
+    di, li = d[i], L[i]
+    error = np.where(di > w.far_bound, w.errors[1][li], w.errors[0][li])  # above level 0: FAR or HORIZON
+    threshold = w.thresholds[0]
+    if w.previous is not None:  # a tile split last frame merges only below t / (1 + h), a leaf splits above t * (1 + h)
+        new, was_split, was_leaf = w.thresholds
+        ref, held = w.previous._refined, w.previous.classes
+        threshold = np.array([was_split if k in ref else was_leaf if k in held else new
+                              for k in zip(li.tolist(), X[i].tolist(), Z[i].tolist())], np.float64)
+    split[i] = (di < w.forced) | (screen_space_error(error, di, w.camera) > threshold)
+    return d, keep, split
+
+
+def _keys(L, X, Z, mask) -> list[tuple]:
+    """[(level, x, z)] of the tiles where ``mask`` (N,)."""
+    return list(zip(L[mask].tolist(), X[mask].tolist(), Z[mask].tolist()))
 
 
 def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodConfig = LodConfig(),
@@ -337,6 +373,13 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
     and one it split merges only below sse_threshold / (1 + hysteresis), so keys and
     classes hold while the camera jitters. The work is local to the camera (the far ring
     uses coarse levels): cost and tile count do not depend on where the camera is.
+
+    The quadtree is walked breadth first, one numpy pass per level, except that a pass
+    also guesses that the tiles ``previous`` split below its level split again, and measures
+    their children with it: while the quadtree holds, as it does from one frame to the next,
+    one pass measures every level. Where the guess fails (a tile splits or merges), the walk
+    goes on from the highest level that differs, guessing again below it. The result is the
+    level-by-level walk's either way; only the number of numpy calls changes.
     """
     if not isinstance(camera, CameraView):
         raise ValueError(f"camera must be a CameraView, got {type(camera).__name__}")
@@ -353,50 +396,58 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
         raise ValueError(f"tile_size {tile_size!r} too small for middle_distance {config.middle_distance}")
     eye, radius = camera.position, min(config.horizon_distance, camera.far)
     bounds = config.boundaries_for(camera.focal_px, ts)
-    planes = camera.frustum_planes() if config.frustum_cull else None
     top = min(MAX_LEVEL, max(0, math.ceil(math.log2(2 * radius / ts))))  # at most 2 x 2 roots span the disc
-    lo, hi = eye[[0, 2]] - radius, eye[[0, 2]] + radius
+    (ex, ey, ez), (y0, y1) = eye.tolist(), config.height_range
+    lo, hi = [ex - radius, ez - radius], [ex + radius, ez + radius]
     if ext is not None:
-        lo, hi = np.maximum(lo, ext[:2]), np.minimum(hi, ext[2:])
-    gx, gz = np.meshgrid(*(_cover(lo[i], hi[i], ts * 2.0**top) for i in (0, 1)))
-    X, Z, found, refined = gx.ravel(), gz.ravel(), [], {}
-    for level in range(top, -1, -1):  # breadth first: one numpy pass per level
+        lo, hi = [max(lo[0], ext[0]), max(lo[1], ext[1])], [min(hi[0], ext[2]), min(hi[1], ext[3])]
+    xs, zs = (_cover(lo[i], hi[i], ts * 2.0**top) for i in (0, 1))
+    X, Z = np.array([x for _ in zs for x in xs], np.int64), np.array([z for z in zs for _ in xs], np.int64)
+    reach = None
+    if config.frustum_cull:  # the farthest corner along each side plane's normal: centre + half sides, in x, y, z
+        p = camera.frustum_planes()[:, :, None]  # (4, 3, 1)
+        a = np.abs(p)
+        reach = (p[:, 0], p[:, 2], a[:, 0], a[:, 2], p[:, 1] * ((y0 + y1) / 2 - ey) + a[:, 1] * ((y1 - y0) / 2))
+    thresholds = (config.sse_threshold, config.sse_threshold / (1 + h), config.sse_threshold * (1 + h))
+    w = _Walk(camera, ts, radius, eye[[0, 2], None], max(y0 - ey, ey - y1, 0.0),
+              None if ext is None else (ext[[0, 1, 0, 1], None], ext[[2, 3, 2, 3], None]), reach,
+              config.near_distance, forced, bounds[2],
+              config.geometric_error(np.array([[FAR], [HORIZON]]), np.arange(top + 1), ts), thresholds, previous)
+    ref = previous._refined if previous is not None else frozenset()
+    G = np.array(list(ref), np.int64).reshape(-1, 3)  # the tiles split last frame
+    found, refined, level = [], set(), top  # leaves (L, X, Z, D); tiles split; the level of the candidates X, Z
+    while True:
         if X.size > MAX_CANDIDATES:
             raise ValueError(f"config {config!r} asks for over {MAX_CANDIDATES} tiles at level {level}")
-        d, keep = _measure(X, Z, ts * 2.0**level, ext, camera, config, radius, planes)
-        X, Z, d = X[keep], Z[keep], d[keep]
-        if level == 0:
-            found.append((0, X, Z, d))
+        L = np.full(X.size, level)
+        g = G[G[:, 0] <= level]  # guess: at this level and below, the tiles split last frame split again
+        if not len(g) or X.size + 4 * len(g) > MAX_CANDIDATES:
+            g = G[:0]
+        guess = set(map(tuple, g.tolist()))
+        L, X, Z = (np.concatenate(v) for v in zip((L, X, Z), _children(g[:, 0], g[:, 1], g[:, 2])))
+        d, keep, split = _visit(L, X, Z, w)
+        split_keys = _keys(L, X, Z, split)
+        # the candidates are right down to the highest level where the splits differ from the guess,
+        # and at that level too: the walk goes on from there
+        right = max((k[0] for k in guess.symmetric_difference(split_keys)), default=0)
+        leaf = (L >= right) & keep & ~split
+        found.append((L[leaf], X[leaf], Z[leaf], d[leaf]))
+        refined.update(k for k in split_keys if k[0] >= right)
+        nxt = split & (L == right)
+        if not nxt.any():
             break
-        error = config.geometric_error(_classify(d, level, bounds, h), level, ts)
-        threshold = np.full(len(d), config.sse_threshold)
-        if previous is not None:
-            codes = _codes(X, Z)
-            threshold[_member(codes, previous._refined.get(level))] /= 1 + h
-            threshold[_member(codes, previous._leaves.get(level, (None,))[0])] *= 1 + h
-        split = (d < forced) | (screen_space_error(error, d, camera) > threshold)
-        found.append((level, X[~split], Z[~split], d[~split]))
-        refined[level] = np.sort(_codes(X[split], Z[split]))
-        X = (2 * X[split, None] + np.array([0, 1, 0, 1])).ravel()
-        Z = (2 * Z[split, None] + np.array([0, 0, 1, 1])).ravel()
-    L = np.concatenate([np.full(len(f[1]), f[0], np.int64) for f in found])
-    X, Z, D = (np.concatenate([f[i] for f in found]) for i in (1, 2, 3))
+        L, X, Z = _children(L[nxt], X[nxt], Z[nxt])
+        level = right - 1
+    L, X, Z, D = (np.concatenate([f[i] for f in found]) for i in range(4))
     prev = None
     if previous is not None:  # previous class of the same key, -1 for keys new this frame
-        prev, codes = np.full(len(D), -1, np.int64), _codes(X, Z)
-        for lv, (table, cls) in previous._leaves.items():
-            m = (L == lv) & _member(codes, table)
-            prev[m] = cls[np.searchsorted(table, codes[m])]
+        prev = np.array([previous.classes.get(k, -1) for k in zip(L.tolist(), X.tolist(), Z.tolist())], np.int64)
     C = _classify(D, L, bounds, h, prev)
     order = np.lexsort((Z, X, L, D))  # nearest first; ties by key so the order is deterministic
     L, X, Z, D, C = L[order], X[order], Z[order], D[order], C[order]
     keys = [TileKey._make(k) for k in zip(L.tolist(), X.tolist(), Z.tolist())]
     lods = [_LODS[c] for c in C.tolist()]
-    codes, leaves = _codes(X, Z), {}
-    for lv in np.unique(L).tolist():  # sorted codes per level: next frame's lookups are searchsorted
-        o = np.flatnonzero(L == lv)[np.argsort(codes[L == lv])]
-        leaves[lv] = (codes[o], C[o])
     fade = config.slice_fade_t(D, camera.focal_px, ts)
     band = np.flatnonzero((C >= FAR) & (fade > 0) & (fade < 1))
     fades = {keys[i]: float(fade[i]) for i in band.tolist()}
-    return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, fades, leaves, refined)
+    return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, fades, frozenset(refined))
