@@ -97,7 +97,7 @@ def scene_with_tile(eye_y, distance):
 
 
 def test_from_above_and_far_the_surface_replaces_the_plants():
-    lod, frame, rows = scene_with_tile(eye_y=40.0, distance=3 * 45.0)
+    lod, frame, rows = scene_with_tile(eye_y=80.0, distance=3 * 45.0)  # every crown top 20 degrees down or more
     assert [s for _, s in frame.surfaces] == [1.0] and len(rows) == 0
 
 
