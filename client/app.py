@@ -78,9 +78,12 @@ class ForestClient:
         models = [PlantModel.from_bytes(self.assets.get(s["model"])) for s in species]
         chains = [[BillboardCloud.from_bytes(self.assets.get(i)) for i in self._chain(s)] for s in species]
         coarse = [chain[self._chain(s).index(s["coarse"])] for s, chain in zip(species, chains)]
-        self.renderer.set_species(models, chains, coarse)
-        # far tiles arrive as plant lists merged with these coarse clouds, off the render thread
-        self.decoder.configure(self.scene.world, self.scene.heights, coarse)
+        level = min(self.scene.lod.surface_level, len(chains[0]) - 1) if chains else 0
+        surface = [chain[level] for chain in chains]
+        self.renderer.set_species(models, chains, coarse, surface)
+        # far tiles arrive as plant lists merged with these coarse clouds, off the render thread,
+        # and every tile's plants are merged with the surface level's for its canopy surface
+        self.decoder.configure(self.scene.world, self.scene.heights, coarse, surface)
         self._decoder_world = self.scene.world.id
 
     @staticmethod
@@ -168,7 +171,7 @@ class ForestClient:
             # dist is the tile's nearest point: its plants reach a diagonal further
             if tile is None or dist + 1.5 * ts * 2 ** ref.level < start or ref.kind not in ("instances", "far"):
                 continue
-            src = tile.surface if ref.kind == "instances" else tile.payload
+            src = tile.surface
             if src is not None and eye_y > 0.5 * float(src.bounds[0][1] + src.bounds[1][1]):
                 due[ref] = src
         return due

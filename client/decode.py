@@ -20,7 +20,7 @@ from shared.cloud.asset import BillboardCloud
 from shared.render.canopy import card_fill, cloud_canopy, far_tile_canopy
 from shared.wire.instances import decode_instances
 from shared.wire.messages import TileRef
-from shared.world.far_tile import decode_far_tile, merge_far_tile
+from shared.world.far_tile import decode_far_plants, decode_far_tile, is_plant_list, merge_far_tile
 
 log = logging.getLogger("cloudforest.client")
 
@@ -39,13 +39,15 @@ class Decoded:
     surface: object = None        # an instance tile's plants merged as a far tile: what its canopy surface bakes
 
 
-def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, ref: TileRef, lod: int,
-                data: bytes) -> Decoded:
+def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, surface_clouds: list, ref: TileRef,
+                lod: int, data: bytes) -> Decoded:
     """Decode one tile frame's ``data``; ValueError for a bad payload or kind.
 
     ``heights`` (S,) metres per species pads instance boxes by the crowns' reach;
     ``coarse`` is every species' coarse cloud, which a far tile's plant list merges, and
-    ``fills`` their cards' covered fractions (:func:`shared.render.canopy.card_fill`).
+    ``fills`` their cards' covered fractions (:func:`shared.render.canopy.card_fill`);
+    ``surface_clouds`` every species' cloud a canopy surface is baked from (an instance tile's
+    plants, or a far tile's plant list, merged with them; a far tile sent merged bakes as it is).
     """
     canopy = surface = None
     if ref.kind == "instances":
@@ -60,12 +62,19 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, ref: Tile
         hi = p.positions.max(0) + [reach, 2 * reach, reach] if len(p) else np.ones(3)
         nbytes = sum(a.nbytes for a in payload.values())
         if len(p):  # 2 to 20 ms a tile: here, not on the render thread when its surface is baked
-            surface = merge_far_tile(coarse, p.positions, p.rotation, p.scale, p.species)
+            surface = merge_far_tile(surface_clouds, p.positions, p.rotation, p.scale, p.species)
             nbytes += surface.nbytes
     elif ref.kind == "far":
         payload = decode_far_tile(data, coarse)
         lo, hi = payload.bounds
         nbytes = payload.nbytes
+        if len(payload.indices):
+            if is_plant_list(data):
+                _, pos, rot, scale, species = decode_far_plants(data)
+                surface = merge_far_tile(surface_clouds, pos, rot, scale, species)
+                nbytes += surface.nbytes
+            else:
+                surface = payload
         if len(payload.indices):  # 7 to 9 ms a tile: here, not on the render thread at upload
             canopy = far_tile_canopy(payload, fills)
     elif ref.kind == "horizon":
@@ -102,8 +111,11 @@ class TileDecoder:
         self.tiles_by_kind: dict[str, int] = {}
         self.seconds_by_kind: dict[str, float] = {}   # decode time, summed over the worker threads
 
-    def configure(self, world, heights: np.ndarray, coarse: list) -> None:
-        self._context = (world, np.asarray(heights, np.float64), list(coarse), [card_fill(c) for c in coarse])
+    def configure(self, world, heights: np.ndarray, coarse: list, surface_clouds: list | None = None) -> None:
+        """The world and clouds tiles decode against: far tiles merge ``coarse``, canopy surfaces
+        ``surface_clouds`` (default: ``coarse``)."""
+        self._context = (world, np.asarray(heights, np.float64), list(coarse), [card_fill(c) for c in coarse],
+                         list(surface_clouds or coarse))
 
     def submit(self, ref: TileRef, lod: int, data: bytes) -> None:
         """Queue one tile frame's payload for decoding."""

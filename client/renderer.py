@@ -102,6 +102,7 @@ class ForestRenderer:
         self.terrain_pass = TerrainPass(ctx)
         self.surface_pass = SurfacePass(ctx)
         self.far_pass: FarTilePass | None = None
+        self.surface_source: FarTilePass | None = None   # the species clouds canopy surfaces bake from
         self.culler = OcclusionCuller(ctx)
         self.shadow_map = ShadowMap(ctx)
         self.sky_prog = load_program(ctx, "sky.vert", "sky.frag")
@@ -116,9 +117,10 @@ class ForestRenderer:
 
     # ---- resources -------------------------------------------------------------------
     def set_species(self, models: list[PlantModel], chains: list[list[BillboardCloud]],
-                    coarse: list[BillboardCloud]):
-        """Upload the world's species: a model and a cloud LOD chain (finest first) each, and the
-        coarse clouds far tiles are merged from; replaces earlier species."""
+                    coarse: list[BillboardCloud], surface: list[BillboardCloud] | None = None):
+        """Upload the world's species: a model and a cloud LOD chain (finest first) each, the
+        coarse clouds far tiles are merged from and the clouds canopy surfaces are baked from
+        (default: the coarse ones); replaces earlier species."""
         if len({len(c) for c in chains}) > 1:
             raise ValueError(f"every species needs a chain of the same length, got {[len(c) for c in chains]}")
         self._release_species()
@@ -132,6 +134,9 @@ class ForestRenderer:
         self._release_surfaces()
         self.far = {}
         self.far_pass = FarTilePass(self.ctx, coarse)
+        if self.surface_source is not None:
+            self.surface_source.release_all()
+        self.surface_source = FarTilePass(self.ctx, surface) if surface is not None else None
         self._fills = [card_fill(c) for c in coarse]
 
     def _release_species(self) -> None:
@@ -156,7 +161,9 @@ class ForestRenderer:
         old = self.surfaces.pop(ref, None)
         if old is not None:
             self.surface_pass.release(old)
-        self.surfaces[ref] = self.surface_pass.bake(self.far_pass, tile, texels)
+        src = self.surface_source if self.surface_source is not None and tile.layers == self.surface_source.layers \
+            else self.far_pass
+        self.surfaces[ref] = self.surface_pass.bake(src, tile, texels)
 
     def surface_boxes(self) -> dict:
         """{TileRef: ((2, 3) box, crown top y)} of the surfaces that have something to draw (the scene's choice)."""
@@ -356,8 +363,9 @@ class ForestRenderer:
         for kind, d in (("far", self.far), ("horizon", self.horizon), ("terrain", self.terrain)):
             for key in list(d):
                 self.release(kind, key)
-        if self.far_pass is not None:
-            self.far_pass.release_all()
+        for p in (self.far_pass, self.surface_source):
+            if p is not None:
+                p.release_all()
         self.horizon_pass.release_all()
         self.geometry_pass.release_all()
         self.cloud_pass.release_all()

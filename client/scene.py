@@ -141,9 +141,11 @@ class Scene:
         bool each. ``surfaces``: ref -> (the surface's (2, 3) box, the height 90 % of its crowns'
         tops stay under); tiles without one do neither.
 
-        Drawn: some part of the box lies beyond the surface's distance and the eye above most
-        crowns. Alone: the surface's share (LodConfig.surface_fade_t) is whole even at the box's
-        nearest point and at its farthest with its highest crown (the shallowest dip).
+        Drawn: some part of the box lies beyond the surface's distance and the eye looks down on
+        most crowns' tops steeply enough somewhere (their dip at the box's nearest point passes
+        the ramp's start; else every fragment would be discarded, at a cost). Alone: the
+        surface's share (LodConfig.surface_fade_t) is whole even at the box's nearest point and
+        at its farthest with its highest crown (the shallowest dip).
         """
         have = np.array([r in surfaces for r in refs], bool)
         draw, alone = np.zeros(len(refs), bool), np.zeros(len(refs), bool)
@@ -155,7 +157,8 @@ class Scene:
         near = np.linalg.norm(np.maximum(np.maximum(boxes[:, 0] - eye, eye - boxes[:, 1]), 0.0), axis=1)
         far = np.linalg.norm(np.maximum(np.abs(boxes[:, 0] - eye), np.abs(boxes[:, 1] - eye)), axis=1)
         b = self.lod.surface_distance(focal_px, self.world.tile_size)
-        draw[have] = (far > b) & (eye[1] > tops)
+        steepest = np.degrees(np.arcsin(np.clip((eye[1] - tops) / np.maximum(near, 1e-6), -1.0, 1.0)))
+        draw[have] = (far > b) & (steepest > self.lod.surface_dip[0])
         fade = self.lod.surface_fade_t
         alone[have] = np.minimum(fade(near, np.inf, focal_px, self.world.tile_size),
                                  fade(far, eye[1] - boxes[:, 1, 1], focal_px, self.world.tile_size)) >= 1.0

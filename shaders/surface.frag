@@ -58,7 +58,9 @@ void main() {
     vec3 n = n_field;
 #endif
     // the gradient was turned into the world's frame by the bake; the relief adds the other crowns
-    vec3 c = shade(srgb_to_linear(albedo.rgb * inv), n, view_dir, leaf_material.x, leaf_material.y,
+    // No highlight: the bake's normals are smoother than leaves' (mipmapped, a texel holds several),
+    // so the leaves' scattered glints would add up to one sheen across the crowns, as on foil.
+    vec3 c = shade(srgb_to_linear(albedo.rgb * inv), n, view_dir, 0.0, leaf_material.y,
                    leaf_material.z, true, plant_shadow(v_world, n), vis.r * relief.r,
                    sun_visibility(vis, sun_dir) * relief.g);
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);

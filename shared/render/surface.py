@@ -51,9 +51,11 @@ def surface_mesh(heights: np.ndarray, covered: np.ndarray, lo, side: float, floo
 
     heights, covered (N, N) from :func:`depth_heights` (rows bottom first: row 0 at z = lo + side);
     lo (2,) the box's (x, z) corner, ``side`` its size (m); ``floor`` the height of vertices
-    with no crown around them. A vertex takes the highest crown texel among the cells it
-    touches, so the surface never cuts a crown's top (the texture's coverage cuts its outline);
-    cells with no crown texel are left out, and the ground shows there.
+    with no crown around them. A vertex takes the highest crown texel within half a cell of it
+    (where there is none, the highest among the cells it touches): the field follows the
+    crowns and the gaps between them at the cells' scale instead of draping them (the
+    texture's coverage cuts the outline finer); cells with no crown texel are left out, and
+    the ground shows there.
     """
     h = np.asarray(heights, np.float64)
     c = np.asarray(covered, bool)
@@ -69,7 +71,16 @@ def surface_mesh(heights: np.ndarray, covered: np.ndarray, lo, side: float, floo
     # a vertex (cells + 1)^2: the highest of the up to four cells around it
     pad = np.full((cells + 2, cells + 2), -np.inf)
     pad[1:-1, 1:-1] = hc
-    hv = np.maximum.reduce([pad[:-1, :-1], pad[1:, :-1], pad[:-1, 1:], pad[1:, 1:]])
+    around = np.maximum.reduce([pad[:-1, :-1], pad[1:, :-1], pad[:-1, 1:], pad[1:, 1:]])
+    if k % 2 == 0:
+        # the texels within half a cell of each vertex: padded by half a cell, blocks of k
+        half = k // 2
+        hp = np.full((n + k, n + k), -np.inf)
+        hp[half:half + n, half:half + n] = np.where(c, h, -np.inf)
+        hv = hp.reshape(cells + 1, k, cells + 1, k).max(axis=(1, 3))
+        hv = np.where(np.isfinite(hv), hv, around)
+    else:
+        hv = around
     hv = np.where(np.isfinite(hv), hv, floor)
     j, i = np.mgrid[0:cells + 1, 0:cells + 1]          # j: row (v), i: column (u)
     u, v = i / cells, j / cells

@@ -230,14 +230,18 @@ def decode_far_plants(data: bytes) -> tuple[dict, np.ndarray, np.ndarray, np.nda
     return header, pos, rot, s_lo + u(rec["scale"]) * (s_hi - s_lo), rec["species"].astype(np.int64)
 
 
+def is_plant_list(data: bytes) -> bool:
+    """Whether a far-tile payload is a plant list (else merged vertices); ValueError if neither."""
+    try:
+        return json.loads(bytes(npzio.loads(data)["header"]).decode()).get("format") == PLANTS_FORMAT
+    except Exception as err:
+        raise ValueError(f"not a cloudforest far-tile payload: {err}") from err
+
+
 def decode_far_tile(data: bytes, clouds: list[BillboardCloud]) -> FarTile:
     """A far tile from either payload: merged vertices, or a plant list merged here with
     ``clouds`` (the coarse cloud of every species slot, which must be the list's layers)."""
-    try:
-        fmt = json.loads(bytes(npzio.loads(data)["header"]).decode()).get("format")
-    except Exception as err:
-        raise ValueError(f"not a cloudforest far-tile payload: {err}") from err
-    if fmt != PLANTS_FORMAT:
+    if not is_plant_list(data):
         return FarTile.from_bytes(data)
     header, pos, rot, scale, species = decode_far_plants(data)
     if header["layers"] != [c.id for c in clouds]:

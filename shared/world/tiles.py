@@ -154,10 +154,14 @@ class LodConfig:
     # spikes smoothed away, so skylines and views from under the canopy keep their plants.
     # Stacked crowns cost 100 to 250 fragments a pixel across a forest's canopy; the surface
     # costs one or two.
+    # The cloud chain level (finest 0) a surface is baked from: the coarsest level's crossed
+    # vertical quads all but vanish seen from above (the dark stands of forest-1000's spruce
+    # went missing), the 16-quad level's planes lie every way.
+    surface_level: int = 1
     surface_texels: int = 256
     surface_texel_px: float = 3.0
     surface_fade: float = 0.25
-    surface_dip: tuple[float, float] = (8.0, 14.0)
+    surface_dip: tuple[float, float] = (10.0, 16.0)
 
     def __post_init__(self):
         object.__setattr__(self, "height_range", tuple(float(h) for h in self.height_range))
@@ -178,6 +182,8 @@ class LodConfig:
             raise ValueError(f"horizon_texels {self.horizon_texels!r} must be an int in 8..4096")
         if not 0 <= self.slice_fade < 1:
             raise ValueError(f"slice_fade {self.slice_fade!r} must be in [0, 1)")
+        if not isinstance(self.surface_level, int) or self.surface_level < 0:
+            raise ValueError(f"surface_level {self.surface_level!r} must be an int >= 0")
         if not isinstance(self.surface_texels, int) or not 16 <= self.surface_texels <= 2048:
             raise ValueError(f"surface_texels {self.surface_texels!r} must be an int in 16..2048")
         if not 0 < self.surface_fade < 1:

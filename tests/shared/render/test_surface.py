@@ -24,7 +24,7 @@ def test_depth_maps_linearly_between_the_planes_and_empty_texels_are_uncovered()
         depth_heights(d, 0.0, 1.0)
 
 
-def test_mesh_never_cuts_a_crown_top_and_leaves_empty_cells_out():
+def test_mesh_follows_the_crowns_and_leaves_empty_cells_out():
     rng = np.random.default_rng(3)
     n, cells = 64, 16
     heights = rng.uniform(5.0, 25.0, (n, n))
@@ -38,8 +38,13 @@ def test_mesh_never_cuts_a_crown_top_and_leaves_empty_cells_out():
         for i in range(cells):
             block = np.where(covered[j * k:(j + 1) * k, i * k:(i + 1) * k], heights[j * k:(j + 1) * k, i * k:(i + 1) * k],
                              -np.inf)
-            if np.isfinite(block.max()):  # each of the cell's corners reaches its highest crown texel
-                assert grid[j:j + 2, i:i + 2].min() >= block.max() - 1e-4
+            if np.isfinite(block.max()):  # each of the cell's corners lies within its crowns' height range
+                assert grid[j:j + 2, i:i + 2].min() >= block[np.isfinite(block)].min() - 1e-4
+    # a vertex takes the highest crown texel within half a cell of it
+    j, i = 5, 9
+    win = np.where(covered[j * k - 2:j * k + 2, i * k - 2:i * k + 2], heights[j * k - 2:j * k + 2, i * k - 2:i * k + 2],
+                   -np.inf)
+    assert grid[j, i] == pytest.approx(win.max(), abs=1e-4)
     # the clearing's cells have no triangles, every other cell two
     used_cells = {(int(a) // (cells + 1), int(a) % (cells + 1)) for a in tris[:, 0]}
     assert all(i >= 4 for _, i in used_cells) and len(tris) == 2 * (cells - 4) * cells
