@@ -205,11 +205,13 @@ class Scene:
             # Plants give way to their tile's surface by the distance and dip of their crown's top, as
             # its fragments do in surface.frag: the clouds' alpha threshold rises as the surface
             # shows, and they are gone where it is whole
-            with_surface = np.repeat([d for _, d in floors], [n for n, _ in floors])
-            top_y = pos[:, 1] + self.heights[sp] * scale
-            top_d = np.linalg.norm(pos + np.outer(self.heights[sp] * scale, [0.0, 1.0, 0.0]) - cam, axis=1)
-            t_p = np.where(with_surface, self.lod.surface_fade_t(top_d, cam[1] - top_y, focal_px,
-                                                                 self.world.tile_size), 0.0)
+            ws = np.flatnonzero(np.repeat([d for _, d in floors], [n for n, _ in floors]))
+            t_p = np.zeros(len(pos))
+            if len(ws):  # only the plants of tiles with a surface drawn (a walk has none: no cost)
+                top = pos[ws].astype(np.float64)
+                top[:, 1] += self.heights[sp[ws]] * scale[ws]
+                t_p[ws] = self.lod.surface_fade_t(np.linalg.norm(top - cam, axis=1), cam[1] - top[:, 1],
+                                                  focal_px, self.world.tile_size)
             floor = 0.5 + 0.5 * t_p
             size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
             alive = (size_px >= self.lod.min_pixels) & (t_p < 1.0)
