@@ -59,6 +59,8 @@ def main(argv=None) -> int:
     ap.add_argument("--save-every", type=int, default=1, help="write every n-th frame as PNG (0: none)")
     ap.add_argument("--lighting", choices=("normal", "prelit", "color"), default="normal")
     ap.add_argument("--debug-lod", action="store_true", help="colour plants and tiles by LOD class")
+    ap.add_argument("--no-surfaces", action="store_true",
+                    help="no canopy surfaces: tiles looked down on keep their plants (the frames of before)")
     ap.add_argument("--no-shadows", action="store_true",
                     help="no sun shadow map (plants on plants and on the ground); the picture of before")
     ap.add_argument("--samples", type=int, default=None,
@@ -98,7 +100,8 @@ def main(argv=None) -> int:
 def render_options(args):
     """The renderer's options the command line asks for."""
     from .renderer import RenderOptions
-    return RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod, shadows=not args.no_shadows)
+    return RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod, shadows=not args.no_shadows,
+                         surfaces=not args.no_surfaces)
 
 
 def run(args, url: str, out: Path, beat: Heartbeat) -> int:

@@ -181,10 +181,11 @@ def test_the_servers_reason_is_its_error_line_or_its_exception(tmp_path):
     assert log_reason(log) is None and log_reason(tmp_path / "missing.log") is None
 
 
-@pytest.mark.parametrize("flags, shadows", [([], True), (["--no-shadows"], False)])
-def test_no_shadows_turns_the_shadow_map_off(flags, shadows, monkeypatch):
+@pytest.mark.parametrize("flags, shadows, surfaces", [([], True, True), (["--no-shadows"], False, True),
+                                                       (["--no-surfaces"], True, False)])
+def test_no_shadows_and_no_surfaces_turn_them_off(flags, shadows, surfaces, monkeypatch):
     seen = {}
     monkeypatch.setattr(cli, "wait_for_server", lambda url, wait: None)
     monkeypatch.setattr(cli, "run", lambda args, url, out, beat: 0 if seen.setdefault("opt", cli.render_options(args)) else 1)
     assert cli.main(["--server", "127.0.0.1:9", "--headless", *flags]) == 0
-    assert seen["opt"].shadows is shadows
+    assert seen["opt"].shadows is shadows and seen["opt"].surfaces is surfaces
