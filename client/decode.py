@@ -20,7 +20,7 @@ from shared.cloud.asset import BillboardCloud
 from shared.render.canopy import card_fill, cloud_canopy, far_tile_canopy
 from shared.wire.instances import decode_instances
 from shared.wire.messages import TileRef
-from shared.world.far_tile import decode_far_plants, decode_far_tile, is_plant_list, merge_far_tile
+from shared.world.far_tile import decode_far_plants, decode_far_tile, far_species_mask, is_plant_list, merge_far_tile
 
 log = logging.getLogger("cloudforest.client")
 
@@ -61,8 +61,13 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, surface_c
         lo = p.positions.min(0) - [reach, 0.5, reach] if len(p) else np.zeros(3)
         hi = p.positions.max(0) + [reach, 2 * reach, reach] if len(p) else np.ones(3)
         nbytes = sum(a.nbytes for a in payload.values())
-        if len(p):  # 2 to 20 ms a tile: here, not on the render thread when its surface is baked
-            surface = merge_far_tile(surface_clouds, p.positions, p.rotation, p.scale, p.species)
+        # the plants a canopy surface holds: those a level-0 far tile would (the ground's small
+        # plants stay plants, and would cost a few kB each merged); 2 to 20 ms a tile, here and
+        # not on the render thread when its surface is baked
+        keep = far_species_mask(heights, 0)[p.species]
+        if keep.any():
+            surface = merge_far_tile(surface_clouds, p.positions[keep], p.rotation[keep], p.scale[keep],
+                                     p.species[keep])
             nbytes += surface.nbytes
     elif ref.kind == "far":
         payload = decode_far_tile(data, coarse)

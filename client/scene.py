@@ -17,6 +17,7 @@ from shared.wire.messages import TileRef
 from shared.world.tiles import NEAR, LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction
 from shared.plant.species import get_species
+from shared.world.far_tile import far_species_mask
 
 from .shadow_casters import ShadowCasters
 
@@ -31,6 +32,7 @@ class Tile:
     bounds: np.ndarray    # (2, 3) box, for culling
     canopy: tuple | None = None  # a far or horizon tile's leaf-area grid (client.decode)
     surface: object = None       # an instance tile's plants as a FarTile, for its canopy surface (client.decode)
+    all_in_surface: bool | None = None  # every plant of a species the surface holds (Scene, cached)
 
 
 @dataclass
@@ -95,6 +97,8 @@ class Scene:
         # Small plants switch to billboards early: their geometry is dense and their
         # parallax small (the paper's last open problem is exactly this cost).
         self.near = np.clip(1.5 * self.heights, 4.0, lod.plant_near)
+        # the species a canopy surface holds (client/decode.py): small plants stay plants under it
+        self.in_surface = far_species_mask(self.heights, 0)
         self.band = np.maximum(lod.plant_band_ratio * self.near, 3.0)
         self.bytes = 0
 
@@ -136,6 +140,12 @@ class Scene:
         return list(self.tiles)
 
     # ---- per frame -------------------------------------------------------------------
+    def _all_in_surface(self, tile: Tile) -> bool:
+        """Whether every plant of an instance tile is of a species its canopy surface holds (cached)."""
+        if tile.all_in_surface is None:
+            tile.all_in_surface = bool(self.in_surface[tile.payload["species"]].all())
+        return tile.all_in_surface
+
     def surface_tiles(self, refs: list, camera_pos, focal_px: float, surfaces: dict) -> tuple[np.ndarray, np.ndarray]:
         """Which of tiles ``refs`` draw their canopy surface and which need no plant of theirs: (N,)
         bool each. ``surfaces``: ref -> (the surface's (2, 3) box, the height 90 % of its crowns'
@@ -191,8 +201,8 @@ class Scene:
                     continue
                 if d:
                     out.surfaces.append((k, 1.0))
-                if d and a:
-                    continue  # the surface alone
+                if d and a and self._all_in_surface(self.tiles[k]):
+                    continue  # the surface alone (its small plants, if any, still go through below)
                 if lod != NEAR:  # the near ring is never culled: it is what hides the rest
                     out.middle.append((k, self.tiles[k].bounds))
                 if k not in hidden:
@@ -205,7 +215,7 @@ class Scene:
             # Plants give way to their tile's surface by the distance and dip of their crown's top, as
             # its fragments do in surface.frag: the clouds' alpha threshold rises as the surface
             # shows, and they are gone where it is whole
-            ws = np.flatnonzero(np.repeat([d for _, d in floors], [n for n, _ in floors]))
+            ws = np.flatnonzero(np.repeat([d for _, d in floors], [n for n, _ in floors]) & self.in_surface[sp])
             t_p = np.zeros(len(pos))
             if len(ws):  # only the plants of tiles with a surface drawn (a walk has none: no cost)
                 top = pos[ws].astype(np.float64)

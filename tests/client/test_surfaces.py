@@ -145,3 +145,31 @@ def test_surface_distance_follows_the_camera_and_is_clamped():
     with pytest.raises(ValueError, match="surface_fade"):
         LodConfig(surface_fade=1.5)
     assert LodConfig.from_dict(LodConfig(surface_texels=128).to_dict()).surface_texels == 128
+
+
+def test_small_plants_stay_plants_under_a_surface():
+    """The ground's small plants are not baked into surfaces (client.decode): they keep drawing."""
+    world = load_world("mixed-300")
+    scene = Scene(world, LodConfig(min_pixels=1.0))  # the fern far off stays above the pixel cull
+    small = int(np.argmin(scene.heights))
+    tall = int(np.argmax(scene.heights))
+    assert not scene.in_surface[small] and scene.in_surface[tall]
+    n, distance = 6, 3 * 45.0
+    pos = np.column_stack([np.linspace(-2, 2, n), np.zeros(n), np.full(n, distance + 2.0)]).astype(np.float32)
+    species = np.array([small, tall] * (n // 2))
+    payload = {"pos": pos, "scale": np.ones(n, np.float32), "cos": np.ones(n, np.float32),
+               "sin": np.zeros(n, np.float32), "species": species}
+    ref = TileRef(0, 0, 1, "instances")
+    box = np.array([[-25.0, 0.0, distance], [25.0, 10.0, distance + 50.0]])
+    scene.tiles[ref] = Tile(ref, 1, payload, 0, box)
+    scene.set_tileset([[0, 0, 1, "instances", 1, distance]])
+    view = Camera(position=(0.0, 80.0, 0.0), target=(0.0, 50.0, distance), fov=60.0, far=3000.0)
+    frame = scene.frame(view.position, view.projection(1.0) @ view.view(), FOCAL, surfaces={ref: (box, 10.0)})
+    drawn = [r for lv in frame.billboards for r in lv if r is not None]
+    rows = np.concatenate(drawn) if drawn else np.zeros((0, 7))
+    assert [s for _, s in frame.surfaces] == [1.0]
+    # the small plants alone are left, whole
+    kept_small = sum(len(r) for r in frame.billboards[small] if r is not None)
+    kept_tall = sum(len(r) for r in frame.billboards[tall] if r is not None)
+    assert kept_tall == 0 and kept_small == n // 2 == len(rows)
+    assert np.all(rows[:, 6] == pytest.approx(0.5))
