@@ -98,7 +98,7 @@ def timed(ctx, fn):
     return out, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
 
 
-def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None, surfaces=True):
+def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None, surfaces=False):
     path = CameraPath.load(path or name)
     w, h = size
     aspect, px = w / h, w * h
@@ -261,7 +261,7 @@ def main():
     ap.add_argument("--cloud-switch", default=None,
                     help="override the LOD config's cloud_switch_px, e.g. 400,200,60 (the chain's switch heights)")
     ap.add_argument("--path", default=None, help="fly this camera path file instead of each world's own")
-    ap.add_argument("--no-surfaces", action="store_true", help="no canopy surfaces (the frames of before)")
+    ap.add_argument("--surfaces", action="store_true", help="canopy surfaces for tiles looked down on (opt-in)")
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     pictures = Path(args.pictures) if args.pictures else None
@@ -273,14 +273,14 @@ def main():
     rows, passes = [], []
     with LocalServer(Path("/tmp/cloudforest-frame-budget-server.log"), cache=args.cache, workers=1) as server:
         for name in args.worlds.split(","):
-            client = ForestClient(server.url, ctx, world=name)
+            client = ForestClient(server.url, ctx, world=name, surfaces=args.surfaces)
             client.wait_ready(timeout=900)
             if args.cloud_switch:
                 client.scene.lod = replace(client.scene.lod,
                                            cloud_switch_px=tuple(float(v) for v in args.cloud_switch.split(",")))
             for size in sizes:
                 r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures,
-                           shadows=not args.no_shadows, path=args.path, surfaces=not args.no_surfaces)
+                           shadows=not args.no_shadows, path=args.path, surfaces=args.surfaces)
                 rows += r
                 passes += p
             client.close()

@@ -31,11 +31,12 @@ class ForestClient:
 
     ``ctx`` is the caller's moderngl context (a window's or a standalone EGL one);
     ``memory_bytes`` bounds the decoded tiles on hand, ``upload_budget`` the GPU bytes
-    uploaded per frame.
+    uploaded per frame; ``surfaces`` bakes canopy surfaces for the tiles the camera looks down
+    on (draw them with ``RenderOptions(surfaces=True)``).
     """
 
     def __init__(self, server_url: str, ctx, world: str | None = None, cache_dir=None,
-                 memory_bytes: int = 512 << 20, upload_budget: int = 6 << 20):
+                 memory_bytes: int = 512 << 20, upload_budget: int = 6 << 20, surfaces: bool = False):
         self.server_url = server_url.rstrip("/")
         ws_url = "ws" + self.server_url[4:] + "/ws" if self.server_url.startswith("http") else self.server_url
         self.ctx = ctx
@@ -44,6 +45,7 @@ class ForestClient:
         self.scene: Scene | None = None
         self.memory_bytes = memory_bytes
         self.upload_budget = upload_budget
+        self.surfaces = bool(surfaces)
         self.welcome = None
         self.errors: list[dict] = []
         self.tileset_seq = 0
@@ -160,7 +162,7 @@ class ForestClient:
         instance and far tiles reaching beyond 0.8 x the surface distance, with the eye above the
         middle of their crowns' height range (from below, their surface never shows)."""
         cam = self._last_cam
-        if cam is None or self.renderer.far_pass is None:
+        if not self.surfaces or cam is None or self.renderer.far_pass is None:
             return {}
         ts = self.scene.world.tile_size
         start = 0.8 * self.scene.lod.surface_distance(cam.focal_px, ts)

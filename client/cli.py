@@ -59,8 +59,9 @@ def main(argv=None) -> int:
     ap.add_argument("--save-every", type=int, default=1, help="write every n-th frame as PNG (0: none)")
     ap.add_argument("--lighting", choices=("normal", "prelit", "color"), default="normal")
     ap.add_argument("--debug-lod", action="store_true", help="colour plants and tiles by LOD class")
-    ap.add_argument("--no-surfaces", action="store_true",
-                    help="no canopy surfaces: tiles looked down on keep their plants (the frames of before)")
+    ap.add_argument("--surfaces", action="store_true",
+                    help="canopy surfaces for tiles looked down on: about 2x the frame rate over a forest seen "
+                         "from above, a foil-like canopy at grazing angles (docs/results.md, frame budget)")
     ap.add_argument("--no-shadows", action="store_true",
                     help="no sun shadow map (plants on plants and on the ground); the picture of before")
     ap.add_argument("--samples", type=int, default=None,
@@ -101,7 +102,7 @@ def render_options(args):
     """The renderer's options the command line asks for."""
     from .renderer import RenderOptions
     return RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod, shadows=not args.no_shadows,
-                         surfaces=not args.no_surfaces)
+                         surfaces=args.surfaces)
 
 
 def run(args, url: str, out: Path, beat: Heartbeat) -> int:
@@ -132,7 +133,7 @@ def run_headless(args, url: str, out: Path, options, beat: Heartbeat) -> int:
                f"{client.assets.requests} assets downloaded ({client.assets.downloaded / 1e6:.1f} MB), "
                f"{server_bakes(url)} (a first run bakes every species' clouds)")
     ctx = create_context(window=False)
-    client = ForestClient(url, ctx, world=args.world, cache_dir=args.client_cache)
+    client = ForestClient(url, ctx, world=args.world, cache_dir=args.client_cache, surfaces=args.surfaces)
     try:
         client.wait_ready()
         name = client.scene.world.name

@@ -50,7 +50,8 @@ class RenderOptions:
     middle: bool = True
     far: bool = True
     horizon: bool = True
-    surfaces: bool = True         # canopy surfaces for tiles seen from above (shared/render/surface.py)
+    surfaces: bool = False        # canopy surfaces for tiles seen from above (shared/render/surface.py;
+                                  # opt-in: across the canopy they read as foil, docs/results.md)
     terrain: bool = True
     lighting: str = "normal"      # normal | prelit | color
     debug_lod: bool = False

@@ -81,7 +81,7 @@ def run_window(url: str, world: str | None, size: tuple[int, int], options: Rend
     glfw.make_context_current(win)
     glfw.swap_interval(0)
     ctx = moderngl.create_context()
-    client = ForestClient(url, ctx, world=world, cache_dir=cache_dir)
+    client = ForestClient(url, ctx, world=world, cache_dir=cache_dir, surfaces=options.surfaces)
     overlay = Overlay(ctx)
     try:
         client.wait_ready()

@@ -50,7 +50,7 @@ def test_surface_covers_what_the_plants_cover_seen_from_above(gl_ctx, setup):
     lo, hi = tile.bounds
     assert hi[1] - 0.6 <= g.bounds[1, 1] <= hi[1] + 0.6, "the surface reaches the crowns' top"
     assert lo[1] <= g.top <= g.bounds[1, 1]
-    opt = RenderOptions(terrain=False, horizon=False, occlusion=False, shadows=False, fog_density=0.0)
+    opt = RenderOptions(terrain=False, horizon=False, occlusion=False, shadows=False, fog_density=0.0, surfaces=True)
     empty = top_view(gl_ctx, renderer, Frame([None], [[None]]), opt)
     plants = top_view(gl_ctx, renderer, Frame([None], [[None]], far=[(ref, 0.5)]), opt)
     surface = top_view(gl_ctx, renderer, Frame([None], [[None]], surfaces=[(ref, 1.0)], surface_ramp=(0.0, 1.0, 0.0, 1.0)), opt)

@@ -181,9 +181,9 @@ def test_the_servers_reason_is_its_error_line_or_its_exception(tmp_path):
     assert log_reason(log) is None and log_reason(tmp_path / "missing.log") is None
 
 
-@pytest.mark.parametrize("flags, shadows, surfaces", [([], True, True), (["--no-shadows"], False, True),
-                                                       (["--no-surfaces"], True, False)])
-def test_no_shadows_and_no_surfaces_turn_them_off(flags, shadows, surfaces, monkeypatch):
+@pytest.mark.parametrize("flags, shadows, surfaces", [([], True, False), (["--no-shadows"], False, False),
+                                                       (["--surfaces"], True, True)])
+def test_no_shadows_and_surfaces_flags(flags, shadows, surfaces, monkeypatch):
     seen = {}
     monkeypatch.setattr(cli, "wait_for_server", lambda url, wait: None)
     monkeypatch.setattr(cli, "run", lambda args, url, out, beat: 0 if seen.setdefault("opt", cli.render_options(args)) else 1)
