@@ -73,15 +73,14 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, surface_c
         payload = decode_far_tile(data, coarse)
         lo, hi = payload.bounds
         nbytes = payload.nbytes
-        if len(payload.indices):
+        if len(payload.indices):  # 7 to 9 ms a tile: here, not on the render thread at upload
+            canopy = far_tile_canopy(payload, fills)
             if is_plant_list(data):
                 _, pos, rot, scale, species = decode_far_plants(data)
                 surface = merge_far_tile(surface_clouds, pos, rot, scale, species)
                 nbytes += surface.nbytes
             else:
                 surface = payload
-        if len(payload.indices):  # 7 to 9 ms a tile: here, not on the render thread at upload
-            canopy = far_tile_canopy(payload, fills)
     elif ref.kind == "horizon":
         payload = BillboardCloud.from_bytes(data)
         c = payload.corners.reshape(-1, 3)

@@ -148,9 +148,7 @@ class ForestRenderer:
         self.species = []
 
     def _release_surfaces(self) -> None:
-        for g in self.surfaces.values():
-            if g is not None:
-                self.surface_pass.release(g)
+        self.surface_pass.release_all()
         self.surfaces = {}
 
     def has_surface(self, ref) -> bool:
@@ -372,7 +370,6 @@ class ForestRenderer:
         self.cloud_pass.release_all()
         self.terrain_pass.release_all()
         self._release_surfaces()
-        self.surface_pass.release_all()
         self.sky_vao.release()
         self.culler.release()
         self.shadow_map.release()

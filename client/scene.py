@@ -181,7 +181,7 @@ class Scene:
         camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m;
         ``hidden``: instance tiles an occlusion test found hidden (left out); ``surfaces``:
         {TileRef: ((2, 3) box, crown top y)} of the canopy surfaces on hand (the renderer's), which replace
-        their tile's plants or far tile where :meth:`surface_shares` says.
+        their tile's plants or far tile where :meth:`surface_tiles` says.
         All plants of the visible instance tiles go through one vectorised pass.
         """
         surfaces = surfaces or {}

@@ -33,10 +33,10 @@ void main() {
     // filtering is 200x slower on llvmpipe); what that aliases is leaf-scale noise, as the plants'.
     vec2 px = v_uv * vec2(textureSize(texture0, 0));
     float lod = max(0.0, log2(min(length(dFdx(px)), length(dFdy(px)))));
-    // The crossfade, then coverage: everything below is wasted on a dropped fragment.
-    // as the plants' clouds fade out by the distance and dip of their crowns' tops (client/scene.py,
-    // LodConfig.surface_fade_t); the surface is whole by the middle of the ramps, so that it is
-    // there wherever the thinning clouds leave a hole
+    // The crossfade, then coverage: everything below is wasted on a dropped fragment. The share
+    // follows the distance and dip, as the plants' clouds fade out by those of their crowns' tops
+    // (client/scene.py, LodConfig.surface_fade_t); the surface is whole by the middle of the
+    // ramps, so that it is there wherever the thinning clouds leave a hole.
     vec3 ray = v_world - camera_pos;
     float d = length(ray);
     float dip = degrees(asin(clamp(-ray.y / max(d, 1e-6), -1.0, 1.0)));
@@ -49,16 +49,15 @@ void main() {
     vec3 view_dir = normalize(camera_pos - v_world);
     vec3 vis = textureLod(texture2, v_uv, lod).rgb * inv;
     vec4 relief = texture(texture3, v_uv);
-    vec2 g = relief.ba * 2.0 - 1.0;
-    vec3 n_field = vec3(g.x, sqrt(max(1.0 - dot(g, g), 0.0)), g.y);
 #if LIGHTING == 0
     // the leaves' own normal: the crowns' slopes away from the sun are in the relief's shadow
     vec3 n = normalize(textureLod(texture1, v_uv, lod).rgb * inv * 2.0 - 1.0);
 #else
-    vec3 n = n_field;
+    vec2 g = relief.ba * 2.0 - 1.0;   // the height field's own normal
+    vec3 n = vec3(g.x, sqrt(max(1.0 - dot(g, g), 0.0)), g.y);
 #endif
-    // the gradient was turned into the world's frame by the bake; the relief adds the other crowns
-    // No highlight: the bake's normals are smoother than leaves' (mipmapped, a texel holds several),
+    // The sun gradient was turned into the world's frame by the bake; the relief adds the other
+    // crowns. No highlight: the bake's normals are smoother than leaves' (mipmapped, a texel holds several),
     // so the leaves' scattered glints would add up to one sheen across the crowns, as on foil.
     vec3 c = shade(srgb_to_linear(albedo.rgb * inv), n, view_dir, 0.0, leaf_material.y,
                    leaf_material.z, true, plant_shadow(v_world, n), vis.r * relief.r,

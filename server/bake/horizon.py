@@ -17,11 +17,10 @@ import numpy as np
 
 from shared.cloud.asset import BillboardCloud
 from shared.cloud.dither import dither_alpha
-from shared.gl.shaders import load_program
 from shared.gl.upload import set_uniforms
 from shared.render.camera import look_at, orthographic
 from shared.render.passes.far_tiles import FarTilePass
-from shared.world.far_tile import VERTEX_FORMAT, FarTile
+from shared.world.far_tile import FarTile
 
 from .atlas import dilate, layout, nearest_inside
 from .gl_objects import GLObjects
@@ -59,12 +58,7 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
     ext = np.array([[np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[3] - c[0])] for c, _, _ in quads])
     atlas = 1 << int(np.ceil(np.log2(texels * np.sqrt(len(quads) * 1.3))))
     rects, density = layout(ext, atlas_size=atlas, padding=2)
-    prog = load_program(ctx, "far_tile.vert", "far_tile.frag", {"BAKE": 1})
-    with GLObjects() as gl:
-        gpu = far_pass.upload(tile)
-        gl.callback(far_pass.release, gpu)
-        vao = gl.own(ctx.vertex_array(prog, [(gpu.vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
-                                              "in_layer", "in_rotation")], gpu.ibo, skip_errors=True))
+    with GLObjects() as gl, far_pass.baking(tile) as (prog, draw):
         atts = [gl.own(ctx.texture((atlas, atlas), 4)) for _ in range(3)]
         depth = gl.own(ctx.depth_renderbuffer((atlas, atlas)))
         fbo = gl.own(ctx.framebuffer(atts, depth))
@@ -72,11 +66,6 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
         fbo.clear(0, 0, 0, 0, depth=1.0)
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.CULL_FACE)
-        for i, t in enumerate(far_pass.textures):
-            t.use(i)
-        lo, hi = tile.bounds.astype(np.float64)
-        set_uniforms(prog, {"texture0": 0, "texture1": 1, "texture2": 2, "alpha_cutoff": 0.5, "tile_min": lo, "tile_size": hi - lo,
-                            "camera_pos": 0.5 * (lo + hi)})
         for (corners, n, half), (x, y, w, h) in zip(quads, rects):
             centre = corners.mean(0)
             u = corners[1] - corners[0]
@@ -87,7 +76,7 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
             set_uniforms(prog, {"m_proj": orthographic(np.linalg.norm(u) / 2, np.linalg.norm(v) / 2, 0.0, 2 * reach),
                                 "m_view": view, "slice_normal": n, "camera_pos": centre + n * 1e4})
             ctx.viewport = (int(x), int(y), int(w), int(h))
-            vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+            draw()
         imgs = [np.frombuffer(a.read(alignment=1), np.uint8).reshape(atlas, atlas, 4)[::-1].copy() for a in atts]
     color, normal, visibility = imgs
     mask = color[..., 3] > 0

@@ -1,6 +1,7 @@
 """Draw merged far tiles: one draw call per tile, species atlases in a texture array."""
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import moderngl
@@ -98,6 +99,27 @@ class FarTilePass:
         set_uniforms(self.prog, {"tile_min": lo, "tile_size": hi - lo, "alpha_cutoff": cutoff})
         gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         return 1
+
+    @contextmanager
+    def baking(self, tile: FarTile):
+        """``tile`` uploaded for a bake and the species arrays bound: yields (the ``BAKE`` program, a
+        callable that draws the tile). The program writes albedo, world normal and visibility to
+        three targets (horizon slices, canopy surfaces); the caller sets its view and projection
+        (and ``slice_normal``, ``camera_pos``); the tile is released afterwards."""
+        prog = load_program(self.ctx, "far_tile.vert", "far_tile.frag", {"BAKE": 1})
+        gpu = self.upload(tile)
+        vao = self.ctx.vertex_array(prog, [(gpu.vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
+                                            "in_layer", "in_rotation")], gpu.ibo, skip_errors=True)
+        try:
+            for i, t in enumerate(self.textures):
+                t.use(i)
+            lo, hi = gpu.bounds
+            set_uniforms(prog, {"texture0": 0, "texture1": 1, "texture2": 2, "alpha_cutoff": 0.5,
+                                "tile_min": lo, "tile_size": hi - lo})
+            yield prog, lambda: vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        finally:
+            vao.release()
+            self.release(gpu)
 
     def release(self, gpu: GpuFarTile) -> None:
         """Release one uploaded tile."""

@@ -24,7 +24,7 @@ from shared.render.surface import (CELLS, bake_box, depth_heights, front_to_back
 
 RELIEF_TEXELS = 128   # the relief's resolution: 0.4 to 0.5 m for a 50 m tile, crowns 3 to 8 m across
 SUN_TOLERANCE = 0.9998  # cos of the sun's move (about 1 degree) after which a surface's relief is redone
-from shared.world.far_tile import VERTEX_FORMAT, FarTile
+from shared.world.far_tile import FarTile
 
 
 @dataclass
@@ -43,6 +43,7 @@ class GpuSurface:
     heights: np.ndarray = None        # (R, R) the relief's heights, for a new sun
     texel: float = 1.0                # metres a relief texel
     sun: tuple = (0.0, 1.0, 0.0)      # the sun direction the relief's sun channel was made for
+    relief_data: np.ndarray = None    # (R, R, 4) uint8: the relief as uploaded (a new sun redoes channel 1)
 
     @property
     def nbytes(self) -> int:
@@ -64,7 +65,6 @@ class SurfacePass:
         self.cells = cells
         self.sun = tuple(Light().sun_dir)   # the light the next bakes' relief is made for (the renderer's last)
         self._surfaces: list[GpuSurface] = []
-        self._relief_data: dict = {}  # id(GpuSurface) -> (R, R, 4) uint8, its relief on the CPU side
 
     def program(self, mode: str):
         """The surface program of a lighting mode (``color``: the up normal, no normal texture)."""
@@ -79,51 +79,41 @@ class SurfacePass:
         bottom = float(tile.bounds[0][1]) - 0.5
         top = float(tile.bounds[1][1]) + 0.5
         centre = np.array([lo_xz[0] + side / 2, top, lo_xz[1] + side / 2])
-        prog = load_program(ctx, "far_tile.vert", "far_tile.frag", {"BAKE": 1})
-        gpu = far_pass.upload(tile)
-        vao = ctx.vertex_array(prog, [(gpu.vbo, VERTEX_FORMAT, "in_position", "in_texcoord_0", "in_normal",
-                                       "in_layer", "in_rotation")], gpu.ibo, skip_errors=True)
         atts = [ctx.texture((texels, texels), 4) for _ in range(3)]
         depth = ctx.depth_texture((texels, texels))
         fbo = ctx.framebuffer(atts, depth)
         try:
-            fbo.use()
-            ctx.viewport = (0, 0, texels, texels)
-            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            ctx.enable(moderngl.DEPTH_TEST)
-            ctx.depth_func = "<"
-            ctx.disable(moderngl.CULL_FACE)
-            for i, t in enumerate(far_pass.textures):
-                t.use(i)
-            lo, hi = tile.bounds.astype(np.float64)
-            # row 0 of the image (GL's bottom) at the box's largest z: up on screen is -z
-            set_uniforms(prog, {"texture0": 0, "texture1": 1, "texture2": 2, "alpha_cutoff": 0.5,
-                                "tile_min": lo, "tile_size": hi - lo, "slice_normal": (0.0, 1.0, 0.0),
-                                "camera_pos": centre + [0.0, 1e4, 0.0],
-                                "m_view": look_at(centre, centre - [0.0, 1.0, 0.0], up=(0.0, 0.0, -1.0)),
-                                "m_proj": orthographic(side / 2, side / 2, 0.0, top - bottom)})
-            vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
-            d = np.frombuffer(depth.read(), np.float32).reshape(texels, texels)
+            with far_pass.baking(tile) as (prog, draw):
+                fbo.use()
+                ctx.viewport = (0, 0, texels, texels)
+                fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+                ctx.enable(moderngl.DEPTH_TEST)
+                ctx.depth_func = "<"
+                ctx.disable(moderngl.CULL_FACE)
+                # row 0 of the image (GL's bottom) at the box's largest z: up on screen is -z
+                set_uniforms(prog, {"slice_normal": (0.0, 1.0, 0.0), "camera_pos": centre + [0.0, 1e4, 0.0],
+                                    "m_view": look_at(centre, centre - [0.0, 1.0, 0.0], up=(0.0, 0.0, -1.0)),
+                                    "m_proj": orthographic(side / 2, side / 2, 0.0, top - bottom)})
+                draw()
+                d = np.frombuffer(depth.read(), np.float32).reshape(texels, texels)
         finally:
             # callers bind their own target before they draw; the window's is the screen
             if ctx.screen is not None:
                 ctx.screen.use()
-            for obj in (vao, fbo, depth):
+            for obj in (fbo, depth):
                 obj.release()
-            far_pass.release(gpu)
         heights, covered = depth_heights(d, top, bottom)
         if not covered.any():
             for t in atts:
                 t.release()
             return None
         verts, tris = surface_mesh(heights, covered, lo_xz, side, floor=bottom, cells=self.cells)
-        for t in atts:
+        for i, t in enumerate(atts):
             t.repeat_x = t.repeat_y = False
             t.build_mipmaps()
-            t.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            # colour trilinear; normal and visibility the nearest mip level, not two (4 ns a fetch, not 13)
+            t.filter = (moderngl.LINEAR_MIPMAP_LINEAR if i == 0 else moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
             t.anisotropy = default_anisotropy(ctx)  # seen at grazing angles: blur along one axis only
-        for t in atts[1:]:  # normal and visibility: the nearest mip level, not two (4 ns a fetch, not 13)
-            t.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
         vbo = ctx.buffer(verts.tobytes())
         ibo = ctx.buffer(front_to_back_orders(tris, self.cells).tobytes())   # 8 orders, one after the other
         vao = ctx.vertex_array(self.program("normal"), [(vbo, "3f 2f", "in_position", "in_texcoord_0")], ibo)
@@ -139,13 +129,13 @@ class SurfacePass:
         return s
 
     def _write_relief(self, s: GpuSurface, sky: bool = False) -> None:
-        data = np.empty(s.heights.shape + (4,), np.uint8) if sky else self._relief_data[id(s)]
         if sky:
             n = height_normals(s.heights, s.texel)
-            data[..., 0] = np.round(255 * sky_openness(s.heights, s.texel))
-            data[..., 2] = np.round(127.5 + 127.5 * n[..., 0])
-            data[..., 3] = np.round(127.5 + 127.5 * n[..., 2])
-            self._relief_data[id(s)] = data
+            s.relief_data = np.empty(s.heights.shape + (4,), np.uint8)
+            s.relief_data[..., 0] = np.round(255 * sky_openness(s.heights, s.texel))
+            s.relief_data[..., 2] = np.round(127.5 + 127.5 * n[..., 0])
+            s.relief_data[..., 3] = np.round(127.5 + 127.5 * n[..., 2])
+        data = s.relief_data
         data[..., 1] = np.round(255 * sun_openness(s.heights, s.texel, s.sun))
         s.relief.write(data.tobytes())
         s.relief.build_mipmaps()
@@ -195,7 +185,6 @@ class SurfacePass:
         """Release one surface."""
         for obj in (gpu.vao, gpu.vbo, gpu.ibo, *gpu.textures, gpu.relief):
             obj.release()
-        self._relief_data.pop(id(gpu), None)
         if gpu in self._surfaces:
             self._surfaces.remove(gpu)
 
