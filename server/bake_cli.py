@@ -186,6 +186,7 @@ def main(argv=None) -> int:
     """Entry point of ``cloudforest-bake``; returns the exit status (2 on bad input)."""
     from server.quality_report import QUICK
     from shared.cloud.billboards import METHODS
+    from shared.cloud.params import DEFAULTS
     QUICK_HELP = ', '.join(f'{k} {v}' for k, v in QUICK.items())
     parser = argparse.ArgumentParser(prog="cloudforest-bake", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -197,10 +198,12 @@ def main(argv=None) -> int:
 
     p = sub.add_parser("cloud", help="build and bake a billboard cloud: asset, GLB, atlas and preview PNGs")
     _plant_args(p)
-    p.add_argument("--method", default="hierarchy", choices=METHODS)
-    p.add_argument("--billboards", type=int, default=64, help="billboard budget (default 64)")
-    p.add_argument("--atlas", type=int, default=1024,
-                   help="largest atlas side in texels, a power of two; it shrinks to what the budget needs (default 1024)")
+    p.add_argument("--method", default=DEFAULTS["method"], choices=METHODS)
+    p.add_argument("--billboards", type=int, default=DEFAULTS["n_billboards"],
+                   help=f"billboard budget (default {DEFAULTS['n_billboards']})")
+    p.add_argument("--atlas", type=int, default=DEFAULTS["atlas_size"],
+                   help="largest atlas side in texels, a power of two; it shrinks to what the budget needs "
+                        f"(default {DEFAULTS['atlas_size']})")
     p.add_argument("--views", type=int, default=16, help="views for the quality numbers, 0 for none (default 16)")
     p.add_argument("--out", default="out/cloud")
     p.set_defaults(func=cmd_cloud)

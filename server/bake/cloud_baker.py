@@ -44,7 +44,7 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     plans, info = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
                                   flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
                                   box_method=p["box_method"], refine=p["refine"],
-                                  texels=(p["atlas_size"] ** 2, target))
+                                  texels=(p["atlas_size"] ** 2, target), trunk_pair_from=p["trunk_pair_from"])
     timings["plan_s"] = time.perf_counter() - t0
     if progress:
         progress("plan", 1, 1)
@@ -65,11 +65,15 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     mask = color[..., 3] > 0
     alpha = dither_alpha(mask)
     near = nearest_inside(mask)
+    color_raw = color
     color = np.dstack([dilate(color[..., :3], mask, near), alpha])
     prelit = np.dstack([dilate(prelit[..., :3], mask, near), alpha])
-    # The back shows where the front does: same coverage, its own colour.
-    back_mask = back[..., 3] > 0
-    back = np.dstack([dilate(back[..., :3], back_mask, nearest_inside(back_mask)), alpha])
+    # The back shows where the front does: same coverage, its own colour. Where its own bake
+    # missed a texel the front covers (an edge rasterised a texel apart), the front's colour
+    # fills in, so the front's nearest texels serve both: one distance transform, not two
+    # (0.4 to 0.8 s of a 2048 atlas).
+    back = np.where(back[..., 3:] > 0, back, color_raw)
+    back = np.dstack([dilate(back[..., :3], mask, near), alpha])
     normal = dilate(normal, mask, near)
     visibility = np.dstack([dilate(visibility[..., :3], mask, near), alpha])
     timings["post_s"] = time.perf_counter() - t0
@@ -184,7 +188,9 @@ def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, turn_leave
     # front's texel; only its colour is kept.
     for side in (1.0, -1.0):
         depth_tex.use(1)
-        atts = [gl.own(ctx.texture((size, size), 4)) for _ in range(3)]
+        # The back keeps only its colour: outputs without an attachment are dropped, and at
+        # 2048 texels a side every attachment cleared and written costs.
+        atts = [gl.own(ctx.texture((size, size), 4)) for _ in range(3 if side > 0 else 1)]
         if side > 0:
             atts.append(gl.own(ctx.texture((size, size), 4, dtype="f4")))
         fbo = gl.own(ctx.framebuffer(atts, gl.own(ctx.depth_renderbuffer((size, size)))))

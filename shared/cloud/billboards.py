@@ -217,10 +217,12 @@ def baseline_planes(model, n_clusters: int, random_state=0) -> list[BillboardPla
 
 def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_threshold: float = 0.25,
                     crossed_triangles: str = "best", box_method: str = "jitter",
-                    refine: bool = True, texels: tuple[int, float] | None = None) -> tuple[list[BillboardPlan], dict]:
+                    refine: bool = True, texels: tuple[int, float] | None = None,
+                    trunk_pair_from: int = 0) -> tuple[list[BillboardPlan], dict]:
     """Billboards for ``model`` within a budget of ``n_billboards``; returns (plans, info).
-    ``refine``, ``texels``: refinement of the default planner (``crossed_triangles="best"``)
-    and the atlas it has, :func:`best_plane_billboards`."""
+    ``refine``, ``texels``, ``trunk_pair_from``: refinement of the default planner
+    (``crossed_triangles="best"``), the atlas it has and the budget from which the trunk
+    gets a crossed pair, :func:`best_plane_billboards`."""
     if method not in METHODS:
         raise ValueError(f"method {method!r} must be one of {METHODS}")
     if not isinstance(n_billboards, (int, np.integer)) or n_billboards < 1:
@@ -238,7 +240,7 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
 
     if crossed_triangles == "best":
         return best_plane_billboards(model, method, n_billboards, random_state, box_method, flat_threshold,
-                                     refine=refine, texels=texels)
+                                     refine=refine, texels=texels, trunk_pair_from=trunk_pair_from)
     from shared.cloud.boxes import fit_boxes
     from shared.cloud.clustering import make_clusterer
 
@@ -289,8 +291,10 @@ def _cluster_fits(vertices, tris, labels, box_method, flat_threshold):
     return members, options
 
 
-def plans_from_fits(vertices, members, fits) -> list[BillboardPlan]:
-    """One billboard per plane of each cluster's chosen :class:`PlaneFit`, baking only its own triangles."""
+def plans_from_fits(vertices, members, fits, exclude: np.ndarray | None = None) -> list[BillboardPlan]:
+    """One billboard per plane of each cluster's chosen :class:`PlaneFit`, baking only its own
+    triangles; ``exclude`` (T,) bool: triangles baked elsewhere (the trunk's pair), and a plane
+    left with none is not emitted."""
     from shared.cloud.boxes import plane_rectangle
 
     plans = []
@@ -298,11 +302,57 @@ def plans_from_fits(vertices, members, fits) -> list[BillboardPlan]:
         for p in range(fit.n_planes):
             own = fit.owner == p
             tris = idx[own]
+            if exclude is not None:
+                tris = tris[~exclude[tris]]
+                if len(tris) == 0:
+                    continue
             pts = vertices[tris].reshape(-1, 3)
             center, u, v, hu, hv = plane_rectangle(pts, fit.normals[p], fit.offsets[p])
             depth = float(np.abs(pts @ fit.normals[p] - fit.offsets[p]).max())
             plans.append(BillboardPlan(quad(center, u, v, max(hu, 1e-4), max(hv, 1e-4)), np.cross(u, v), c, tris,
                                        max(depth, 1e-4)))
+    return plans
+
+
+def trunk_triangles(model) -> np.ndarray | None:
+    """(k,) indices of the bark triangles of the branch with the most bark area (the trunk),
+    or None for a plant without bark."""
+    from shared.cloud.planes import triangle_areas
+
+    bark = ~np.array([m.is_leaf for m in model.materials])[model.material]
+    if bark.sum() < 3:
+        return None
+    area = triangle_areas(model.positions[model.triangles[bark]].astype(np.float64))
+    per_branch = np.bincount(model.branch[bark], weights=area, minlength=model.n_branches)
+    return np.flatnonzero(bark & (model.branch == int(np.argmax(per_branch))))
+
+
+def trunk_pair(vertices: np.ndarray, triangles: np.ndarray, cluster: int) -> list[BillboardPlan]:
+    """Two perpendicular billboards through a branch's axis, each baking all of its triangles.
+
+    vertices : (T, 3, 3) of the whole plant; triangles : (k,) the branch's indices into them.
+    A cylinder on one plane that holds its axis shows its full width only seen square on:
+    |cos phi| of it from phi off the plane's normal, 2/pi on average, nothing edge on (a
+    trunk vanishes from a quarter of the side views). Two perpendicular planes through the
+    axis show max(|cos phi|, |sin phi|), 0.90 on average. Both hold the axis, so the branch
+    is drawn in one place from every side: no ghost, which is why every other triangle is
+    baked on one plane only. The second axis of the branch's spread is in the first plane,
+    so a bent trunk keeps its bend there.
+    """
+    from shared.cloud.boxes import plane_rectangle
+
+    tri = np.asarray(triangles, np.int64)
+    if tri.ndim != 1 or len(tri) == 0:
+        raise ValueError(f"triangles must be a non-empty (k,) index array, got shape {tri.shape}")
+    pts = np.asarray(vertices, np.float64)[tri].reshape(-1, 3)
+    centre = pts.mean(0)
+    _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
+    plans = []
+    for normal in (vt[2], vt[1]):
+        c, u, v, hu, hv = plane_rectangle(pts, normal, float(normal @ centre))
+        depth = float(np.abs((pts - centre) @ normal).max())
+        plans.append(BillboardPlan(quad(c, u, v, max(hu, 1e-4), max(hv, 1e-4)), np.cross(u, v), cluster, tri,
+                                   max(depth, 1e-4)))
     return plans
 
 
@@ -336,7 +386,7 @@ def texel_error(tris, plans: list[BillboardPlan], texels: tuple[int, float]) -> 
 
 def best_plane_billboards(model, method: str, n_billboards: int, random_state=0, box_method: str = "jitter",
                           flat_threshold: float = 0.25, cluster_fractions=None, refine: bool = True,
-                          texels: tuple[int, float] | None = None):
+                          texels: tuple[int, float] | None = None, trunk_pair_from: int = 0):
     """Cluster, then put every triangle on the best of its cluster's 1 to 3 planes
     (:mod:`shared.cloud.planes`), the planes per cluster chosen by the error they
     save (one plane only for a box flatter than ``flat_threshold``). With ``refine``
@@ -345,7 +395,9 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
     :data:`REFINED_FRACTIONS` or :data:`FIRST_FRACTIONS`); the labelling with the least
     error wins. With ``texels`` (atlas texels, texels per metre wanted) the error includes
     the atlas's (:func:`texel_error`), and a labelling's refinement is kept only where it
-    lowers that sum: layers that span the crown need more texels than the atlas holds."""
+    lowers that sum: layers that span the crown need more texels than the atlas holds.
+    From a budget of ``trunk_pair_from`` (0: never) the trunk takes two of the quads, a
+    crossed pair through its axis (:func:`trunk_pair`), and the rest plan without it."""
     from shared.cloud.clustering import make_clusterer
     from shared.cloud.planes import allocate, leaf_groups, triangles_of
     from shared.cloud.refine import polish, refine_allocation
@@ -354,6 +406,16 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
     is_leaf = np.array([m.is_leaf for m in model.materials])[model.material]
     axis = np.where(is_leaf[:, None], 0.0, model.axis[model.branch])
     tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)), axis)
+    trunk = trunk_triangles(model) if trunk_pair_from and n_billboards >= max(trunk_pair_from, 3) else None
+    exclude = None
+    if trunk is not None:
+        # The labellings still cluster every triangle; the trunk's weigh nothing in their
+        # errors and plane fits, and their planes leave them out.
+        tris.area[trunk] = 0.0
+        exclude = np.zeros(len(tris), bool)
+        exclude[trunk] = True
+        n_billboards -= 2
+    total = max(float(tris.area.sum()), 1e-30)  # errors are reported per unit of area (none: a bare trunk)
     if cluster_fractions is None:
         cluster_fractions = REFINED_FRACTIONS if refine else FIRST_FRACTIONS
     best = None
@@ -373,11 +435,11 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
             if error < first:
                 tried.append((error, refined, True))
         for error, fits, refined in tried:
-            tex = texel_error(tris, plans_from_fits(vertices, members, fits), texels) if texels else 0.0
+            tex = texel_error(tris, plans_from_fits(vertices, members, fits, exclude), texels) if texels else 0.0
             if best is None or error + tex < best[0]:
-                info = {"n_clusters": int(est.n_clusters_), "plane_error": float(error / tris.area.sum()),
-                        "first_error": float(first / tris.area.sum()), "refined": refined,
-                        **({"texel_error": tex / float(tris.area.sum())} if texels else {}),
+                info = {"n_clusters": int(est.n_clusters_), "plane_error": float(error / total),
+                        "first_error": float(first / total), "refined": refined,
+                        **({"texel_error": tex / total} if texels else {}),
                         **({"level": int(est.level_)} if hasattr(est, "level_") else {})}
                 best = (error + tex, members, fits, info)
     if best is None:
@@ -385,5 +447,9 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
     _, members, fits, info = best
     if info["refined"]:
         fits, error = polish([tris[m] for m in members], fits)
-        info["plane_error"] = float(error / tris.area.sum())
-    return plans_from_fits(vertices, members, fits), info
+        info["plane_error"] = float(error / total)
+    plans = plans_from_fits(vertices, members, fits, exclude)
+    if trunk is not None:
+        plans += trunk_pair(vertices, trunk, len(members))
+    info["trunk_pair"] = trunk is not None
+    return plans, info

@@ -40,15 +40,29 @@ HORIZON_CODECS = {"color": {"quality": 75}, "normal": {"quality": 50}, "visibili
 DEFAULTS = {
     "method": "hierarchy",
     "n_billboards": BILLBOARD_BUDGET,
-    "atlas_size": 1024,         # the largest atlas: its side follows the budget up to this
+    # The largest atlas: its side follows the budget and the texel target up to this. At 64
+    # quads the refined layers hold 0.44 to 0.64 of the target in 1024; in 2048, with less
+    # growth (below), 9 models at 16 views scored IoU 0.810 against 0.800 at 64 quads and
+    # 0.818 against 0.788 at 128. 4096 gave 0.821 at 128 for a 13 to 17 s build.
+    "atlas_size": 2048,
     "min_atlas_size": COARSE_ATLAS,  # the smallest (coarse clouds share one size: min = max)
-    "texels_across": 512,       # texel target: texels over the plant's bounding diagonal
+    # Texel target: texels over the plant's bounding diagonal, about 3 a pixel where the
+    # metric draws the plant's bounding sphere 256 px across (768 against 512: IoU 0.814
+    # against 0.810 at 64 quads, the fern's atlas 0.866 -> 0.890).
+    "texels_across": 768,
     "turn_leaves": True,        # leaves turned parallel to their plane keep their whole area
-    "leaf_grow": 1.3,           # and grow a little (IoU +0.025 on two trees at 64 quads, 1.15: +0.015)
+    # and grow a little: growth makes up for the gaps that leaves at many depths fill for each
+    # other, and for lost texels. With 1024 atlases 1.3 was best (IoU +0.025 on two trees at
+    # 64 quads, 1.15: +0.015); in 2048, 9 models at 64 quads: 1.0 0.796, 1.15 0.810, 1.3 0.802.
+    "leaf_grow": 1.15,
     "random_state": 0,
     "flat_threshold": 0.25,
     "crossed_triangles": "best",  # each triangle on its best plane; "all": the paper's crossed planes
     "refine": True,             # then more planes where the error is largest (shared.cloud.refine)
+    # From this budget on the trunk is a crossed pair through its axis (0: never). At 64
+    # quads, 16 views: IoU +0.012 to +0.021 on the birch, aspen and oak, within 0.002 on
+    # the bushes and the fern; at 16 the two quads cost more than they give (-0.005..+0.014).
+    "trunk_pair_from": 32,
     "box_method": "jitter",
     "prelit_sun": (35.0, 50.0),  # azimuth, elevation in degrees
 }
@@ -71,6 +85,8 @@ def build_params(**overrides) -> dict:
     p["min_atlas_size"] = min(p["min_atlas_size"], p["atlas_size"])
     if not p["texels_across"] > 0:
         raise ValueError(f"texels_across {p['texels_across']!r} must be > 0")
+    if not isinstance(p["trunk_pair_from"], int) or p["trunk_pair_from"] < 0:
+        raise ValueError(f"trunk_pair_from {p['trunk_pair_from']!r} must be an int >= 0 (0: no trunk pair)")
     p["turn_leaves"] = bool(p["turn_leaves"])
     p["refine"] = bool(p["refine"])
     if not 0.5 <= p["leaf_grow"] <= 2.0:

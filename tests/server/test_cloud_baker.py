@@ -290,3 +290,33 @@ def test_compact_atlases_round_trip(gl_ctx):
     with pytest.raises(ValueError, match="corrupt"):
         BillboardCloud.from_bytes(npzio.dumps(z))
     assert json.loads(bytes(z["header"]).decode())["atlases"]["normal"]["codec"] == "webp-lossless"
+
+
+def trunk_model() -> PlantModel:
+    """A bare trunk: a bark cylinder along y, 3 m tall, 0.15 m across."""
+    c = trimesh.creation.cylinder(radius=0.075, height=3.0, sections=16)
+    c.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
+    tex = np.full((8, 8, 4), 255, np.uint8)
+    tex[..., :3] = (150, 110, 70)
+    n = len(c.faces)
+    return PlantModel(positions=c.vertices, normals=c.vertex_normals, uvs=np.zeros((len(c.vertices), 2)),
+                      triangles=c.faces, material=np.zeros(n), branch=np.zeros(n), parent=[-1], level=[0],
+                      base=[[0, -1.5, 0]], axis=[[0, 1, 0]], materials=(Material("bark", BARK, tex),))
+
+
+def test_the_trunk_pair_keeps_the_trunk_from_every_side(gl_ctx):
+    model = trunk_model()
+    ratios = {}
+    for pair_from in (4, 0):
+        cloud = build_cloud(model, ctx=gl_ctx, method="hierarchy", n_billboards=4, trunk_pair_from=pair_from,
+                            atlas_size=256)
+        assert cloud.meta["trunk_pair"] == bool(pair_from)
+        seen = []
+        for az in np.radians(np.arange(0, 180, 15)):
+            cam = Camera(position=(6 * np.cos(az), 0.0, 6 * np.sin(az)), target=(0, 0, 0), fov=35)
+            ref = render_model(model, {"v": cam}, (128, 128), ctx=gl_ctx)["v"][..., 3] > 127
+            img = draw_cloud(gl_ctx, cloud, cam)[..., 3] > 127
+            seen.append(img.sum() / ref.sum())
+        ratios[pair_from] = min(seen)
+    assert ratios[4] > 0.6, f"the crossed pair shows at least 0.7 of the width from any side: {ratios}"
+    assert ratios[0] < 0.4, f"on parallel planes the trunk vanishes edge on: {ratios}"

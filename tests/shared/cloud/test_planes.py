@@ -75,3 +75,25 @@ def test_turned_leaves_lie_on_their_plane_and_keep_their_area():
     area = lambda t: 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
     assert np.allclose(area(out), area(v))
     assert np.allclose(out.mean(1), v.mean(1))
+
+
+def test_the_trunk_is_a_crossed_pair_and_every_other_triangle_on_one_plane():
+    from shared.cloud.billboards import trunk_triangles
+
+    m = generate("birch", seed=1, detail=0.5)
+    trunk = trunk_triangles(m)
+    assert trunk is not None and len(trunk) > 10
+    plans, info = plan_billboards(m, "hierarchy", 32, trunk_pair_from=32)
+    assert info["trunk_pair"] and len(plans) <= 32
+    pair = [p for p in plans if np.array_equal(np.sort(p.triangles), trunk)]
+    assert len(pair) == 2, "the trunk is baked on exactly two planes"
+    n = np.array([p.normal / np.linalg.norm(p.normal) for p in pair])
+    pts = m.positions[m.triangles[trunk]].reshape(-1, 3)
+    axis = np.linalg.svd(pts - pts.mean(0), full_matrices=False)[2][0]
+    assert abs(n[0] @ n[1]) < 1e-6, "the pair is perpendicular"
+    assert np.all(np.abs(n @ axis) < 1e-6), "both planes hold the trunk's axis"
+    rest = np.concatenate([p.triangles for p in plans if not any(p is q for q in pair)])
+    others = np.setdiff1d(np.arange(m.n_triangles), trunk)
+    assert np.array_equal(np.sort(rest), others), "every other triangle on exactly one plane, the trunk on none"
+    _, info = plan_billboards(m, "hierarchy", 32, trunk_pair_from=64)
+    assert not info["trunk_pair"], "below its budget there is no pair"
