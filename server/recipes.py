@@ -9,14 +9,16 @@ from __future__ import annotations
 import hashlib
 import json
 
-from shared.cloud.params import CLOUD_CHAIN, CLOUD_CODECS, COARSE_LEVEL, HORIZON_CODECS, build_params
+from shared.cloud.params import CHAIN_OVERRIDES, CLOUD_CHAIN, CLOUD_CODECS, COARSE_LEVEL, HORIZON_CODECS, build_params
 from shared.world.tiles import LodConfig
 
-BAKE_VERSION = 6  # bump when a baker's output changes for the same recipe (6: compact wire, visibility atlases)
+BAKE_VERSION = 7  # bump when a baker's output changes for the same recipe (6: compact wire, visibility
+                 # atlases; 7: the trunk's crossed pair, the back's colour filled from the front's nearest texels)
 
 # Near/middle rings use the full cloud; far tiles merge every plant's coarse cloud.
 # The full parameter sets: a cloud's recipe, and so its id, covers every parameter.
-CHAIN_PARAMS = tuple(build_params(n_billboards=n, atlas_size=a, refine=r) for n, a, r in CLOUD_CHAIN)
+CHAIN_PARAMS = tuple(build_params(n_billboards=n, atlas_size=a, refine=r, **CHAIN_OVERRIDES)
+                     for n, a, r in CLOUD_CHAIN)
 CLOUD_PARAMS = CHAIN_PARAMS[0]
 COARSE_PARAMS = CHAIN_PARAMS[COARSE_LEVEL]
 MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle

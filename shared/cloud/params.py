@@ -23,6 +23,10 @@ COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
 CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024, False), (16, 512, False), (COARSE_BUDGET, COARSE_ATLAS, False),
                (2, 128, False))
 COARSE_LEVEL = 2
+# What the chain's levels keep of the earlier defaults: the frame budget and the wire were
+# measured with them (bench/frame_budget.py, bench/bench_wire.py), and unrefined clouds in
+# 1024 and smaller atlases fill the gaps of their deeper layers with the larger growth.
+CHAIN_OVERRIDES = {"leaf_grow": 1.3, "texels_across": 512}
 
 # How a served asset's atlases are encoded (shared.cloud.atlas_codec.encode_atlas arguments, and
 # alpha_of: the atlas whose equal alpha an atlas shares, stored once; see BillboardCloud.to_bytes).

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from server.bake.cloud_baker import build_cloud
+from shared.cloud.params import CHAIN_OVERRIDES
 from shared.render.camera import Camera
 from shared.render.crossfade import THRESHOLDS, alpha_threshold, band_state, fade_ranks, keep_fraction
 from shared.plant.generator import generate
@@ -27,7 +28,7 @@ def test_band_states_and_order():
 @pytest.fixture(scope="module")
 def renderer(gl_ctx):
     m = generate("hazel", detail=0.5)
-    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512)
+    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512, **CHAIN_OVERRIDES)  # as the server's chain
     r = ForestRenderer(gl_ctx)
     r.set_species([m], [[cloud]], [cloud])
     yield r

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from server.bake.cloud_baker import build_cloud
+from shared.cloud.params import CHAIN_OVERRIDES
 from shared.gl.target import OffscreenTarget
 from shared.plant.generator import generate
 from shared.render.camera import Camera
@@ -32,7 +33,8 @@ class Casters:
 @pytest.fixture(scope="module")
 def scene(gl_ctx):
     m = generate("hazel", detail=0.5)
-    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512)
+    # as the server's chain bakes the clouds the client draws and casts shadows with
+    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512, **CHAIN_OVERRIDES)
     r = ForestRenderer(gl_ctx)
     r.set_species([m], [[cloud]], [cloud])
     world = load_world("mixed-300")

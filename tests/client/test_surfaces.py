@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from server.bake.cloud_baker import build_cloud
+from shared.cloud.params import CHAIN_OVERRIDES
 from shared.gl.target import OffscreenTarget
 from shared.plant.generator import generate
 from shared.render.camera import Camera
@@ -20,7 +21,7 @@ FOCAL = 665.0
 @pytest.fixture(scope="module")
 def setup(gl_ctx):
     m = generate("hazel", detail=0.5)
-    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512)
+    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=24, atlas_size=512, **CHAIN_OVERRIDES)  # as the server's chain
     r = ForestRenderer(gl_ctx)
     r.set_species([m], [[cloud]], [cloud])
     rng = np.random.default_rng(0)
