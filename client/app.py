@@ -81,10 +81,12 @@ class ForestClient:
         chains = [[BillboardCloud.from_bytes(self.assets.get(i)) for i in self._chain(s)] for s in species]
         coarse = [chain[self._chain(s).index(s["coarse"])] for s, chain in zip(species, chains)]
         level = min(self.scene.lod.surface_level, len(chains[0]) - 1) if chains else 0
-        surface = [chain[level] for chain in chains]
+        # Canopy surfaces are opt-in: without them no tile is merged for one, and no texture
+        # array of the surface level is made.
+        surface = [chain[level] for chain in chains] if self.surfaces else None
         self.renderer.set_species(models, chains, coarse, surface)
         # far tiles arrive as plant lists merged with these coarse clouds, off the render thread,
-        # and every tile's plants are merged with the surface level's for its canopy surface
+        # and with surfaces every tile's plants are merged with the surface level's for its own
         self.decoder.configure(self.scene.world, self.scene.heights, coarse, surface)
         self._decoder_world = self.scene.world.id
 

@@ -47,7 +47,8 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, surface_c
     ``coarse`` is every species' coarse cloud, which a far tile's plant list merges, and
     ``fills`` their cards' covered fractions (:func:`shared.render.canopy.card_fill`);
     ``surface_clouds`` every species' cloud a canopy surface is baked from (an instance tile's
-    plants, or a far tile's plant list, merged with them; a far tile sent merged bakes as it is).
+    plants, or a far tile's plant list, merged with them; a far tile sent merged bakes as it is),
+    or None when the client bakes no surfaces: then nothing is merged for them.
     """
     canopy = surface = None
     if ref.kind == "instances":
@@ -65,7 +66,7 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, surface_c
         # plants stay plants, and would cost a few kB each merged); 2 to 20 ms a tile, here and
         # not on the render thread when its surface is baked
         keep = far_species_mask(heights, 0)[p.species]
-        if keep.any():
+        if surface_clouds is not None and keep.any():
             surface = merge_far_tile(surface_clouds, p.positions[keep], p.rotation[keep], p.scale[keep],
                                      p.species[keep])
             nbytes += surface.nbytes
@@ -75,7 +76,9 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, surface_c
         nbytes = payload.nbytes
         if len(payload.indices):  # 7 to 9 ms a tile: here, not on the render thread at upload
             canopy = far_tile_canopy(payload, fills)
-            if is_plant_list(data):
+            if surface_clouds is None:
+                pass
+            elif is_plant_list(data):
                 _, pos, rot, scale, species = decode_far_plants(data)
                 surface = merge_far_tile(surface_clouds, pos, rot, scale, species)
                 nbytes += surface.nbytes
@@ -117,9 +120,10 @@ class TileDecoder:
 
     def configure(self, world, heights: np.ndarray, coarse: list, surface_clouds: list | None = None) -> None:
         """The world and clouds tiles decode against: far tiles merge ``coarse``, canopy surfaces
-        ``surface_clouds`` (default: ``coarse``)."""
+        ``surface_clouds`` (None, the default: the client bakes no surfaces, and no tile is
+        merged for one: 2 to 20 ms a tile and about 3 kB a plant saved)."""
         self._context = (world, np.asarray(heights, np.float64), list(coarse), [card_fill(c) for c in coarse],
-                         list(surface_clouds or coarse))
+                         None if surface_clouds is None else list(surface_clouds))
 
     def submit(self, ref: TileRef, lod: int, data: bytes) -> None:
         """Queue one tile frame's payload for decoding."""

@@ -93,3 +93,24 @@ def test_configure_comes_first(world):
     with pytest.raises(RuntimeError, match="configure"):
         dec.submit(TileRef(0, 0, 0, "far"), 2, b"")
     dec.close()
+
+
+def test_tiles_are_merged_for_canopy_surfaces_only_when_the_client_bakes_them(world, coarse):
+    p = plants_in_tile(world, 0, 0)
+    far = encode_far_plants((0.0, 0.0, 50.0, 50.0), p.positions, p.rotation, p.scale, p.species,
+                            [c.id for c in coarse])
+    heights = np.full(len(world.species), 10.0)  # every species tall enough for a surface
+    got = {}
+    for surfaces in (False, True):
+        dec = TileDecoder(workers=1)
+        dec.configure(world, heights, coarse, coarse if surfaces else None)
+        dec.submit(TileRef(0, 0, 0, "instances"), 1, encode_instances(world, 0, 0, p))
+        dec.submit(TileRef(0, 0, 0, "far"), 2, far)
+        got[surfaces] = {d.ref.kind: d for d in wait_for(dec, 2)}
+        dec.close()
+        assert not dec.errors
+    assert got[False]["instances"].surface is None and got[False]["far"].surface is None, "no surfaces: no merge"
+    assert got[True]["instances"].surface is not None and got[True]["far"].surface is not None
+    assert len(got[True]["instances"].surface.vertices) > 0
+    for kind in ("instances", "far"):
+        assert got[False][kind].nbytes < got[True][kind].nbytes, f"{kind}: the merge no longer counts"
