@@ -23,7 +23,7 @@ from shared.render.camera import look_at, orthographic
 from shared.render.lighting import Light, sun_direction
 from shared.render.visibility import Occluder, VisibilityBaker
 
-from .atlas import atlas_size_for, dilate, layout, nearest_inside
+from .atlas import atlas_size_for, dilate_rgba, layout, nearest_flat
 from .gl_objects import GLObjects
 
 
@@ -64,18 +64,17 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     t0 = time.perf_counter()
     mask = color[..., 3] > 0
     alpha = dither_alpha(mask)
-    near = nearest_inside(mask)
+    near = nearest_flat(mask)
     color_raw = color
-    color = np.dstack([dilate(color[..., :3], mask, near), alpha])
-    prelit = np.dstack([dilate(prelit[..., :3], mask, near), alpha])
+    color = dilate_rgba(color, near, alpha)
+    prelit = dilate_rgba(prelit, near, alpha)
     # The back shows where the front does: same coverage, its own colour. Where its own bake
     # missed a texel the front covers (an edge rasterised a texel apart), the front's colour
     # fills in, so the front's nearest texels serve both: one distance transform, not two
     # (0.4 to 0.8 s of a 2048 atlas).
-    back = np.where(back[..., 3:] > 0, back, color_raw)
-    back = np.dstack([dilate(back[..., :3], mask, near), alpha])
-    normal = dilate(normal, mask, near)
-    visibility = np.dstack([dilate(visibility[..., :3], mask, near), alpha])
+    back = dilate_rgba(np.where(back[..., 3:] > 0, back, color_raw), near, alpha)
+    normal = dilate_rgba(normal, near)
+    visibility = dilate_rgba(visibility, near, alpha)
     timings["post_s"] = time.perf_counter() - t0
 
     x, y, w, h = rects_px.T.astype(np.float64)

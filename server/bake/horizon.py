@@ -22,7 +22,7 @@ from shared.render.camera import look_at, orthographic
 from shared.render.passes.far_tiles import FarTilePass
 from shared.world.far_tile import FarTile
 
-from .atlas import dilate, layout, nearest_inside
+from .atlas import dilate_rgba, layout, nearest_flat
 from .gl_objects import GLObjects
 
 
@@ -80,11 +80,11 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
         imgs = [np.frombuffer(a.read(alignment=1), np.uint8).reshape(atlas, atlas, 4)[::-1].copy() for a in atts]
     color, normal, visibility = imgs
     mask = color[..., 3] > 0
-    near = nearest_inside(mask)
+    near = nearest_flat(mask)
     alpha = dither_alpha(mask)
-    color = np.dstack([dilate(color[..., :3], mask, near), alpha])
-    normal = dilate(normal, mask, near)
-    visibility = np.dstack([dilate(visibility[..., :3], mask, near), alpha])
+    color = dilate_rgba(color, near, alpha)
+    normal = dilate_rgba(normal, near)
+    visibility = dilate_rgba(visibility, near, alpha)
     x, y, w, h = rects.T.astype(np.float64)
     uv = np.stack([x / atlas, y / atlas, (x + w) / atlas, (y + h) / atlas], 1)
     return BillboardCloud(

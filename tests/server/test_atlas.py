@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from server.bake.atlas import dilate, layout
+from server.bake.atlas import dilate_rgba, layout, nearest_flat
 from shared.cloud.dither import dither_alpha
 
 
@@ -43,11 +43,18 @@ def test_dither_reveals_progressively():
 
 
 def test_dilate_fills_from_nearest_inside():
-    img = np.zeros((8, 8, 3), np.uint8)
+    img = np.zeros((8, 8, 4), np.uint8)
     mask = np.zeros((8, 8), bool)
-    img[2, 2] = (255, 0, 0)
+    img[2, 2] = (255, 0, 0, 9)
     mask[2, 2] = True
-    img[6, 6] = (0, 0, 255)
+    img[6, 6] = (0, 0, 255, 9)
     mask[6, 6] = True
-    out = dilate(img, mask)
-    assert tuple(out[0, 0]) == (255, 0, 0) and tuple(out[7, 7]) == (0, 0, 255)
+    near = nearest_flat(mask)
+    out = dilate_rgba(img, near)
+    assert tuple(out[0, 0]) == (255, 0, 0, 9) and tuple(out[7, 7]) == (0, 0, 255, 9)
+    alpha = np.where(mask, 200, 0).astype(np.uint8)
+    out = dilate_rgba(img, near, alpha)
+    assert tuple(out[0, 0]) == (255, 0, 0, 0) and tuple(out[2, 2]) == (255, 0, 0, 200), "alpha replaced, colour kept"
+    assert np.array_equal(img[2, 2], (255, 0, 0, 9)), "the input is not written"
+    with pytest.raises(ValueError, match="one index per texel"):
+        dilate_rgba(img, near[:-1])
