@@ -7,7 +7,9 @@ texture. Methods:
 - cluster-based (kmeans / isodata / hierarchy): a minimum-volume box per
   cluster; by default (``crossed_triangles="best"``) each triangle goes to the
   best of the box's 1 to 3 planes and the planes per cluster are chosen by
-  their measured error (:mod:`shared.cloud.planes`); the paper's variant gives
+  their measured error (:mod:`shared.cloud.planes`), and from a budget of
+  ``trunk_pair_from`` the trunk is a crossed pair through its axis
+  (:func:`trunk_pair`); the paper's variant gives
   a flat box one billboard in its mid-plane and a chunky one three mutually
   perpendicular crossed billboards through its centre, each baking the whole
   cluster (paper, 2.1);
@@ -333,7 +335,7 @@ def trunk_pair(vertices: np.ndarray, triangles: np.ndarray, cluster: int) -> lis
     vertices : (T, 3, 3) of the whole plant; triangles : (k,) the branch's indices into them.
     A cylinder on one plane that holds its axis shows its full width only seen square on:
     |cos phi| of it from phi off the plane's normal, 2/pi on average, nothing edge on (a
-    trunk vanishes from a quarter of the side views). Two perpendicular planes through the
+    trunk thins below half its width from a third of the side views). Two perpendicular planes through the
     axis show max(|cos phi|, |sin phi|), 0.90 on average. Both hold the axis, so the branch
     is drawn in one place from every side: no ghost, which is why every other triangle is
     baked on one plane only. The second axis of the branch's spread is in the first plane,
