@@ -21,17 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-from server.bake.cloud_baker import bake_vertices, build_cloud
-from server.bake.gl_objects import GLObjects
-from server.metric import SUPERSAMPLE, AlbedoMetric, compare, mean_rows
+from server.bake.cloud_baker import bake_vertices, build_cloud, plan_cloud
+from server.metric import AlbedoMetric, compare, mean_rows
 from server.quality_report import MODELS_DIR, _models
-from shared.cloud.billboards import plan_billboards
 from shared.cloud.params import build_params
 from shared.gl.context import create_context, describe
-from shared.gl.upload import upload_texture
 
 
-def draw_plans(ctx, metric: AlbedoMetric, model, plans, grow: float, onto_planes: bool) -> float:
+def draw_plans(metric: AlbedoMetric, model, plans, grow: float, onto_planes: bool) -> float:
     """IoU of the plans' triangles drawn as geometry: turned (and grown), optionally moved onto their planes."""
     verts, draws, _ = bake_vertices(model, plans, True, grow)
     pos = verts[:, :3].astype(np.float64)
@@ -42,21 +39,9 @@ def draw_plans(ctx, metric: AlbedoMetric, model, plans, grow: float, onto_planes
             seg = pos[first:first + count]
             seg -= ((seg - pl.corners.mean(0)) @ n)[:, None] * n[None]
     verts[:, :3] = pos
-    px = metric.size * SUPERSAMPLE
-    with GLObjects() as gl:
-        fbo = metric._target(gl, px)
-        vbo = gl.own(ctx.buffer(verts.astype("f4").tobytes()))
-        parts = []
-        for mi, mat in enumerate(model.materials):
-            spans = [(first, count) for _, m, first, count in draws if m == mi]
-            if not spans:
-                continue
-            idx = np.concatenate([np.arange(f, f + c) for f, c in spans]).astype("u4")
-            vao = gl.own(ctx.vertex_array(metric._geo, [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")],
-                                          gl.own(ctx.buffer(idx.tobytes())), skip_errors=True))
-            tex = gl.own(upload_texture(ctx, mat.texture, repeat=not mat.is_leaf, alpha_cutoff=0.5 if mat.is_leaf else None))
-            parts.append((vao, tex, 0.5 if mat.is_leaf else 0.0))
-        imgs = [metric._render(fbo, px, metric._geo, parts, d) for d in metric.directions]
+    per_material = [np.concatenate([np.arange(f, f + c) for _, m, f, c in draws if m == mi] or [np.zeros(0, int)])
+                    .reshape(-1, 3) for mi in range(len(model.materials))]
+    imgs = metric.render_mesh(verts, per_material, model.materials)
     return mean_rows([compare(r, i) for r, i in zip(metric.reference, imgs)])["iou"]
 
 
@@ -74,15 +59,10 @@ def main() -> int:
     for name, model in _models(args.models, Path(args.models_dir), 0.2):
         metric = AlbedoMetric(ctx, model, n_views=args.views)
         cloud = build_cloud(model, ctx=ctx, n_billboards=p["n_billboards"])
-        lo, hi = model.bounds()
-        target = p["texels_across"] / float(np.linalg.norm(hi - lo))
-        plans, _ = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
-                                   flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
-                                   box_method=p["box_method"], refine=p["refine"],
-                                   texels=(p["atlas_size"] ** 2, target), trunk_pair_from=p["trunk_pair_from"])
-        row = [metric.floor["iou"], draw_plans(ctx, metric, model, plans, 1.0, False),
-               draw_plans(ctx, metric, model, plans, p["leaf_grow"], False),
-               draw_plans(ctx, metric, model, plans, p["leaf_grow"], True), metric.score(cloud)["iou"]]
+        plans, _, _ = plan_cloud(model, p)
+        row = [metric.floor["iou"], draw_plans(metric, model, plans, 1.0, False),
+               draw_plans(metric, model, plans, p["leaf_grow"], False),
+               draw_plans(metric, model, plans, p["leaf_grow"], True), metric.score(cloud)["iou"]]
         print(f"| {name} | " + " | ".join(f"{v:.3f}" for v in row) + " |", flush=True)
     return 0
 

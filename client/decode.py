@@ -20,7 +20,8 @@ from shared.cloud.asset import BillboardCloud
 from shared.render.canopy import card_fill, cloud_canopy, far_tile_canopy
 from shared.wire.instances import decode_instances
 from shared.wire.messages import TileRef
-from shared.world.far_tile import decode_far_plants, decode_far_tile, far_species_mask, is_plant_list, merge_far_tile
+from shared.world.far_tile import (FarTile, decode_far_plants, far_species_mask, is_plant_list, merge_far_plants,
+                                   merge_far_tile)
 
 log = logging.getLogger("cloudforest.client")
 
@@ -65,25 +66,23 @@ def decode_tile(world, heights: np.ndarray, coarse: list, fills: list, surface_c
         # the plants a canopy surface holds: those a level-0 far tile would (the ground's small
         # plants stay plants, and would cost a few kB each merged); 2 to 20 ms a tile, here and
         # not on the render thread when its surface is baked
-        keep = far_species_mask(heights, 0)[p.species]
-        if surface_clouds is not None and keep.any():
+        keep = far_species_mask(heights, 0)[p.species] if surface_clouds is not None else None
+        if keep is not None and keep.any():
             surface = merge_far_tile(surface_clouds, p.positions[keep], p.rotation[keep], p.scale[keep],
                                      p.species[keep])
             nbytes += surface.nbytes
     elif ref.kind == "far":
-        payload = decode_far_tile(data, coarse)
+        plants = decode_far_plants(data) if is_plant_list(data) else None
+        payload = FarTile.from_bytes(data) if plants is None else merge_far_plants(plants, coarse)
         lo, hi = payload.bounds
         nbytes = payload.nbytes
         if len(payload.indices):  # 7 to 9 ms a tile: here, not on the render thread at upload
             canopy = far_tile_canopy(payload, fills)
-            if surface_clouds is None:
-                pass
-            elif is_plant_list(data):
-                _, pos, rot, scale, species = decode_far_plants(data)
-                surface = merge_far_tile(surface_clouds, pos, rot, scale, species)
+            if surface_clouds is not None and plants is None:
+                surface = payload  # sent merged: its surface bakes from it as it is
+            elif surface_clouds is not None:
+                surface = merge_far_tile(surface_clouds, *plants[1:])
                 nbytes += surface.nbytes
-            else:
-                surface = payload
     elif ref.kind == "horizon":
         payload = BillboardCloud.from_bytes(data)
         c = payload.corners.reshape(-1, 3)

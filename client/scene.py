@@ -191,7 +191,7 @@ class Scene:
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
         inst = [(k, lod) for k, lod, _ in self.wanted if k.kind == "instances" and k in self.tiles]
-        tiles, floors = [], []
+        tiles, with_surface = [], []
         if inst:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
@@ -207,7 +207,7 @@ class Scene:
                     out.middle.append((k, self.tiles[k].bounds))
                 if k not in hidden:
                     tiles.append(self.tiles[k].payload)
-                    floors.append((len(self.tiles[k].payload["pos"]), bool(d)))
+                    with_surface.append((len(self.tiles[k].payload["pos"]), bool(d)))
         if tiles:
             pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
                                         for f in ("pos", "scale", "cos", "sin", "species"))
@@ -215,7 +215,7 @@ class Scene:
             # Plants give way to their tile's surface by the distance and dip of their crown's top, as
             # its fragments do in surface.frag: the clouds' alpha threshold rises as the surface
             # shows, and they are gone where it is whole
-            ws = np.flatnonzero(np.repeat([d for _, d in floors], [n for n, _ in floors]) & self.in_surface[sp])
+            ws = np.flatnonzero(np.repeat([d for _, d in with_surface], [n for n, _ in with_surface]) & self.in_surface[sp])
             t_p = np.zeros(len(pos))
             if len(ws):  # only the plants of tiles with a surface drawn (a walk has none: no cost)
                 top = pos[ws].astype(np.float64)

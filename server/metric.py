@@ -108,23 +108,30 @@ class AlbedoMetric:
         self.radius = 0.5 * float(np.linalg.norm(hi - lo)) * 1.02 + 1e-6
         self._geo = load_program(ctx, "albedo.vert", "albedo.frag")
         self._cloud = load_program(ctx, "albedo.vert", "albedo.frag", {"CLOUD": 1})
+        self.reference = self.render_mesh(np.hstack([model.positions, model.normals, model.uvs]),
+                                          [model.triangles[model.material == mi] for mi in range(len(model.materials))],
+                                          model.materials)
+        self.floor = mean_rows([compare(r, shifted(r)) for r in self.reference])
+
+    def render_mesh(self, vertices: np.ndarray, triangles: list, materials) -> list[np.ndarray]:
+        """Supersampled (4H, 4W, 4) uint8 renders per view of a mesh drawn as the geometry is:
+        (V, 8) vertices (position, normal, uv), one (k, 3) index array per material (empty: none)."""
+        ctx = self.ctx
         px = self.size * SUPERSAMPLE
         with GLObjects() as gl:
             fbo = self._target(gl, px)
-            vbo = gl.own(ctx.buffer(np.hstack([model.positions, model.normals, model.uvs]).astype("f4").tobytes()))
+            vbo = gl.own(ctx.buffer(np.asarray(vertices, "f4").tobytes()))
             parts = []
-            for mi, mat in enumerate(model.materials):
-                tris = model.triangles[model.material == mi]
+            for tris, mat in zip(triangles, materials):
                 if len(tris) == 0:
                     continue
-                ibo = gl.own(ctx.buffer(tris.astype("u4").tobytes()))
+                ibo = gl.own(ctx.buffer(np.asarray(tris, "u4").tobytes()))
                 vao = gl.own(ctx.vertex_array(self._geo, [(vbo, "3f 3f 2f", "in_position", "in_normal",
                                                            "in_texcoord_0")], ibo, skip_errors=True))
                 tex = gl.own(upload_texture(ctx, mat.texture, repeat=not mat.is_leaf,
                                             alpha_cutoff=0.5 if mat.is_leaf else None))
                 parts.append((vao, tex, 0.5 if mat.is_leaf else 0.0))
-            self.reference = [self._render(fbo, px, self._geo, parts, d) for d in self.directions]
-        self.floor = mean_rows([compare(r, shifted(r)) for r in self.reference])
+            return [self._render(fbo, px, self._geo, parts, d) for d in self.directions]
 
     def _target(self, gl: GLObjects, px: int):
         ctx = self.ctx

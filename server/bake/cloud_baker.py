@@ -38,13 +38,8 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     """
     p = build_params(**params)
     timings = {}
-    lo, hi = model.bounds()
-    target = p["texels_across"] / max(float(np.linalg.norm(hi - lo)), 1e-6)
     t0 = time.perf_counter()
-    plans, info = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
-                                  flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
-                                  box_method=p["box_method"], refine=p["refine"],
-                                  texels=(p["atlas_size"] ** 2, target), trunk_pair_from=p["trunk_pair_from"])
+    plans, info, target = plan_cloud(model, p)
     timings["plan_s"] = time.perf_counter() - t0
     if progress:
         progress("plan", 1, 1)
@@ -101,6 +96,18 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     # Timings are not part of the asset: its bytes must not change from bake to bake.
     cloud.timings = {k: round(v, 4) for k, v in timings.items()}
     return cloud
+
+
+def plan_cloud(model: PlantModel, p: dict):
+    """The billboards of a cloud with the full parameters ``p`` (:func:`build_params`): (plans,
+    the planner's info, the texel target in texels per metre)."""
+    lo, hi = model.bounds()
+    target = p["texels_across"] / max(float(np.linalg.norm(hi - lo)), 1e-6)
+    plans, info = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
+                                  flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
+                                  box_method=p["box_method"], refine=p["refine"],
+                                  texels=(p["atlas_size"] ** 2, target), trunk_pair_from=p["trunk_pair_from"])
+    return plans, info, target
 
 
 def _bake(ctx, model, plans, rects_px, size, sun, turn_leaves: float, progress, timings: dict):

@@ -238,12 +238,18 @@ def is_plant_list(data: bytes) -> bool:
         raise ValueError(f"not a cloudforest far-tile payload: {err}") from err
 
 
-def decode_far_tile(data: bytes, clouds: list[BillboardCloud]) -> FarTile:
-    """A far tile from either payload: merged vertices, or a plant list merged here with
-    ``clouds`` (the coarse cloud of every species slot, which must be the list's layers)."""
-    if not is_plant_list(data):
-        return FarTile.from_bytes(data)
-    header, pos, rot, scale, species = decode_far_plants(data)
+def merge_far_plants(plants: tuple, clouds: list[BillboardCloud]) -> FarTile:
+    """The far tile of a decoded plant list (:func:`decode_far_plants`) merged with ``clouds``
+    (the coarse cloud of every species slot, which must be the list's layers)."""
+    header, pos, rot, scale, species = plants
     if header["layers"] != [c.id for c in clouds]:
         raise ValueError("far-tile plant list merges other coarse clouds than the ones on hand")
     return merge_far_tile(clouds, pos, rot, scale, species, meta=header["meta"])
+
+
+def decode_far_tile(data: bytes, clouds: list[BillboardCloud]) -> FarTile:
+    """A far tile from either payload: merged vertices, or a plant list merged here with
+    ``clouds`` (:func:`merge_far_plants`)."""
+    if not is_plant_list(data):
+        return FarTile.from_bytes(data)
+    return merge_far_plants(decode_far_plants(data), clouds)

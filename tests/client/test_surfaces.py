@@ -67,6 +67,24 @@ def test_surface_covers_what_the_plants_cover_seen_from_above(gl_ctx, setup):
     assert np.abs(surface[a & b].mean(0) - plants[a & b].mean(0)).max() < 25
 
 
+def test_colour_lighting_draws_the_surface_with_one_vertex_array_kept(gl_ctx, setup):
+    renderer, tile = setup
+    ref = TileRef(0, 1, 0, "far")
+    renderer.bake_surface(ref, tile, 64)
+    g = renderer.surfaces[ref]
+    opt = RenderOptions(terrain=False, horizon=False, occlusion=False, shadows=False, fog_density=0.0,
+                        surfaces=True, lighting="color")
+    frame = Frame([None], [[None]], surfaces=[(ref, 1.0)], surface_ramp=(0.0, 1.0, 0.0, 1.0))
+    empty = top_view(gl_ctx, renderer, Frame([None], [[None]]), opt)
+    first = top_view(gl_ctx, renderer, frame, opt)
+    vao = g.vao_color
+    again = top_view(gl_ctx, renderer, frame, opt)
+    assert (np.abs(first - empty).sum(2) > 30).mean() > 0.1, "the surface shows in colour lighting"
+    assert vao is not None and g.vao_color is vao and np.array_equal(first, again), "one vertex array, same picture"
+    renderer.release("far", ref)
+    assert not renderer.has_surface(ref)
+
+
 def test_empty_tile_has_no_surface(gl_ctx, setup):
     renderer, tile = setup
     blank = FarTile(tile.vertices[:0], tile.indices[:0], tile.bounds, 0, tile.layers, {})

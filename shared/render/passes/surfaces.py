@@ -22,9 +22,10 @@ from shared.render.passes.far_tiles import FarTilePass
 from shared.render.surface import (CELLS, bake_box, depth_heights, front_to_back_orders, height_normals,
                                    order_for, sky_openness, sun_openness, surface_mesh)
 
+from shared.world.far_tile import FarTile
+
 RELIEF_TEXELS = 128   # the relief's resolution: 0.4 to 0.5 m for a 50 m tile, crowns 3 to 8 m across
 SUN_TOLERANCE = 0.9998  # cos of the sun's move (about 1 degree) after which a surface's relief is redone
-from shared.world.far_tile import FarTile
 
 
 @dataclass
@@ -44,6 +45,7 @@ class GpuSurface:
     texel: float = 1.0                # metres a relief texel
     sun: tuple = (0.0, 1.0, 0.0)      # the sun direction the relief's sun channel was made for
     relief_data: np.ndarray = None    # (R, R, 4) uint8: the relief as uploaded (a new sun redoes channel 1)
+    vao_color: moderngl.VertexArray = None  # the colour-only program's, made on its first draw
 
     @property
     def nbytes(self) -> int:
@@ -122,6 +124,7 @@ class SurfacePass:
         coarse = heights.reshape(texels // k, k, texels // k, k).max(axis=(1, 3))
         relief = ctx.texture(coarse.shape[::-1], 4)
         relief.repeat_x = relief.repeat_y = False
+        relief.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
         s = GpuSurface(vao, vbo, ibo, atts, tris.size, box, float(np.percentile(heights[covered], 90)),
                        relief, coarse, side / coarse.shape[0], self.sun)
         self._write_relief(s, sky=True)
@@ -139,7 +142,6 @@ class SurfacePass:
         data[..., 1] = np.round(255 * sun_openness(s.heights, s.texel, s.sun))
         s.relief.write(data.tobytes())
         s.relief.build_mipmaps()
-        s.relief.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
 
     def follow_sun(self, sun_dir, limit: int = 8) -> int:
         """Redo the sun channel of up to ``limit`` surfaces made for another sun; returns how many.
@@ -173,18 +175,17 @@ class SurfacePass:
         set_uniforms(prog, {"share": float(share)})
         for i, t in enumerate(gpu.textures + [gpu.relief]):
             t.use(i)
-        if self._mode == "color":  # another program than the one the vertex array was made for
-            vao = self.ctx.vertex_array(prog, [(gpu.vbo, "3f 2f", "in_position", "in_texcoord_0")], gpu.ibo)
-            vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices, first=first)
-            vao.release()
-        else:
-            gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices, first=first)
+        if self._mode == "color" and gpu.vao_color is None:  # another program than the first vertex array's
+            gpu.vao_color = self.ctx.vertex_array(prog, [(gpu.vbo, "3f 2f", "in_position", "in_texcoord_0")], gpu.ibo)
+        vao = gpu.vao_color if self._mode == "color" else gpu.vao
+        vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices, first=first)
         return 1
 
     def release(self, gpu: GpuSurface) -> None:
         """Release one surface."""
-        for obj in (gpu.vao, gpu.vbo, gpu.ibo, *gpu.textures, gpu.relief):
-            obj.release()
+        for obj in (gpu.vao, gpu.vao_color, gpu.vbo, gpu.ibo, *gpu.textures, gpu.relief):
+            if obj is not None:
+                obj.release()
         if gpu in self._surfaces:
             self._surfaces.remove(gpu)
 
