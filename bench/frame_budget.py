@@ -8,12 +8,14 @@ and CPU ms of the LOD frame, the Python part of it (scene split), quads, draw
 calls, fragments rasterised per pixel (fragment shader invocations) and passed
 per pixel (survived alpha and depth tests); per pass the same, as medians over
 the path; and, in the same run, the full-geometry frame of the same camera
-(every near and middle plant as geometry): its time and the speed-up; the LOD
+(every plant of the level-0 tiles within GEOMETRY_REACH as geometry, whatever the LOD
+config makes of them, and the rest as the LOD draws it): its time and the speed-up; the LOD
 frame's SSIM and mean colour error against that frame with, in addition, the far
 ring's level-0 tiles up to RING_REACH drawn as their plants, each as a
-16-billboard cloud (SSIM against the geometry frame alone, which draws the same
-far and horizon tiles as the LOD one, is printed too), and the pop measure (mean
-absolute difference between consecutive frames, LOD against that reference).
+16-billboard cloud (SSIM against the geometry frame alone is printed too, as "middle
+only"), and the pop measure (mean absolute difference between consecutive frames, LOD
+against that reference). Both references are the same for any LOD config, so runs with
+different ones compare.
 
 The sun's shadow map is cached across frames (drawn again only when the camera
 leaves its snap margin or the sun moves), so the timed frame reuses the map the
@@ -55,11 +57,16 @@ from shared.world.placement import plants_in_tile  # noqa: E402
 # so that its SSIM sees what happens beyond the middle ring; farther tiles stay as the LOD draws them.
 RING_REACH = 400.0
 RING_LEVEL = 1
+# The geometry reference draws every plant of the level-0 tiles whose nearest point lies within this
+# distance as geometry: the middle ring's end before slices moved to 90 m, so that the speed-up and
+# the SSIM measure one reference whatever the LOD config draws as plants.
+GEOMETRY_REACH = 150.0
 
 
-def ring_reference(client, frame, eye):
-    """Replace ``frame``'s level-0 far and horizon tiles within RING_REACH of ``eye`` by their plants
-    as instanced clouds of chain level RING_LEVEL (implicit forest: the plants come from the seed)."""
+def ring_reference(client, frame, eye, reach=RING_REACH, nearest=False):
+    """Replace ``frame``'s level-0 far and horizon tiles within ``reach`` of ``eye`` (their centre's
+    distance, or with ``nearest`` their nearest point's) by their plants as instanced clouds of chain
+    level RING_LEVEL (implicit forest: the plants come from the seed)."""
     world, scene = client.scene.world, client.scene
     keep_species = far_species_mask(scene.heights, 0)
     replaced, rows = set(), [[] for _ in world.species]
@@ -67,8 +74,10 @@ def ring_reference(client, frame, eye):
         for ref, _ in getattr(frame, kind):
             if ref.level != 0 or ref.key in replaced:
                 continue
-            centre = (np.array([ref.x, ref.z]) + 0.5) * world.tile_size
-            if np.hypot(*(centre - np.asarray(eye)[[0, 2]])) > RING_REACH:
+            lo = np.array([ref.x, ref.z]) * world.tile_size
+            e = np.asarray(eye)[[0, 2]]
+            point = np.clip(e, lo, lo + world.tile_size) if nearest else lo + 0.5 * world.tile_size
+            if np.hypot(*(point - e)) > reach:
                 continue
             replaced.add(ref.key)
             p = plants_in_tile(world, ref.x, ref.z)
@@ -148,10 +157,12 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         if reference:
             def geo(ring=False):
                 target.use(clear=(0, 0, 0, 1))
-                f = geometry_frame(client, client.scene.frame(cam.position, vp, focal))
+                f = ring_reference(client, client.scene.frame(cam.position, vp, focal), cam.position,
+                                   GEOMETRY_REACH, nearest=True)
+                f = geometry_frame(client, f)
                 return client.renderer.draw(ring_reference(client, f, cam.position) if ring else f,
                                             cam, light, aspect, opt)
-            # timed as the speed-up's reference: near and middle plants as geometry, the rest as drawn
+            # timed as the speed-up's reference: plants to GEOMETRY_REACH as geometry, the rest as drawn
             _, gwall, gcpu = timed(ctx, geo)
             mid = target.read()[..., :3].astype(np.float32) / 255
             # compared against: the far ring's plants too (drawn untimed)

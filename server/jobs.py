@@ -95,7 +95,8 @@ def run(recipe: dict, inputs: dict[str, bytes] | None = None) -> bytes:
         from shared.render.passes.far_tiles import FarTilePass
         fp = FarTilePass(gl(), clouds)
         try:
-            horizon = bake_horizon_tile(gl(), fp, tile, level, k=recipe["k"], texels=recipe["texels"])
+            horizon = bake_horizon_tile(gl(), fp, tile, level, k=recipe["k"], texels=recipe["texels"],
+                                        normal_sigma=recipe["normal_sigma"])
             return horizon.to_bytes(recipe.get("codecs"))
         finally:
             fp.release_all()

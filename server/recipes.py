@@ -23,8 +23,11 @@ CLOUD_PARAMS = CHAIN_PARAMS[0]
 COARSE_PARAMS = CHAIN_PARAMS[COARSE_LEVEL]
 MODEL_DETAIL = 0.2  # near-ring geometry (oak ~34k triangles); llvmpipe pays per triangle
 # Slices per tile side; texels per slice from the LOD config, which places the slice switch by them.
-# (256 texels made 4 MB tiles: 855 MB streamed over forest-1000's path.)
-HORIZON = {"k": 3, "texels": LodConfig().horizon_texels}
+# (256 texels made 4 MB tiles: 855 MB streamed over forest-1000's path.) The slices' normals are
+# averaged over a Gaussian of normal_sigma texels (server.bake.atlas.smooth_normals): a texel's
+# own is its frontmost leaf's, noise that WebP turned by 14 degrees on average, which showed as
+# speckle once slices were drawn from 90 m.
+HORIZON = {"k": 3, "texels": LodConfig().horizon_texels, "normal_sigma": 1.5}
 
 # How baked assets travel, and so their bytes and ids: "compact" (the default) sends atlases
 # as WebP with 1-bit coverage (shared.cloud.atlas_codec), models with 16-bit vertices

@@ -103,3 +103,33 @@ def dilate_rgba(img: np.ndarray, nearest: np.ndarray, alpha: np.ndarray | None =
     if alpha is not None:
         out[..., 3] = alpha
     return out
+
+
+def smooth_normals(normal: np.ndarray, mask: np.ndarray, sigma: float, reach: int) -> np.ndarray:
+    """An (H, W, 4) uint8 normal atlas with its covered texels' normals averaged by a Gaussian
+    of ``sigma`` texels over the (H, W) bool ``mask``, renormalised; alpha and uncovered texels
+    kept. The kernel reaches at most ``reach`` texels (half the gap between two rectangles, so
+    no rectangle mixes in its neighbour's). ``sigma`` 0 returns the atlas unchanged.
+
+    Why: a slice texel's normal is the frontmost leaf's, noise at texel scale that no lossy
+    codec keeps (WebP turned it by 14 degrees on average); the mean normal of a texel's
+    neighbourhood is what the aggregate foliage's light follows at the distance slices are drawn.
+    """
+    normal = np.asarray(normal)
+    mask = np.asarray(mask, bool)
+    if normal.ndim != 3 or normal.shape[2] != 4 or normal.dtype != np.uint8 or mask.shape != normal.shape[:2]:
+        raise ValueError(f"normal {normal.shape} {normal.dtype} must be (H, W, 4) uint8 with an (H, W) mask, "
+                         f"got mask {mask.shape}")
+    if not (np.isfinite(sigma) and sigma >= 0) or not (isinstance(reach, int) and reach >= 1):
+        raise ValueError(f"sigma {sigma!r} must be >= 0 and reach {reach!r} an int >= 1")
+    if sigma == 0:
+        return normal.copy()
+    truncate = min(4.0, reach / sigma)  # scipy's kernel radius is int(truncate * sigma + 0.5)
+    w = mask.astype(np.float32)
+    n = normal[..., :3].astype(np.float32) * (2.0 / 255.0) - 1.0
+    mean = np.stack([ndimage.gaussian_filter(n[..., i] * w, sigma, truncate=truncate) for i in range(3)], -1)
+    mean /= np.maximum(np.linalg.norm(mean, axis=-1, keepdims=True), 1e-6)
+    out = normal.copy()
+    enc = np.clip(np.rint((mean + 1.0) * 127.5), 0, 255).astype(np.uint8)
+    out[..., :3] = np.where(mask[..., None], enc, normal[..., :3])
+    return out

@@ -22,8 +22,10 @@ from shared.render.camera import look_at, orthographic
 from shared.render.passes.far_tiles import FarTilePass
 from shared.world.far_tile import FarTile
 
-from .atlas import dilate_rgba, layout, nearest_flat
+from .atlas import dilate_rgba, layout, nearest_flat, smooth_normals
 from .gl_objects import GLObjects
+
+PADDING = 2  # texels around each slice's rectangle in the atlas
 
 
 def slice_quads(bounds: np.ndarray, k: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
@@ -50,14 +52,15 @@ def slice_quads(bounds: np.ndarray, k: int) -> list[tuple[np.ndarray, np.ndarray
 
 
 def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTile, level: int,
-                      k: int = 3, texels: int = 256) -> BillboardCloud:
-    """Bake ``tile`` (merged far geometry) into 2k slices; ``texels`` per slice side."""
+                      k: int = 3, texels: int = 256, normal_sigma: float = 0.0) -> BillboardCloud:
+    """Bake ``tile`` (merged far geometry) into 2k slices; ``texels`` per slice side; the
+    normals averaged over ``normal_sigma`` texels (:func:`smooth_normals`; 0: the leaves' own)."""
     if k < 1 or texels < 8:
         raise ValueError(f"need k >= 1 (got {k}) and texels >= 8 (got {texels})")
     quads = slice_quads(tile.bounds, k)
     ext = np.array([[np.linalg.norm(c[1] - c[0]), np.linalg.norm(c[3] - c[0])] for c, _, _ in quads])
     atlas = 1 << int(np.ceil(np.log2(texels * np.sqrt(len(quads) * 1.3))))
-    rects, density = layout(ext, atlas_size=atlas, padding=2)
+    rects, density = layout(ext, atlas_size=atlas, padding=PADDING)
     with GLObjects() as gl, far_pass.baking(tile) as (prog, draw):
         atts = [gl.own(ctx.texture((atlas, atlas), 4)) for _ in range(3)]
         depth = gl.own(ctx.depth_renderbuffer((atlas, atlas)))
@@ -83,7 +86,7 @@ def bake_horizon_tile(ctx: moderngl.Context, far_pass: FarTilePass, tile: FarTil
     near = nearest_flat(mask)
     alpha = dither_alpha(mask)
     color = dilate_rgba(color, near, alpha)
-    normal = dilate_rgba(normal, near)
+    normal = dilate_rgba(smooth_normals(normal, mask, normal_sigma, reach=PADDING), near)
     visibility = dilate_rgba(visibility, near, alpha)
     x, y, w, h = rects.T.astype(np.float64)
     uv = np.stack([x / atlas, y / atlas, (x + w) / atlas, (y + h) / atlas], 1)

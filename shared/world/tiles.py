@@ -115,7 +115,7 @@ class LodConfig:
     horizon_error_ratio: float = 0.01
     near_distance: float = 30.0
     band: float = 15.0
-    middle_distance: float = 150.0
+    middle_distance: float = 75.0
     far_distance: float = 600.0
     horizon_distance: float = 3000.0
     hysteresis: float = 0.1
@@ -137,12 +137,17 @@ class LodConfig:
     # horizon_texels metres, covers no more than ``slice_texel_px`` pixels: the FAR|HORIZON
     # boundary follows the camera's focal length in pixels (see far_boundary), between
     # middle_distance and far_distance. Across a band of ``slice_fade`` x that distance both are
-    # drawn, crossfading. Far tiles stack every plant's cards along the ray (forest-1000: 61
-    # fragments a pixel for the 150-260 m ring), slices a few quads a tile. At 1.4 px a texel the
-    # slices start at 185 m at 1024 x 768 (docs/results.md, frame budget); at 1.8 px (150 m) their
-    # WebP-compressed normals showed as speckle (frames SSIM 0.977 against the exact wire's).
+    # drawn, crossfading. Per-plant clouds stack every crown's cards along the ray (forest-1000:
+    # 110 fragments a pixel for its 45-150 m ring), slices a few quads a tile. With the middle
+    # ring to 75 m and 2.9 px a texel the slices start at 90 m at 1024 x 768 (126 m at 1920 x
+    # 1080, 83 m at 640 x 480, where the clamp keeps the band beyond the middle ring). Slices from
+    # 90 m against the middle ring to 150 m and slices from 185 m: a third fewer fragments on
+    # forest-1000 and half on mixed-300 at the same SSIM against the geometry, and 256 slice
+    # texels instead of 128 changed neither (docs/results.md, "Slices from 90 m"). Nearer
+    # (60 or 45 m), slices seen within a tile's width of the eye show their slabs as streaks and
+    # cut shrub patches in two (SSIM -0.017 on mixed-300).
     horizon_texels: int = 128
-    slice_texel_px: float = 1.4
+    slice_texel_px: float = 2.9
     slice_fade: float = 0.2
     # Canopy surfaces (the client's, shared/render/surface.py): seen from above, a tile's crowns
     # become one opaque height field with the colour, normal and visibility of their top, baked
@@ -230,11 +235,13 @@ class LodConfig:
 
         A level-0 slice texel (tile_size / horizon_texels metres) covers ``slice_texel_px`` pixels
         at texel * focal_px / slice_texel_px metres; nearer, it would cover more. Clamped to
-        [middle_distance, far_distance].
+        [middle_distance / (1 - slice_fade / 2), far_distance]: the crossfade band (slice_fade x
+        the boundary) begins no nearer than the middle ring's end, so what gives way to slices is
+        always a far tile fading out, never a middle tile's plants switched off at once.
         """
         d = (as_positive("tile_size", tile_size) / self.horizon_texels * as_positive("focal_px", focal_px)
              / self.slice_texel_px)
-        return float(min(max(d, self.middle_distance), self.far_distance))
+        return float(min(max(d, self.middle_distance / (1 - self.slice_fade / 2)), self.far_distance))
 
     def boundaries_for(self, focal_px: float, tile_size: float) -> tuple[float, float, float]:
         """:attr:`boundaries` with the FAR|HORIZON boundary of this camera (:meth:`far_boundary`)."""

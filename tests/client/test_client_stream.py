@@ -12,7 +12,7 @@ from shared.render.lighting import Light
 from shared.gl.target import OffscreenTarget
 
 SIZE = (200, 150)
-FAR = 400.0  # near, middle and far tiles; no horizon bakes, to keep the test short
+FAR = 400.0  # near, middle and far tiles, and slices from the middle ring on (83 m at 200 x 150)
 
 
 @pytest.fixture(scope="module")
@@ -70,22 +70,19 @@ def test_lod_colours_where_the_selection_put_them(client, gl_ctx):
     cam = Camera(position=pos, target=target, fov=60, near=0.2, far=FAR)
     settle(client, cam)
     lods = {lod for _, lod, _ in client.scene.wanted}
-    # at 200x150 a slice texel is smaller than a pixel right after the middle ring: no far tiles
-    distant = "far" if 2 in lods else "horizon"
+    # at 200x150 a slice texel is smaller than a pixel right after the middle ring: far tiles only
+    # in the slices' crossfade band, if any
     assert {0, 1, 3} <= lods, f"the selection should hold near, middle and slice tiles: {lods}"
     img, st = render(client, gl_ctx, cam, RenderOptions(debug_lod=True, fog_density=0.0))
     rgb = img[..., :3].astype(float)
 
-    def share(name):
-        c = np.array(DEBUG_COLORS[name]) * 255 * 0.85
-        return (np.abs(rgb - c).max(axis=2) < 60).mean()
+    def mask(*names):
+        return np.any([np.abs(rgb - np.array(DEBUG_COLORS[n]) * 255 * 0.85).max(axis=2) < 60 for n in names], axis=0)
 
-    # distant tiles at the top of the picture, the middle ring below them
-    assert share(distant) > 0.002 and share("middle") > 0.01, (share(distant), share("middle"))
-    far_c = np.array(DEBUG_COLORS[distant]) * 255 * 0.85
-    mid_c = np.array(DEBUG_COLORS["middle"]) * 255 * 0.85
-    far_rows = np.flatnonzero((np.abs(rgb - far_c).max(axis=2) < 60).any(axis=1))
-    mid_rows = np.flatnonzero((np.abs(rgb - mid_c).max(axis=2) < 60).any(axis=1))
+    # distant tiles (far tiles and slices) at the top of the picture, the middle ring below them
+    distant, middle = mask("far", "horizon"), mask("middle")
+    assert distant.mean() > 0.002 and middle.mean() > 0.01, (distant.mean(), middle.mean())
+    far_rows, mid_rows = np.flatnonzero(distant.any(axis=1)), np.flatnonzero(middle.any(axis=1))
     assert np.median(far_rows) < np.median(mid_rows), "far tiles must lie beyond the middle ring"
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from server.bake.atlas import dilate_rgba, layout, nearest_flat
+from server.bake.atlas import dilate_rgba, layout, nearest_flat, smooth_normals
 from shared.cloud.dither import dither_alpha
 
 
@@ -58,3 +58,44 @@ def test_dilate_fills_from_nearest_inside():
     assert np.array_equal(img[2, 2], (255, 0, 0, 9)), "the input is not written"
     with pytest.raises(ValueError, match="one index per texel"):
         dilate_rgba(img, near[:-1])
+
+
+def _encode(n):
+    n = np.asarray(n, np.float64)
+    return np.clip(np.rint((n / np.linalg.norm(n, axis=-1, keepdims=True) + 1) * 127.5), 0, 255).astype(np.uint8)
+
+
+def test_smooth_normals_averages_noise_inside_a_rectangle_and_keeps_its_neighbour_out():
+    rng = np.random.default_rng(3)
+    img = np.zeros((24, 40, 4), np.uint8)
+    mask = np.zeros((24, 40), bool)
+    # rectangle A: leaf normals scattered around +y (noise at texel scale); rectangle B, 4 texels
+    # away (padding 2 each side): all +x
+    noisy = np.array([0.0, 1.0, 0.0]) + rng.normal(0, 0.6, (16, 16, 3))
+    img[4:20, 2:18, :3], img[4:20, 22:38, :3] = _encode(noisy), _encode([1.0, 0.0, 0.0])
+    img[..., 3] = 200
+    mask[4:20, 2:18] = mask[4:20, 22:38] = True
+    mask[10, 5] = False  # a hole: its texel is left as it was
+    img[10, 5, :3] = (9, 9, 9)
+    out = smooth_normals(img, mask, 2.0, reach=2)  # wide enough to reach B, but held to 2 texels
+    dec = lambda a: a[..., :3].astype(np.float64) / 127.5 - 1
+    a_in, a_out = dec(img[4:20, 2:18])[mask[4:20, 2:18]], dec(out[4:20, 2:18])[mask[4:20, 2:18]]
+    # the noise falls: normals lie closer to +y and to each other
+    assert a_out[:, 1].mean() > a_in[:, 1].mean() + 0.1
+    assert a_out.std(axis=0).sum() < 0.6 * a_in.std(axis=0).sum()
+    assert np.allclose(np.linalg.norm(a_out, axis=1), 1.0, atol=0.02)  # renormalised
+    # B is untouched, its edge column included: nothing of A reached it
+    assert np.array_equal(out[4:20, 22:38], img[4:20, 22:38])
+    assert np.array_equal(out[..., 3], img[..., 3]) and tuple(out[10, 5, :3]) == (9, 9, 9)
+    assert np.array_equal(out[~mask], img[~mask])
+    assert np.array_equal(smooth_normals(img, mask, 0.0, reach=2), img)
+
+
+@pytest.mark.parametrize("kw", [dict(sigma=-1.0, reach=2), dict(sigma=float("nan"), reach=2),
+                                dict(sigma=1.0, reach=0)])
+def test_smooth_normals_names_bad_settings(kw):
+    img, mask = np.zeros((8, 8, 4), np.uint8), np.ones((8, 8), bool)
+    with pytest.raises(ValueError, match="sigma"):
+        smooth_normals(img, mask, **kw)
+    with pytest.raises(ValueError, match="must be"):
+        smooth_normals(img[..., :3], mask, 1.0, 2)

@@ -326,16 +326,20 @@ def test_slice_switch_follows_the_resolution_and_crossfades():
     lo_res, hi_res = cam(viewport=(1024, 768)), cam(viewport=(2048, 1536))
     b_lo, b_hi = cfg.far_boundary(lo_res.focal_px, TS), cfg.far_boundary(hi_res.focal_px, TS)
     # a level-0 slice texel (TS / horizon_texels) covers slice_texel_px pixels at the boundary,
-    # which is never inside the middle ring nor beyond far_distance
+    # whose crossfade band never begins inside the middle ring, and which is never beyond far_distance
     texel = TS / cfg.horizon_texels
     assert texel * hi_res.focal_px / b_hi == pytest.approx(cfg.slice_texel_px)
-    assert b_lo == pytest.approx(max(texel * lo_res.focal_px / cfg.slice_texel_px, cfg.middle_distance))
-    assert cfg.far_boundary(1.0, TS) == cfg.middle_distance
+    lowest = cfg.middle_distance / (1 - cfg.slice_fade / 2)
+    assert b_lo == pytest.approx(max(texel * lo_res.focal_px / cfg.slice_texel_px, lowest))
+    assert cfg.far_boundary(1.0, TS) == pytest.approx(lowest)
+    assert cfg.far_boundary(1.0, TS) * (1 - cfg.slice_fade / 2) == pytest.approx(cfg.middle_distance)
     assert cfg.far_boundary(1e6, TS) == cfg.far_distance
     # one pixel a texel (the stricter setting) puts the slices twice as far as two pixels
     one, two = LodConfig(slice_texel_px=1.0), LodConfig(slice_texel_px=2.0)
     assert one.far_boundary(hi_res.focal_px, TS) == pytest.approx(2 * two.far_boundary(hi_res.focal_px, TS))
-    for c, b in ((lo_res, b_lo), (hi_res, b_hi)):
+    for vp, b in (((1024, 768), b_lo), ((2048, 1536), b_hi)):
+        # the eye where a tile's near side lies at the boundary: the band is narrower than a tile
+        c = cam(x=np.ceil(b / TS) * TS - b, viewport=vp)
         sel = select_tiles(c, TS, None, cfg)
         w = cfg.slice_fade * b
         for k, lod, d in sel.tiles:
