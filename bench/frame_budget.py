@@ -47,53 +47,8 @@ from shared.gl.target import OffscreenTarget
 from shared.render.lighting import Light
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from table1 import geometry_frame, settle  # noqa: E402
+from table1 import GEOMETRY_REACH, geometry_frame, ring_reference, settle  # noqa: E402
 
-from shared.world.far_tile import far_species_mask  # noqa: E402
-from shared.world.placement import plants_in_tile  # noqa: E402
-
-# The reference draws the far ring's level-0 tiles (far tiles and slices) up to this distance as
-# their plants, each as this chain level's cloud (16 billboards: finer than any far representation),
-# so that its SSIM sees what happens beyond the middle ring; farther tiles stay as the LOD draws them.
-RING_REACH = 400.0
-RING_LEVEL = 1
-# The geometry reference draws every plant of the level-0 tiles whose nearest point lies within this
-# distance as geometry: the middle ring's end before slices moved to 90 m, so that the speed-up and
-# the SSIM measure one reference whatever the LOD config draws as plants.
-GEOMETRY_REACH = 150.0
-
-
-def ring_reference(client, frame, eye, reach=RING_REACH, nearest=False):
-    """Replace ``frame``'s level-0 far and horizon tiles within ``reach`` of ``eye`` (their centre's
-    distance, or with ``nearest`` their nearest point's) by their plants as instanced clouds of chain
-    level RING_LEVEL (implicit forest: the plants come from the seed)."""
-    world, scene = client.scene.world, client.scene
-    keep_species = far_species_mask(scene.heights, 0)
-    replaced, rows = set(), [[] for _ in world.species]
-    for kind in ("far", "horizon"):
-        for ref, _ in getattr(frame, kind):
-            if ref.level != 0 or ref.key in replaced:
-                continue
-            lo = np.array([ref.x, ref.z]) * world.tile_size
-            e = np.asarray(eye)[[0, 2]]
-            point = np.clip(e, lo, lo + world.tile_size) if nearest else lo + 0.5 * world.tile_size
-            if np.hypot(*(point - e)) > reach:
-                continue
-            replaced.add(ref.key)
-            p = plants_in_tile(world, ref.x, ref.z)
-            for s in np.flatnonzero(keep_species):
-                m = p.species == s
-                if np.any(m):
-                    rows[s].append(np.column_stack([p.positions[m], p.scale[m], np.cos(p.rotation[m]),
-                                                    np.sin(p.rotation[m]), np.full(int(m.sum()), 0.5)]))
-    frame.far = [(r, t) for r, t in frame.far if r.key not in replaced]
-    frame.horizon = [(r, t) for r, t in frame.horizon if r.key not in replaced]
-    for s, parts in enumerate(rows):
-        if parts:
-            extra = np.concatenate(parts).astype(np.float32)
-            old = frame.billboards[s][RING_LEVEL]
-            frame.billboards[s][RING_LEVEL] = extra if old is None else np.concatenate([old, extra])
-    return frame
 
 LUM = np.array([0.2126, 0.7152, 0.0722])
 
@@ -158,7 +113,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
             def geo(ring=False):
                 target.use(clear=(0, 0, 0, 1))
                 f = ring_reference(client, client.scene.frame(cam.position, vp, focal), cam.position,
-                                   GEOMETRY_REACH, nearest=True)
+                                   GEOMETRY_REACH, nearest=True, focal=focal)
                 f = geometry_frame(client, f)
                 return client.renderer.draw(ring_reference(client, f, cam.position) if ring else f,
                                             cam, light, aspect, opt)

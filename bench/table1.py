@@ -8,8 +8,10 @@ For each built-in world along its camera path, in one run on one machine:
   clouds, merged far tiles, horizon tiles);
 - ``no-merge``: the same, but the far ring drawn as per-plant coarse clouds
   (plants generated locally for the far tiles' base tiles) instead of merged tiles;
-- ``geometry``: full geometry for every plant of the near and middle rings
-  (the far ring as in ``lod``), the naive baseline and the quality reference.
+- ``geometry``: full geometry for every plant of the level-0 tiles within
+  GEOMETRY_REACH (150 m, the middle ring's end before slices moved to 90 m:
+  the same reference whatever the LOD config; beyond it as in ``lod``), the
+  naive baseline and the quality reference.
 
 Columns as the paper's: plant positions, displayed plants, handled vertices
 (triangles x 3 submitted), frame rate min / median / max, plus draw calls and
@@ -81,6 +83,57 @@ def no_merge_frame(client, frame):
     return frame
 
 
+# The reference draws the far ring's level-0 tiles (far tiles and slices) up to this distance as
+# their plants, each as this chain level's cloud (16 billboards: finer than any far representation),
+# so that its SSIM sees what happens beyond the middle ring; farther tiles stay as the LOD draws them.
+RING_REACH = 400.0
+RING_LEVEL = 1
+# The geometry reference draws every plant of the level-0 tiles whose nearest point lies within this
+# distance as geometry: the middle ring's end before slices moved to 90 m, so that the speed-up and
+# the SSIM measure one reference whatever the LOD config draws as plants.
+GEOMETRY_REACH = 150.0
+
+
+def ring_reference(client, frame, eye, reach=RING_REACH, nearest=False, focal=None):
+    """Replace ``frame``'s level-0 far and horizon tiles within ``reach`` of ``eye`` (their centre's
+    distance, or with ``nearest`` their nearest point's) by their plants as instanced clouds of chain
+    level RING_LEVEL (implicit forest: the plants come from the seed): the species a far tile holds,
+    or with ``focal`` (pixels per metre at 1 m) every plant the middle ring would draw, all species
+    at least ``min_pixels`` tall on screen, as the scene picks them."""
+    world, scene = client.scene.world, client.scene
+    keep_species = np.ones(len(world.species), bool) if focal else far_species_mask(scene.heights, 0)
+    e3 = np.asarray(eye, np.float64)
+    replaced, rows = set(), [[] for _ in world.species]
+    for kind in ("far", "horizon"):
+        for ref, _ in getattr(frame, kind):
+            if ref.level != 0 or ref.key in replaced:
+                continue
+            lo = np.array([ref.x, ref.z]) * world.tile_size
+            e = e3[[0, 2]]
+            point = np.clip(e, lo, lo + world.tile_size) if nearest else lo + 0.5 * world.tile_size
+            if np.hypot(*(point - e)) > reach:
+                continue
+            replaced.add(ref.key)
+            p = plants_in_tile(world, ref.x, ref.z)
+            shown = np.ones(len(p.species), bool)
+            if focal:
+                dist = np.maximum(np.linalg.norm(p.positions - e3, axis=1), 1e-3)
+                shown = scene.heights[p.species] * p.scale * focal / dist >= scene.lod.min_pixels
+            for s in np.flatnonzero(keep_species):
+                m = (p.species == s) & shown
+                if np.any(m):
+                    rows[s].append(np.column_stack([p.positions[m], p.scale[m], np.cos(p.rotation[m]),
+                                                    np.sin(p.rotation[m]), np.full(int(m.sum()), 0.5)]))
+    frame.far = [(r, t) for r, t in frame.far if r.key not in replaced]
+    frame.horizon = [(r, t) for r, t in frame.horizon if r.key not in replaced]
+    for s, parts in enumerate(rows):
+        if parts:
+            extra = np.concatenate(parts).astype(np.float32)
+            old = frame.billboards[s][RING_LEVEL]
+            frame.billboards[s][RING_LEVEL] = extra if old is None else np.concatenate([old, extra])
+    return frame
+
+
 def geometry_frame(client, frame):
     """Every near/middle plant as full geometry."""
     for s in range(len(frame.geometry)):
@@ -115,8 +168,9 @@ def run_world(ctx, url, name, frames, size, samples, far):
             counts = dict(frame.plants)
             if mode == "no-merge":
                 frame = no_merge_frame(client, frame)
-            elif mode == "geometry":
-                frame = geometry_frame(client, frame)
+            elif mode == "geometry":  # every plant within GEOMETRY_REACH, whatever the LOD config
+                frame = geometry_frame(client, ring_reference(client, frame, cam.position, GEOMETRY_REACH,
+                                                              nearest=True, focal=focal))
             target.use(clear=(0, 0, 0, 1))
             t0 = time.perf_counter()
             st = client.renderer.draw(frame, cam, light, aspect, opt)
