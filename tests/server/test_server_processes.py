@@ -11,8 +11,9 @@ from websockets.sync.client import connect
 from shared.wire import protocol as P
 from shared.wire.messages import CameraView
 
-FAR_VIEW = ((0.0, 2.0, -310.0), (0.0, -0.1, 1.0), 600.0)  # outside the world: far tiles only
-NEAR_VIEW = ((0.0, 2.0, 0.0), (0.0, -0.2, 1.0), 140.0)  # instance tiles only, no bake
+# 90 m outside the world, 110 m of view at 1920 x 1080, where slices start at 126 m: far tiles only
+FAR_VIEW = ((0.0, 2.0, -240.0), (0.0, -0.1, 1.0), 110.0, (1920, 1080))
+NEAR_VIEW = ((0.0, 2.0, 0.0), (0.0, -0.2, 1.0), 70.0)  # within the middle ring (75 m): instance tiles only, no bake
 
 
 def healths(url, processes, tries=200):
@@ -28,8 +29,8 @@ def healths(url, processes, tries=200):
 
 def stream(ws, seq, view):
     """The tileset and tile frames of one camera update."""
-    pos, d, far = view
-    ws.send(P.make_camera(seq, CameraView(pos, d, 60.0, (640, 480), far)))
+    pos, d, far, *viewport = view
+    ws.send(P.make_camera(seq, CameraView(pos, d, 60.0, viewport[0] if viewport else (640, 480), far)))
     tileset, tiles = None, []
     deadline = time.time() + 120
     while time.time() < deadline:

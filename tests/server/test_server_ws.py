@@ -11,7 +11,7 @@ from shared.wire import protocol as P
 from shared.wire.messages import CameraView, TileRef
 
 # Within 140 m only near and middle (instance) tiles are selected: no bakes needed.
-NEAR_FAR = 140.0
+NEAR_FAR = 70.0  # within the middle ring (75 m): instance tiles only
 
 
 def hello(ws, world="mixed-300", have=()):
