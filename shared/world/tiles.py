@@ -142,8 +142,9 @@ class LodConfig:
     # ring to 75 m and 2.9 px a texel the slices start at 90 m at 1024 x 768 (126 m at 1920 x
     # 1080, 83 m at 640 x 480, where the clamp keeps the band beyond the middle ring). Slices from
     # 90 m against the middle ring to 150 m and slices from 185 m: a third fewer fragments on
-    # forest-1000 and half on mixed-300 at the same SSIM against the geometry, and 256 slice
-    # texels instead of 128 changed neither (docs/results.md, "Slices from 90 m"). Nearer
+    # forest-1000 and half on mixed-300, 1.3 to 1.65x the frame rate, SSIM against the geometry
+    # +0.003 and -0.013 (a tree line across a clearing as slices); 256 slice texels instead of
+    # 128 changed neither fragments nor SSIM (docs/results.md, "Slices from 90 m"). Nearer
     # (60 or 45 m), slices seen within a tile's width of the eye show their slabs as streaks and
     # cut shrub patches in two (SSIM -0.017 on mixed-300).
     horizon_texels: int = 128
