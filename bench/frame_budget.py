@@ -47,7 +47,7 @@ from shared.gl.target import OffscreenTarget
 from shared.render.lighting import Light
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from table1 import GEOMETRY_REACH, geometry_frame, ring_reference, settle  # noqa: E402
+from table1 import GEOMETRY_REACH, geometry_frame, ring_plants, ring_reference, settle, with_ring  # noqa: E402
 
 
 LUM = np.array([0.2126, 0.7152, 0.0722])
@@ -110,11 +110,14 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         if shadows:
             row.update(plain_wall_ms=plain_wall, plain_cpu_ms=plain_cpu)
         if reference:
+            # the plants within GEOMETRY_REACH come from the seed once a camera, outside the timing
+            # (the LOD frame's arrive decoded)
+            near_ring = ring_plants(client, client.scene.frame(cam.position, vp, focal), cam.position,
+                                    GEOMETRY_REACH, nearest=True, focal=focal)
+
             def geo(ring=False):
                 target.use(clear=(0, 0, 0, 1))
-                f = ring_reference(client, client.scene.frame(cam.position, vp, focal), cam.position,
-                                   GEOMETRY_REACH, nearest=True, focal=focal)
-                f = geometry_frame(client, f)
+                f = geometry_frame(client, with_ring(client.scene.frame(cam.position, vp, focal), near_ring))
                 return client.renderer.draw(ring_reference(client, f, cam.position) if ring else f,
                                             cam, light, aspect, opt)
             # timed as the speed-up's reference: plants to GEOMETRY_REACH as geometry, the rest as drawn

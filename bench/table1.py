@@ -94,10 +94,10 @@ RING_LEVEL = 1
 GEOMETRY_REACH = 150.0
 
 
-def ring_reference(client, frame, eye, reach=RING_REACH, nearest=False, focal=None):
-    """Replace ``frame``'s level-0 far and horizon tiles within ``reach`` of ``eye`` (their centre's
-    distance, or with ``nearest`` their nearest point's) by their plants as instanced clouds of chain
-    level RING_LEVEL (implicit forest: the plants come from the seed): the species a far tile holds,
+def ring_plants(client, frame, eye, reach=RING_REACH, nearest=False, focal=None):
+    """(keys, rows): ``frame``'s level-0 far and horizon tiles within ``reach`` of ``eye`` (their
+    centre's distance, or with ``nearest`` their nearest point's) and, per species, their plants as
+    instance rows (implicit forest: the plants come from the seed): the species a far tile holds,
     or with ``focal`` (pixels per metre at 1 m) every plant the middle ring would draw, all species
     at least ``min_pixels`` tall on screen, as the scene picks them."""
     world, scene = client.scene.world, client.scene
@@ -124,6 +124,13 @@ def ring_reference(client, frame, eye, reach=RING_REACH, nearest=False, focal=No
                 if np.any(m):
                     rows[s].append(np.column_stack([p.positions[m], p.scale[m], np.cos(p.rotation[m]),
                                                     np.sin(p.rotation[m]), np.full(int(m.sum()), 0.5)]))
+    return replaced, rows
+
+
+def with_ring(frame, ring):
+    """``frame`` with the tiles of ``ring`` (:func:`ring_plants`) drawn as their plants, each as an
+    instanced cloud of chain level RING_LEVEL, instead of as far tiles or slices."""
+    replaced, rows = ring
     frame.far = [(r, t) for r, t in frame.far if r.key not in replaced]
     frame.horizon = [(r, t) for r, t in frame.horizon if r.key not in replaced]
     for s, parts in enumerate(rows):
@@ -132,6 +139,11 @@ def ring_reference(client, frame, eye, reach=RING_REACH, nearest=False, focal=No
             old = frame.billboards[s][RING_LEVEL]
             frame.billboards[s][RING_LEVEL] = extra if old is None else np.concatenate([old, extra])
     return frame
+
+
+def ring_reference(client, frame, eye, reach=RING_REACH, nearest=False, focal=None):
+    """``frame`` with its far and horizon tiles near ``eye`` as their plants (:func:`ring_plants`)."""
+    return with_ring(frame, ring_plants(client, frame, eye, reach, nearest, focal))
 
 
 def geometry_frame(client, frame):

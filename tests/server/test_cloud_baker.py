@@ -37,16 +37,21 @@ def f_shape():
     return a
 
 
+def bark_model(mesh: trimesh.Trimesh, base) -> PlantModel:
+    """``mesh`` as a one-branch plant of plain brown bark growing up from ``base``."""
+    tex = np.full((8, 8, 4), 255, np.uint8)
+    tex[..., :3] = (150, 110, 70)
+    n = len(mesh.faces)
+    return PlantModel(positions=mesh.vertices, normals=mesh.vertex_normals, uvs=np.zeros((len(mesh.vertices), 2)),
+                      triangles=mesh.faces, material=np.zeros(n), branch=np.zeros(n), parent=[-1], level=[0],
+                      base=[base], axis=[[0, 1, 0]], materials=(Material("bark", BARK, tex),))
+
+
 def sphere_model() -> PlantModel:
     """An ellipsoid with distinct axes, so its box (and crossed planes) align with x, y, z."""
     s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
     s.apply_scale([1.0, 0.85, 0.7])
-    tex = np.full((8, 8, 4), 255, np.uint8)
-    tex[..., :3] = (150, 110, 70)
-    n = len(s.faces)
-    return PlantModel(positions=s.vertices, normals=s.vertex_normals, uvs=np.zeros((len(s.vertices), 2)),
-                      triangles=s.faces, material=np.zeros(n), branch=np.zeros(n), parent=[-1], level=[0],
-                      base=[[0, -1, 0]], axis=[[0, 1, 0]], materials=(Material("bark", BARK, tex),))
+    return bark_model(s, [0, -1, 0])
 
 
 def draw_cloud(ctx, cloud, cam, light=None, mode="normal", cutoff=0.5, size=128):
@@ -296,12 +301,7 @@ def trunk_model() -> PlantModel:
     """A bare trunk: a bark cylinder along y, 3 m tall, 0.15 m across."""
     c = trimesh.creation.cylinder(radius=0.075, height=3.0, sections=16)
     c.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
-    tex = np.full((8, 8, 4), 255, np.uint8)
-    tex[..., :3] = (150, 110, 70)
-    n = len(c.faces)
-    return PlantModel(positions=c.vertices, normals=c.vertex_normals, uvs=np.zeros((len(c.vertices), 2)),
-                      triangles=c.faces, material=np.zeros(n), branch=np.zeros(n), parent=[-1], level=[0],
-                      base=[[0, -1.5, 0]], axis=[[0, 1, 0]], materials=(Material("bark", BARK, tex),))
+    return bark_model(c, [0, -1.5, 0])
 
 
 def test_the_trunk_pair_keeps_the_trunk_from_every_side(gl_ctx):
