@@ -99,7 +99,7 @@ class ForestRenderer:
         self.ctx = ctx
         self.geometry_pass = GeometryPass(ctx, instanced=True)
         self.cloud_pass = BillboardPass(ctx, instanced=True)
-        self.horizon_pass = BillboardPass(ctx)
+        self.horizon_pass = BillboardPass(ctx, slice_sets=True)
         self.terrain_pass = TerrainPass(ctx)
         self.surface_pass = SurfacePass(ctx)
         self.far_pass: FarTilePass | None = None

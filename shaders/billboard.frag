@@ -43,6 +43,25 @@ void main() {
 #else
     float cutoff = alpha_cutoff;
 #endif
+#ifdef SLICE_SETS
+    // Horizon slices, two sets each a whole picture of the tile: a set keeps the share w of its
+    // texels by how squarely it faces the eye (SLICE_SET_POWER in billboards.py). Which texels, a
+    // hash of the texel of the mip level in use decides: the coverage's own dither would not do,
+    // the coverage-keeping mips average it away.
+    vec2 eye_h = (ortho ? -view_forward : camera_pos - v_world).xz;
+    vec2 qn = v_normal.xz;
+    float ca = pow(abs(dot(eye_h, qn)), float(SLICE_SETS));
+    float cb = pow(abs(dot(eye_h, vec2(-qn.y, qn.x))), float(SLICE_SETS));
+    float w = (ca + 1e-12) / (ca + cb + 2e-12);
+    vec2 texel = v_uv * vec2(textureSize(texture0, 0));
+    float mip = floor(max(0.0, log2(max(length(dFdx(texel)), length(dFdy(texel))))));
+    uvec2 cell = uvec2(floor(texel / exp2(mip)));
+    uint h = cell.x * 1664525u + cell.y * 1013904223u + uint(mip) * 374761393u;
+    h = (h ^ (h >> 16)) * 0x7feb352du;
+    h = (h ^ (h >> 15)) * 0x846ca68bu;
+    h ^= h >> 16;
+    if (float(h) * (1.0 / 4294967296.0) >= w) discard;
+#endif
     if (albedo.a < cutoff) discard;
 #if LIGHTING == 1
     f_color = vec4(apply_fog(texture(texture2, v_uv).rgb, v_world), 1.0);

@@ -63,15 +63,31 @@ def _check_mode(mode: str) -> str:
     return mode
 
 
-class BillboardPass:
-    """Owns the GL resources of the clouds it uploads."""
+# Horizon slices (server/bake/horizon.py) come in two sets, k slabs across x and k across z,
+# each a whole picture of the tile. Drawn both at once, every plant shows twice and a set seen
+# edge-on streaks; so each fragment of a slice shows by how squarely its set faces the eye,
+# w = a^p / (a^p + b^p) with a, b the |cosines| of the two sets' normals with the horizontal
+# view direction (w = 0.9 at 30 degrees off a set's normal, 0.5 at 45).
+SLICE_SET_POWER = 4
 
-    def __init__(self, ctx: moderngl.Context, instanced: bool = False, tight: bool = True):
+
+class BillboardPass:
+    """Owns the GL resources of the clouds it uploads.
+
+    ``slice_sets``: the clouds are horizon slices in two sets (x and z slabs), crossfaded by
+    the view direction per fragment (:data:`SLICE_SET_POWER`).
+    """
+
+    def __init__(self, ctx: moderngl.Context, instanced: bool = False, tight: bool = True,
+                 slice_sets: bool = False):
         self.ctx = ctx
         self.instanced = bool(instanced)
         self.tight = bool(tight)
+        self.slice_sets = bool(slice_sets)
         # The lighting mode is a #define: one program per mode, no per-fragment branch on a uniform.
         base = {"INSTANCED": 1} if instanced else {}
+        if slice_sets:
+            base["SLICE_SETS"] = SLICE_SET_POWER
         self.programs = {m: load_program(ctx, "billboard.vert", "billboard.frag", {**base, "LIGHTING": i})
                          for i, m in enumerate(LIGHTING_MODES)}
         self.prog = self.programs["normal"]
