@@ -112,12 +112,13 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         if reference:
             # the plants within GEOMETRY_REACH come from the seed once a camera, outside the timing
             # (the LOD frame's arrive decoded)
-            near_ring = ring_plants(client, client.scene.frame(cam.position, vp, focal), cam.position,
+            near_ring = ring_plants(client, client.scene.frame(cam.position, vp, focal, slices=False), cam.position,
                                     GEOMETRY_REACH, nearest=True, focal=focal)
 
             def geo(ring=False):
                 target.use(clear=(0, 0, 0, 1))
-                f = geometry_frame(client, with_ring(client.scene.frame(cam.position, vp, focal), near_ring))
+                f = geometry_frame(client, with_ring(client.scene.frame(cam.position, vp, focal, slices=False),
+                                                     near_ring))
                 return client.renderer.draw(ring_reference(client, f, cam.position) if ring else f,
                                             cam, light, aspect, opt)
             # timed as the speed-up's reference: plants to GEOMETRY_REACH as geometry, the rest as drawn

@@ -176,7 +176,9 @@ def run_world(ctx, url, name, frames, size, samples, far):
         focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
         imgs = {}
         for mode in rows:
-            frame = client.scene.frame(cam.position, cam.projection(aspect) @ cam.view(), focal)
+            # the reference's plants are whole where the slice band would fade them into slices
+            frame = client.scene.frame(cam.position, cam.projection(aspect) @ cam.view(), focal,
+                                       slices=mode != "geometry")
             counts = dict(frame.plants)
             if mode == "no-merge":
                 frame = no_merge_frame(client, frame)

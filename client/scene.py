@@ -46,7 +46,9 @@ class Frame:
     the canopy surfaces drawn, nearest first: share in (0, 1] is their part of the slice
     crossfade, and each fragment's share of the crossfade with the plants follows its distance
     and dip over ``surface_ramp`` (``LodConfig.surface_ramp``, ``surface_fade_t``);
-    ``terrain`` lists (level, x, z) keys.
+    ``terrain`` lists (level, x, z) keys. A base tile that meets the slice band comes as its plants
+    and its slices: each plant fades out by its distance and each slice fragment in by its own,
+    over ``slice_ramp``; ``sliced`` holds those slices' refs.
     """
 
     geometry: list        # per species (N, 7) float32 or None
@@ -56,6 +58,8 @@ class Frame:
     horizon: list = field(default_factory=list)
     surfaces: list = field(default_factory=list)
     surface_ramp: tuple = (0.0, 1.0, 0.0, 1.0)
+    sliced: set = field(default_factory=set)  # horizon TileRefs whose fragments fade in by distance over slice_ramp
+    slice_ramp: tuple = (0.0, 0.0)            # the slice band's start and width (m), LodConfig.slice_fade_t
     terrain: list = field(default_factory=list)
     plants: dict = field(default_factory=dict)
     casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
@@ -175,13 +179,15 @@ class Scene:
         return draw, alone
 
     def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, hidden=frozenset(),
-              surfaces=None) -> Frame:
+              surfaces=None, slices: bool = True) -> Frame:
         """Split the tiles in view into per-species instance rows and tile lists.
 
         camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m;
         ``hidden``: instance tiles an occlusion test found hidden (left out); ``surfaces``:
         {TileRef: ((2, 3) box, crown top y)} of the canopy surfaces on hand (the renderer's), which replace
-        their tile's plants or far tile where :meth:`surface_tiles` says.
+        their tile's plants or far tile where :meth:`surface_tiles` says. ``slices`` False: the plants
+        of tiles the slice band meets are drawn whole and those tiles' slices not at all (the
+        benchmarks' geometry references).
         All plants of the visible instance tiles go through one vectorised pass.
         """
         surfaces = surfaces or {}
@@ -191,7 +197,11 @@ class Scene:
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
         inst = [(k, lod) for k, lod, _ in self.wanted if k.kind == "instances" and k in self.tiles]
-        tiles, with_surface = [], []
+        # a tile's plants give way to its slices only once those are on hand (else: a hole)
+        both_on_hand = {k for k, _ in inst if (s := k._replace(kind="horizon")) in self.wanted_keys and s in self.tiles}
+        sliced = both_on_hand if slices else set()
+        left_out = set() if slices else {k._replace(kind="horizon") for k in both_on_hand}
+        tiles, with_surface, fading = [], [], []
         if inst:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
@@ -208,6 +218,7 @@ class Scene:
                 if k not in hidden:
                     tiles.append(self.tiles[k].payload)
                     with_surface.append((len(self.tiles[k].payload["pos"]), bool(d)))
+                    fading.append(k in sliced)
         if tiles:
             pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
                                         for f in ("pos", "scale", "cos", "sin", "species"))
@@ -222,9 +233,14 @@ class Scene:
                 top[:, 1] += self.heights[sp[ws]] * scale[ws]
                 t_p[ws] = self.lod.surface_fade_t(np.linalg.norm(top - cam, axis=1), cam[1] - top[:, 1],
                                                   focal_px, self.world.tile_size)
-            floor = 0.5 + 0.5 * t_p
+            # and to their tile's slices by their distance, as the slices' fragments fade in
+            t_s = np.zeros(len(pos))
+            fs = np.flatnonzero(np.repeat(fading, [n for n, _ in with_surface]))
+            if len(fs):
+                t_s[fs] = self.lod.slice_fade_t(dist[fs], focal_px, self.world.tile_size)
+            floor = 0.5 + 0.5 * np.maximum(t_p, t_s)
             size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
-            alive = (size_px >= self.lod.min_pixels) & (t_p < 1.0)
+            alive = (size_px >= self.lod.min_pixels) & (t_p < 1.0) & (t_s < 1.0)
             # per-species rings: the state is computed in units of each species' band
             state = band_state((dist - self.near[sp]) / self.band[sp], 0.0, 1.0)
             geo = alive & (state < 5)
@@ -259,7 +275,7 @@ class Scene:
         both = ({k.key for k, _, _ in self.wanted if k.kind == "far"}
                 & {k.key for k, _, _ in self.wanted if k.kind == "horizon"})
         for kind, lst in (("far", out.far), ("horizon", out.horizon)):
-            entries = [(k, d) for k, _, d in self.wanted if k.kind == kind and k in self.tiles]
+            entries = [(k, d) for k, _, d in self.wanted if k.kind == kind and k in self.tiles and k not in left_out]
             if not entries:
                 continue
             lo = np.array([self.tiles[k].bounds[0] for k, _ in entries])
@@ -279,6 +295,9 @@ class Scene:
                 # its surface is, it hides nothing of it (the surface lies on its crowns' tops)
                 thr = 0.5 if k.key not in both else (0.5 + 0.5 * f if kind == "far" else 1.0 - 0.5 * f)
                 lst.append((k, float(thr)))
+        out.sliced = {k._replace(kind="horizon") for k in sliced}
+        b = self.lod.far_boundary(focal_px, self.world.tile_size)
+        out.slice_ramp = (b * (1 - self.lod.slice_fade / 2), b * self.lod.slice_fade)
         out.surface_ramp = self.lod.surface_ramp(focal_px, self.world.tile_size)
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts

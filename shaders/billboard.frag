@@ -22,6 +22,9 @@ uniform bool ortho;
 uniform vec3 leaf_material;   // specular, shininess, translucency
 uniform vec3 bark_material;
 uniform mat3 m_model_normal;  // rotation part of m_model (uniform scale)
+#ifdef SLICE_SETS
+uniform vec3 slice_ramp;      // start, width (m), 1 when on: a fragment shows by its distance (its tile's plants fade out)
+#endif
 
 uniform vec4 debug_color;      // rgb, and how much of it replaces the shading (LOD view)
 uniform vec3 debug_band_color; // LOD view: billboards still fading in
@@ -36,18 +39,13 @@ flat in float v_threshold;
 out vec4 f_color;
 
 void main() {
-    // Coverage first: everything below is wasted on a fragment the alpha test drops.
-    vec4 albedo = texture(texture0, v_uv);   // an sRGB texture: the sampler returns linear colour
-#ifdef INSTANCED
-    float cutoff = max(alpha_cutoff, v_threshold);
-#else
-    float cutoff = alpha_cutoff;
-#endif
 #ifdef SLICE_SETS
     // Horizon slices, two sets each a whole picture of the tile: a set keeps the share w of its
-    // texels by how squarely it faces the eye (SLICE_SET_POWER in billboards.py). Which texels, a
-    // hash of the texel of the mip level in use decides: the coverage's own dither would not do,
-    // the coverage-keeping mips average it away.
+    // texels by how squarely it faces the eye (SLICE_SET_POWER in billboards.py), times the share
+    // the distance ramp gives where the tile's plants are drawn too. Which texels, a hash of the
+    // texel of the mip level in use decides: the coverage's own dither would not do, the
+    // coverage-keeping mips average it away. Before any fetch: most of a near slice's fragments
+    // end here.
     vec2 eye_h = (ortho ? -view_forward : camera_pos - v_world).xz;
     vec2 qn = v_normal.xz;
     float ca = pow(abs(dot(eye_h, qn)), float(SLICE_SETS));
@@ -60,7 +58,16 @@ void main() {
     h = (h ^ (h >> 16)) * 0x7feb352du;
     h = (h ^ (h >> 15)) * 0x846ca68bu;
     h ^= h >> 16;
+    if (slice_ramp.z > 0.5)
+        w *= clamp((length(camera_pos - v_world) - slice_ramp.x) / max(slice_ramp.y, 1e-6), 0.0, 1.0);
     if (float(h) * (1.0 / 4294967296.0) >= w) discard;
+#endif
+    // Coverage first: everything below is wasted on a fragment the alpha test drops.
+    vec4 albedo = texture(texture0, v_uv);   // an sRGB texture: the sampler returns linear colour
+#ifdef INSTANCED
+    float cutoff = max(alpha_cutoff, v_threshold);
+#else
+    float cutoff = alpha_cutoff;
 #endif
     if (albedo.a < cutoff) discard;
 #if LIGHTING == 1

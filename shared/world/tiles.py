@@ -115,7 +115,7 @@ class LodConfig:
     horizon_error_ratio: float = 0.01
     near_distance: float = 30.0
     band: float = 15.0
-    middle_distance: float = 75.0
+    middle_distance: float = 45.0
     far_distance: float = 600.0
     horizon_distance: float = 3000.0
     hysteresis: float = 0.1
@@ -138,17 +138,18 @@ class LodConfig:
     # boundary follows the camera's focal length in pixels (see far_boundary), between
     # middle_distance and far_distance. Across a band of ``slice_fade`` x that distance both are
     # drawn, crossfading. Per-plant clouds stack every crown's cards along the ray (forest-1000:
-    # 110 fragments a pixel for its 45-150 m ring), slices a few quads a tile. With the middle
-    # ring to 75 m and 2.9 px a texel the slices start at 90 m at 1024 x 768 (126 m at 1920 x
-    # 1080, 83 m at 640 x 480, where the clamp keeps the band beyond the middle ring). Slices from
-    # 90 m against the middle ring to 150 m and slices from 185 m: a third fewer fragments on
-    # forest-1000 and half on mixed-300, 1.3 to 1.65x the frame rate, SSIM against the geometry
-    # +0.003 and -0.013 (a tree line across a clearing as slices); 256 slice texels instead of
-    # 128 changed neither fragments nor SSIM (docs/results.md, "Slices from 90 m"). Nearer
-    # (60 or 45 m), slices seen within a tile's width of the eye show their slabs as streaks and
-    # cut shrub patches in two (SSIM -0.017 on mixed-300).
+    # 110 fragments a pixel for its 45-150 m ring), slices a few quads a tile, and since each of
+    # the slices' two sets (x and z slabs) shows by how squarely it faces the eye
+    # (shared.render.passes.billboards.SLICE_SET_POWER), they hold up much nearer than when
+    # both sets were drawn whole (slabs seen edge-on streaked, every plant showed twice). So the
+    # near tiles' plants end where the near ring does (middle_distance = near_distance + band:
+    # no MIDDLE ring) and slices start at 50 m at 640 x 480 (the clamp), 52 m at 1024 x 768,
+    # 73 m at 1920 x 1080, where a slice texel covers 5 pixels. Against slices from 90 m (middle
+    # ring to 75 m, 2.9 px a texel, both sets drawn): fragments a pixel 22 -> 9 on mixed-300 and
+    # 152 -> 120 on forest-1000, SSIM against the geometry -0.001 and -0.005 (docs/results.md,
+    # "Slices from 50 m"). Nearer than this the near tiles would end inside the plants' band.
     horizon_texels: int = 128
-    slice_texel_px: float = 2.9
+    slice_texel_px: float = 5.0
     slice_fade: float = 0.2
     # Canopy surfaces (the client's, shared/render/surface.py): seen from above, a tile's crowns
     # become one opaque height field with the colour, normal and visibility of their top, baked
@@ -309,16 +310,21 @@ class Selection:
     tile_size: float
     fades: dict = field(default_factory=dict)  # TileKey -> slice crossfade in (0, 1): send far and horizon
     _refined: frozenset = field(default_factory=frozenset, repr=False)  # (level, x, z) of the tiles split
+    sliced: frozenset = frozenset()  # base tiles that meet the slice band: send their plants and slices
 
     def streamed(self) -> list[tuple]:
         """[(TileKey, Lod, kind, distance)] nearest first: what a client must hold for this view.
 
-        The payload kind follows the class (:data:`KIND_OF`); a tile inside the slice
-        crossfade band is listed twice, as its far tile and as its slices.
+        The payload kind follows the class (:data:`KIND_OF`); a base tile that meets the slice
+        crossfade band (:attr:`sliced`) is listed as its plants and its slices, whatever its
+        class (the client fades each plant out and each slice fragment in by its own distance);
+        a coarser tile inside the band as its far tile and its slices.
         """
         out = []
         for key, lod, d in self.tiles:
-            if key in self.fades:
+            if key in self.sliced:
+                out += [(key, lod, "instances", d), (key, lod, "horizon", d)]
+            elif key in self.fades:
                 out += [(key, lod, "far", d), (key, lod, "horizon", d)]
             else:
                 out.append((key, lod, KIND_OF[lod], d))
@@ -453,11 +459,13 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
     ext, h = _extent(extent), config.hysteresis
     if previous is not None and (not isinstance(previous, Selection) or previous.tile_size != ts):
         raise ValueError(f"previous must be a Selection made with tile_size {ts}, got {previous!r}")
-    forced = config.middle_distance * (1 + h)
+    bounds = config.boundaries_for(camera.focal_px, ts)
+    band = (bounds[2] * (1 - config.slice_fade / 2), bounds[2] * (1 + config.slice_fade / 2))  # slice crossfade
+    # base tiles (which hold plants) reach past the slice band, so that it fades plant by plant
+    forced = max(config.middle_distance, band[1]) * (1 + h)
     if math.pi * (forced + 1.5 * ts) ** 2 / ts**2 > MAX_CANDIDATES:
         raise ValueError(f"tile_size {tile_size!r} too small for middle_distance {config.middle_distance}")
     eye, radius = camera.position, min(config.horizon_distance, camera.far)
-    bounds = config.boundaries_for(camera.focal_px, ts)
     top = min(MAX_LEVEL, max(0, math.ceil(math.log2(2 * radius / ts))))  # at most 2 x 2 roots span the disc
     (ex, ey, ez), (y0, y1) = eye.tolist(), config.height_range
     lo, hi = [ex - radius, ez - radius], [ex + radius, ez + radius]
@@ -509,7 +517,16 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
     L, X, Z, D, C = L[order], X[order], Z[order], D[order], C[order]
     keys = [TileKey._make(k) for k in zip(L.tolist(), X.tolist(), Z.tolist())]
     lods = [_LODS[c] for c in C.tolist()]
+    # a base tile meets the band when its nearest point is before the band's end and its farthest
+    # beyond its start (farthest: the box's far corner, at the same height offset as its nearest point)
+    side = np.ldexp(ts, L)
+    fx = np.maximum(np.abs(X * side - w.eye_xz[0]), np.abs((X + 1) * side - w.eye_xz[0]))
+    fz = np.maximum(np.abs(Z * side - w.eye_xz[1]), np.abs((Z + 1) * side - w.eye_xz[1]))
+    far_point = np.hypot(np.hypot(fx, fz), w.dy)
+    meets = (L == 0) & (D <= band[1]) & (far_point > band[0])
+    sliced = frozenset(keys[i] for i in np.flatnonzero(meets).tolist())
     fade = config.slice_fade_t(D, camera.focal_px, ts)
-    band = np.flatnonzero((C >= FAR) & (fade > 0) & (fade < 1))
-    fades = {keys[i]: float(fade[i]) for i in band.tolist()}
-    return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, fades, frozenset(refined))
+    crossfade = np.flatnonzero((C >= FAR) & (fade > 0) & (fade < 1) & ~meets)
+    fades = {keys[i]: float(fade[i]) for i in crossfade.tolist()}
+    return Selection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, fades, frozenset(refined),
+                     sliced)

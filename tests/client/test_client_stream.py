@@ -70,9 +70,12 @@ def test_lod_colours_where_the_selection_put_them(client, gl_ctx):
     cam = Camera(position=pos, target=target, fov=60, near=0.2, far=FAR)
     settle(client, cam)
     lods = {lod for _, lod, _ in client.scene.wanted}
-    # at 200x150 a slice texel is smaller than a pixel right after the middle ring: far tiles only
-    # in the slices' crossfade band, if any
-    assert {0, 1, 3} <= lods, f"the selection should hold near, middle and slice tiles: {lods}"
+    # slices right after the near ring; the base tiles the slice band meets come as plants and slices
+    assert {0, 3} <= lods, f"the selection should hold near and slice tiles: {lods}"
+    kinds = {}
+    for k, _, _ in client.scene.wanted:
+        kinds.setdefault(k.key, set()).add(k.kind)
+    assert any(v == {"instances", "horizon"} for v in kinds.values()), kinds
     img, st = render(client, gl_ctx, cam, RenderOptions(debug_lod=True, fog_density=0.0))
     rgb = img[..., :3].astype(float)
 

@@ -188,3 +188,56 @@ def test_scene_puts_each_plant_in_its_chain_level_with_complementary_thresholds(
     for p in (400.0, 60.0):  # on a switch: both levels, thresholds summing to 1.5 (half each)
         (la, ta), (lb, tb) = sorted(by_px[p])
         assert lb == la + 1 and ta + tb == pytest.approx(1.5) and ta == pytest.approx(0.75, abs=0.03)
+
+
+def test_plants_of_a_tile_the_slice_band_meets_fade_into_its_slices():
+    """Streamed as plants and slices: each plant's threshold rises over the band by its distance,
+    none is drawn beyond it, the slices are marked for the per-fragment ramp; and without the
+    slices on hand (or for the benchmarks' references) the plants stay whole."""
+    from client.scene import Scene, Tile
+    from shared.wire.messages import TileRef
+    from shared.world.spec import load_world
+    from shared.world.tiles import LodConfig
+
+    world = load_world("forest-1000")
+    lod = LodConfig()
+    focal = 665.0
+    b = lod.far_boundary(focal, world.tile_size)
+    w = lod.slice_fade * b
+    s = 0  # spruce at half size: 96 to 144 px tall here, inside one chain level (no level crossfade)
+    d = np.array([b - w, b - 0.25 * w, b, b + 0.25 * w, b + w])  # before, in and beyond the band
+    pos = np.column_stack([np.zeros(len(d)), np.zeros(len(d)), d - 1.0]).astype(np.float32)  # eye at z = -1
+    n = len(d)
+    payload = {"pos": pos, "scale": np.full(n, 0.5, np.float32), "cos": np.ones(n, np.float32),
+               "sin": np.zeros(n, np.float32), "species": np.full(n, s)}
+    box = np.array([[-5.0, -5.0, 0.0], [5.0, 50.0, d.max() + 5]])
+    plants, slices = TileRef(0, 0, 0, "instances"), TileRef(0, 0, 0, "horizon")
+    scene = Scene(world, lod, levels=4)
+    scene.tiles[plants] = Tile(plants, 2, payload, 0, box)
+    scene.set_tileset([[0, 0, 0, "instances", 2, 0.0], [0, 0, 0, "horizon", 2, 0.0]])
+    view = Camera(position=(0.0, 0.0, -1.0), target=(0.0, 0.0, 10.0), fov=60.0, far=5000.0)
+    vp = view.projection(1.0) @ view.view()
+
+    def thresholds(frame):
+        out = {}
+        for r in frame.billboards[s]:
+            for z, t in ([] if r is None else zip(r[:, 2], r[:, 6])):
+                out[round(float(z) + 1.0, 3)] = max(out.get(round(float(z) + 1.0, 3), 0.0), float(t))
+        return out
+
+    # the slices not yet on hand: every plant whole, no ramp
+    alone = scene.frame(view.position, vp, focal)
+    assert len(thresholds(alone)) == n and not alone.sliced
+    scene.tiles[slices] = Tile(slices, 2, None, 0, box)
+    frame = scene.frame(view.position, vp, focal)
+    thr = thresholds(frame)
+    t = lod.slice_fade_t(d, focal, world.tile_size)
+    assert list(t) == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
+    for di, ti in zip(d[:4], t[:4]):
+        assert thr[round(float(di), 3)] == pytest.approx(max(0.5 + 0.5 * ti, 0.5), abs=1e-6)
+    assert round(float(d[4]), 3) not in thr  # beyond the band: slices only
+    assert frame.sliced == {slices} and frame.slice_ramp == pytest.approx((b - w / 2, w))
+    assert dict(frame.horizon)[slices] == 0.5  # the ramp is per fragment, not the tile's threshold
+    # the references: plants whole, the slices left out
+    ref = scene.frame(view.position, vp, focal, slices=False)
+    assert len(thresholds(ref)) == n and not ref.sliced and slices not in dict(ref.horizon)

@@ -11,9 +11,11 @@ from websockets.sync.client import connect
 from shared.wire import protocol as P
 from shared.wire.messages import CameraView
 
-# 90 m outside the world, 110 m of view at 1920 x 1080, where slices start at 126 m: far tiles only
-FAR_VIEW = ((0.0, 2.0, -240.0), (0.0, -0.1, 1.0), 110.0, (1920, 1080))
-NEAR_VIEW = ((0.0, 2.0, 0.0), (0.0, -0.2, 1.0), 70.0)  # within the middle ring (75 m): instance tiles only, no bake
+# 90 m outside the world, 110 m of view at 7680 x 4320, where slices start at 292 m: far tiles only
+FAR_VIEW = ((0.0, 2.0, -240.0), (0.0, -0.1, 1.0), 110.0, (7680, 4320))
+# instance tiles only, no bake: 44 m of view lies inside the near ring (45 m), and at 3840x2160 the
+# slices start at 146 m, so no tile of it reaches their band
+NEAR_VIEW = ((0.0, 2.0, 0.0), (0.0, -0.2, 1.0), 44.0, (3840, 2160))
 
 
 def healths(url, processes, tries=200):

@@ -56,7 +56,10 @@ def test_stream_is_complete_nearest_first_without_duplicates(server):
         assert len(keys) == len(set(keys)), "duplicate tiles"
         d = [m["distance"] for m in tiles]
         assert d == sorted(d), "not nearest first"
-        assert all(m["kind"] == "instances" and m["data"] for m in tiles)
+        # plants, and slices only of the base tiles that also came as plants (the slice band's)
+        plants = {tuple(m["key"]) for m in tiles if m["kind"] == "instances"}
+        assert plants and all(m["data"] for m in tiles)
+        assert all(m["kind"] == "instances" or (m["kind"] == "horizon" and tuple(m["key"]) in plants) for m in tiles)
         # the same view again: the client has everything, nothing is resent
         camera(ws, 2, (0.0, 2.0, 0.5))
         tileset2, tiles2, _ = collect(ws, 2, have=set(keys))

@@ -119,14 +119,20 @@ class BillboardPass:
 
     def draw(self, gpu: GpuCloud, camera: Camera, light: Light, aspect: float,
              model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, mode: str = "normal",
-             fog: tuple | None = None, debug_color=NO_DEBUG) -> int:
-        """Draw one cloud. ``fog`` is (colour, density per metre); returns the draw calls issued."""
+             fog: tuple | None = None, debug_color=NO_DEBUG, slice_ramp: tuple | None = None) -> int:
+        """Draw one cloud. ``fog`` is (colour, density per metre); returns the draw calls issued.
+
+        ``slice_ramp`` (start, width) metres, slice sets only: each fragment shows by its distance
+        from the eye, none before ``start``, all beyond ``start + width`` (the tile's plants fade
+        out over the same ramp).
+        """
         if self.instanced:
             raise ValueError("an instanced BillboardPass draws with draw_instances()")
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
+        ramp = (0.0, 0.0, 0.0) if slice_ramp is None else (float(slice_ramp[0]), float(slice_ramp[1]), 1.0)
         prog = self._begin(gpu, mode, {**view_uniforms(camera, light, aspect, fog, debug_color, m),
-                                        "alpha_cutoff": float(alpha_cutoff)})
+                                        "alpha_cutoff": float(alpha_cutoff), "slice_ramp": ramp})
         if "m_model_normal" in prog:
             prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
         self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)

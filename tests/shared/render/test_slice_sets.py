@@ -36,7 +36,7 @@ def slice_sets(gl_ctx):
     return h, subset(across_x), subset(~across_x)
 
 
-def coverage(ctx, cloud, cam, sets: bool, layers: bool = False) -> float:
+def coverage(ctx, cloud, cam, sets: bool, layers: bool = False, ramp=None) -> float:
     """Share of the picture the cloud covers, drawn by a pass with or without the set crossfade;
     ``layers``: the fragments that survive the alpha test instead, per pixel (no depth test)."""
     bp = BillboardPass(ctx, slice_sets=sets)
@@ -45,7 +45,7 @@ def coverage(ctx, cloud, cam, sets: bool, layers: bool = False) -> float:
         t.use()
         ctx.depth_func = "1" if layers else "<"
         with q:
-            bp.draw(bp.upload(cloud), cam, Light(), SIZE[0] / SIZE[1])
+            bp.draw(bp.upload(cloud), cam, Light(), SIZE[0] / SIZE[1], slice_ramp=ramp)
         ctx.depth_func = "<"
         img = t.read()
     bp.release_all()
@@ -77,3 +77,22 @@ def test_at_45_degrees_each_set_shows_about_half(gl_ctx, slice_sets):
         print(f"45 degrees: alone {alone:.3f}, crossfaded {faded:.3f}")
         assert alone > 0.05
         assert 0.35 * alone < faded < 0.65 * alone
+
+
+def test_the_distance_ramp_hides_slices_nearer_than_its_start(gl_ctx, slice_sets):
+    """Where the tile's plants are drawn too, a slice fragment shows by its distance from the eye."""
+    whole, _, _ = slice_sets
+    eye = np.array([25.0, 20.0, -60.0])
+    view = Camera(position=tuple(eye), target=(25, 8, 25), fov=50, near=5, far=1000)
+    full = coverage(gl_ctx, whole, view, sets=True, layers=True)
+    corners = whole.corners.reshape(-1, 3)
+    near, far = np.linalg.norm(corners - eye, axis=1).min(), np.linalg.norm(corners - eye, axis=1).max()
+    assert full > 0.05
+    assert coverage(gl_ctx, whole, view, sets=True, layers=True, ramp=(0.0, 1.0)) == pytest.approx(full)
+    assert coverage(gl_ctx, whole, view, sets=True, layers=True, ramp=(far + 1.0, 1.0)) == 0.0
+    mid = coverage(gl_ctx, whole, view, sets=True, layers=True, ramp=((near + far) / 2, 1.0))
+    assert 0.05 * full < mid < 0.9 * full
+    # a ramp's middle shows about half of what lies there: a wide ramp over the whole tile keeps less
+    # than all and more than a quarter
+    wide = coverage(gl_ctx, whole, view, sets=True, layers=True, ramp=(near - 1.0, far - near + 2.0))
+    assert 0.25 * full < wide < 0.75 * full

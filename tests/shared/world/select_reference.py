@@ -47,6 +47,7 @@ class ReferenceSelection:
     fades: dict = field(default_factory=dict)  # TileKey -> slice crossfade in (0, 1): send far and horizon
     _leaves: dict = field(default_factory=dict, repr=False)  # level -> (sorted codes (N,), classes (N,))
     _refined: dict = field(default_factory=dict, repr=False)  # level -> sorted codes (M,)
+    sliced: frozenset = frozenset()  # base tiles that meet the slice band
 
 
 def _codes(x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -130,7 +131,9 @@ def reference_select_tiles(camera: CameraView, tile_size: float, extent=None, co
     ext, h = _extent(extent), config.hysteresis
     if previous is not None and (not isinstance(previous, ReferenceSelection) or previous.tile_size != ts):
         raise ValueError(f"previous must be a Selection made with tile_size {ts}, got {previous!r}")
-    forced = config.middle_distance * (1 + h)
+    b = config.far_boundary(camera.focal_px, ts)
+    band = (b * (1 - config.slice_fade / 2), b * (1 + config.slice_fade / 2))
+    forced = max(config.middle_distance, band[1]) * (1 + h)
     if math.pi * (forced + 1.5 * ts) ** 2 / ts**2 > MAX_CANDIDATES:
         raise ValueError(f"tile_size {tile_size!r} too small for middle_distance {config.middle_distance}")
     eye, radius = camera.position, min(config.horizon_distance, camera.far)
@@ -178,7 +181,18 @@ def reference_select_tiles(camera: CameraView, tile_size: float, extent=None, co
     for lv in np.unique(L).tolist():  # sorted codes per level: next frame's lookups are searchsorted
         o = np.flatnonzero(L == lv)[np.argsort(codes[L == lv])]
         leaves[lv] = (codes[o], C[o])
+    # base tiles that meet the slice band, one by one: nearest point before its end, farthest corner beyond its start
+    sliced = set()
+    dy = max(config.height_range[0] - eye[1], eye[1] - config.height_range[1], 0.0)
+    for k, d in zip(keys, D.tolist()):
+        if k.level != 0 or d > band[1]:
+            continue
+        corners = [(x * ts, z * ts) for x in (k.x, k.x + 1) for z in (k.z, k.z + 1)]
+        far = max(math.hypot(math.hypot(cx - eye[0], cz - eye[2]), dy) for cx, cz in corners)
+        if far > band[0]:
+            sliced.add(k)
     fade = config.slice_fade_t(D, camera.focal_px, ts)
-    band = np.flatnonzero((C >= FAR) & (fade > 0) & (fade < 1))
-    fades = {keys[i]: float(fade[i]) for i in band.tolist()}
-    return ReferenceSelection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, fades, leaves, refined)
+    crossfade = [i for i in np.flatnonzero((C >= FAR) & (fade > 0) & (fade < 1)).tolist() if keys[i] not in sliced]
+    fades = {keys[i]: float(fade[i]) for i in crossfade}
+    return ReferenceSelection(list(zip(keys, lods, D.tolist())), dict(zip(keys, lods)), ts, fades, leaves, refined,
+                              frozenset(sliced))

@@ -19,6 +19,9 @@ from shared.world.tiles import (
 
 TS = 50.0
 NO_CULL = LodConfig(frustum_cull=False)
+# the default has no MIDDLE ring (middle_distance = near_distance + band) and hardly a FAR one
+# (slices from 50 m): the tests of the four classes' mechanics give it both
+RINGS = LodConfig(frustum_cull=False, middle_distance=75.0, slice_texel_px=2.9)
 
 
 def cam(x=0.3, y=1.7, z=0.7, d=(1.0, 0.0, 0.0), **kw):
@@ -146,7 +149,7 @@ def test_no_overlap_and_full_coverage(extent):
 
 
 def test_nearest_first_and_classes_monotone():
-    sel = select_tiles(cam(), TS, None, NO_CULL)
+    sel = select_tiles(cam(), TS, None, RINGS)
     dist = [d for _, _, d in sel.tiles]
     assert dist == sorted(dist)
     lods = [lod for _, lod, _ in sel.tiles]
@@ -208,7 +211,7 @@ def test_hysteresis_holds_the_quadtree_at_the_sse_threshold():
 
 
 def test_hysteresis_lets_go_past_the_margin():
-    cfg = LodConfig(frustum_cull=False)
+    cfg = RINGS
     first = select_tiles(cam(55.0, 1.7, 25.0), TS, None, cfg)  # tile (0, 2, 0) is exactly 45 m ahead
     key = TileKey(0, 2, 0)
     assert first.classes[key] == NEAR
@@ -347,12 +350,23 @@ def test_slice_switch_follows_the_resolution_and_crossfades():
                 assert lod == HORIZON, (k, lod, d, b)
             elif cfg.middle_distance * (1 + cfg.hysteresis) < d < b - w:
                 assert lod == FAR, (k, lod, d, b)
-        assert sel.fades and all(0 < f < 1 for f in sel.fades.values())
         kinds = {}
         for k, lod, kind, d in sel.streamed():
             kinds.setdefault(k, []).append(kind)
-        for k, f in sel.fades.items():  # inside the band a tile is streamed as far tile and as slices
-            assert sorted(kinds[k]) == ["far", "horizon"]
+        lo, hi = b - w / 2, b + w / 2
+        assert sel.sliced
+        for k, lod, d in sel.tiles:
+            x0, z0, x1, z1 = k.bounds(TS)
+            far = max(math.hypot(x - c.position[0], z - c.position[2]) for x in (x0, x1) for z in (z0, z1))
+            meets = d <= hi and far > lo  # the eye is inside height_range: no height offset
+            # the band's tiles are base tiles, streamed as their plants and their slices
+            assert (k in sel.sliced) == meets, (k, d, far, b)
+            if meets:
+                assert k.level == 0 and sorted(kinds[k]) == ["horizon", "instances"]
+            elif d > hi:
+                assert kinds[k] == ["horizon"]
+        for k, f in sel.fades.items():  # a coarser tile inside the band: its far tile and its slices
+            assert k.level > 0 and 0 < f < 1 and sorted(kinds[k]) == ["far", "horizon"]
         fade = cfg.slice_fade_t([b - w, b, b + w], c.focal_px, TS)
         assert fade[0] == 0.0 and fade[1] == pytest.approx(0.5) and fade[2] == 1.0
 

@@ -16,9 +16,10 @@ MIXED_EXTENT = (-150.0, -150.0, 150.0, 150.0)  # mixed-300's, 50 m tiles
 
 
 def same(new, old) -> bool:
-    """Equal as a client sees them: the lists, classes and fades, floats compared exactly."""
+    """Equal as a client sees them: the lists, classes, fades and sliced tiles, floats compared exactly."""
     return (new.tiles == old.tiles and new.classes == old.classes and new.fades == old.fades
-            and new.tile_size == old.tile_size and list(new.fades) == list(old.fades))
+            and new.tile_size == old.tile_size and list(new.fades) == list(old.fades)
+            and new.sliced == old.sliced)
 
 
 def walk(n, step, x0=0.0, z0=0.0, viewport=(1024, 768), far=600.0, fov=60.0):
