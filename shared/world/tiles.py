@@ -138,16 +138,20 @@ class LodConfig:
     # boundary follows the camera's focal length in pixels (see far_boundary), between
     # middle_distance and far_distance. Across a band of ``slice_fade`` x that distance both are
     # drawn, crossfading. Per-plant clouds stack every crown's cards along the ray (forest-1000:
-    # 110 fragments a pixel for its 45-150 m ring), slices a few quads a tile, and since each of
+    # 110 fragments a pixel for its 45-150 m ring), slices a few quads a tile; and since each of
     # the slices' two sets (x and z slabs) shows by how squarely it faces the eye
     # (shared.render.passes.billboards.SLICE_SET_POWER), they hold up much nearer than when
-    # both sets were drawn whole (slabs seen edge-on streaked, every plant showed twice). So the
-    # near tiles' plants end where the near ring does (middle_distance = near_distance + band:
-    # no MIDDLE ring) and slices start at 50 m at 640 x 480 (the clamp), 52 m at 1024 x 768,
-    # 73 m at 1920 x 1080, where a slice texel covers 5 pixels. Against slices from 90 m (middle
-    # ring to 75 m, 2.9 px a texel, both sets drawn): fragments a pixel 22 -> 9 on mixed-300 and
-    # 152 -> 120 on forest-1000, SSIM against the geometry -0.001 and -0.005 (docs/results.md,
-    # "Slices from 50 m"). Nearer than this the near tiles would end inside the plants' band.
+    # both sets were drawn whole (slabs seen edge-on streaked, every plant showed twice). So
+    # the near tiles end at 45 m with no MIDDLE ring beyond (middle_distance = near_distance +
+    # band, its lowest), and slices start where a slice texel covers 5 pixels: 52 m at 1024 x
+    # 768, 73 m at 1920 x 1080, 50 m (the clamp) at 640 x 480. A base tile the band meets comes
+    # as its plants and its slices, each fading by its own distance (Selection.sliced). Against
+    # slices from 90 m with the middle ring to 75 m (2.9 px a texel, both sets drawn), on
+    # bench/frame_budget.py's paths: median fragments a pixel 22.3 -> 11.5 (mixed-300) and
+    # 152 -> 88 (forest-1000), frame rate 1.45x and 1.3x at 1024 x 768, SSIM against the
+    # geometry -0.003 and +0.003; but the walk under small-forest-300's canopy, where near
+    # slices are seen through the trunks, runs 0.89x (0.73x at 640 x 480), SSIM -0.003
+    # (docs/results.md, "Slices from 50 m").
     horizon_texels: int = 128
     slice_texel_px: float = 5.0
     slice_fade: float = 0.2
