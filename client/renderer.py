@@ -274,7 +274,6 @@ class ForestRenderer:
         with prof.section("horizon", count_passed=not occlude) as cost:
             count = _Counter(st, cost)
             if opt.horizon:
-                sliced, ramp = getattr(frame, "sliced", set()), getattr(frame, "slice_ramp", None)
                 for key, threshold in frame.horizon:
                     g = self.horizon.get(key)
                     if g is not None:
@@ -283,7 +282,7 @@ class ForestRenderer:
                             count.add(self.horizon_pass.draw(g, camera, light, aspect, alpha_cutoff=threshold,
                                                              mode="color" if mode == "prelit" else mode,
                                                              fog=fog, debug_color=dbg("horizon"),
-                                                             slice_ramp=ramp if key in sliced else None),
+                                                             slice_ramp=frame.slice_ramp if key in frame.sliced else None),
                                       g.n_indices // 3)
                         self.culler.recycle(q)
                         st.tiles["horizon"] += 1

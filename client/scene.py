@@ -198,10 +198,10 @@ class Scene:
         cam = np.asarray(camera_pos, np.float32)
         inst = [(k, lod) for k, lod, _ in self.wanted if k.kind == "instances" and k in self.tiles]
         # a tile's plants give way to its slices only once those are on hand (else: a hole)
-        both_on_hand = {k for k, _ in inst if (s := k._replace(kind="horizon")) in self.wanted_keys and s in self.tiles}
-        sliced = both_on_hand if slices else set()
-        left_out = set() if slices else {k._replace(kind="horizon") for k in both_on_hand}
-        tiles, with_surface, fading = [], [], []
+        slices_of = {k: h for k, _ in inst if (h := k._replace(kind="horizon")) in self.wanted_keys and h in self.tiles}
+        sliced = set(slices_of.values()) if slices else set()
+        left_out = set() if slices else set(slices_of.values())
+        tiles, per_tile = [], []  # payloads; (plants, surface drawn, fading into slices) of each
         if inst:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
@@ -217,8 +217,7 @@ class Scene:
                     out.middle.append((k, self.tiles[k].bounds))
                 if k not in hidden:
                     tiles.append(self.tiles[k].payload)
-                    with_surface.append((len(self.tiles[k].payload["pos"]), bool(d)))
-                    fading.append(k in sliced)
+                    per_tile.append((len(self.tiles[k].payload["pos"]), bool(d), slices_of.get(k) in sliced))
         if tiles:
             pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
                                         for f in ("pos", "scale", "cos", "sin", "species"))
@@ -226,7 +225,8 @@ class Scene:
             # Plants give way to their tile's surface by the distance and dip of their crown's top, as
             # its fragments do in surface.frag: the clouds' alpha threshold rises as the surface
             # shows, and they are gone where it is whole
-            ws = np.flatnonzero(np.repeat([d for _, d in with_surface], [n for n, _ in with_surface]) & self.in_surface[sp])
+            n_tile, drawn_tile, fading_tile = (np.array(v) for v in zip(*per_tile))
+            ws = np.flatnonzero(np.repeat(drawn_tile, n_tile) & self.in_surface[sp])
             t_p = np.zeros(len(pos))
             if len(ws):  # only the plants of tiles with a surface drawn (a walk has none: no cost)
                 top = pos[ws].astype(np.float64)
@@ -235,7 +235,7 @@ class Scene:
                                                   focal_px, self.world.tile_size)
             # and to their tile's slices by their distance, as the slices' fragments fade in
             t_s = np.zeros(len(pos))
-            fs = np.flatnonzero(np.repeat(fading, [n for n, _ in with_surface]))
+            fs = np.flatnonzero(np.repeat(fading_tile, n_tile))
             if len(fs):
                 t_s[fs] = self.lod.slice_fade_t(dist[fs], focal_px, self.world.tile_size)
             floor = 0.5 + 0.5 * np.maximum(t_p, t_s)
@@ -295,9 +295,9 @@ class Scene:
                 # its surface is, it hides nothing of it (the surface lies on its crowns' tops)
                 thr = 0.5 if k.key not in both else (0.5 + 0.5 * f if kind == "far" else 1.0 - 0.5 * f)
                 lst.append((k, float(thr)))
-        out.sliced = {k._replace(kind="horizon") for k in sliced}
-        b = self.lod.far_boundary(focal_px, self.world.tile_size)
-        out.slice_ramp = (b * (1 - self.lod.slice_fade / 2), b * self.lod.slice_fade)
+        out.sliced = sliced
+        lo, hi = self.lod.slice_band(focal_px, self.world.tile_size)
+        out.slice_ramp = (lo, hi - lo)
         out.surface_ramp = self.lod.surface_ramp(focal_px, self.world.tile_size)
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts

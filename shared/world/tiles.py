@@ -253,13 +253,17 @@ class LodConfig:
         """:attr:`boundaries` with the FAR|HORIZON boundary of this camera (:meth:`far_boundary`)."""
         return (self.near_distance + self.band, self.middle_distance, self.far_boundary(focal_px, tile_size))
 
+    def slice_band(self, focal_px: float, tile_size: float) -> tuple[float, float]:
+        """Start and end (m) of the crossfade to slices: ``slice_fade`` x :meth:`far_boundary`, centred on it."""
+        b = self.far_boundary(focal_px, tile_size)
+        return (b * (1 - self.slice_fade / 2), b * (1 + self.slice_fade / 2))
+
     def slice_fade_t(self, distance, focal_px: float, tile_size: float):
         """(N,) crossfade of far tiles to slices: 0 far tile only, 1 slices only (arrays broadcast)."""
-        b = self.far_boundary(focal_px, tile_size)
-        w = self.slice_fade * b
-        if w <= 0:
-            return (np.asarray(distance, np.float64) > b).astype(np.float64)
-        return np.clip((np.asarray(distance, np.float64) - (b - w / 2)) / w, 0.0, 1.0)
+        lo, hi = self.slice_band(focal_px, tile_size)
+        if hi <= lo:
+            return (np.asarray(distance, np.float64) > lo).astype(np.float64)
+        return np.clip((np.asarray(distance, np.float64) - lo) / (hi - lo), 0.0, 1.0)
 
     def surface_distance(self, focal_px: float, tile_size: float) -> float:
         """Where a canopy surface texel (tile_size / surface_texels m) covers ``surface_texel_px`` pixels,
@@ -464,7 +468,7 @@ def select_tiles(camera: CameraView, tile_size: float, extent=None, config: LodC
     if previous is not None and (not isinstance(previous, Selection) or previous.tile_size != ts):
         raise ValueError(f"previous must be a Selection made with tile_size {ts}, got {previous!r}")
     bounds = config.boundaries_for(camera.focal_px, ts)
-    band = (bounds[2] * (1 - config.slice_fade / 2), bounds[2] * (1 + config.slice_fade / 2))  # slice crossfade
+    band = config.slice_band(camera.focal_px, ts)
     # base tiles (which hold plants) reach past the slice band, so that it fades plant by plant
     forced = max(config.middle_distance, band[1]) * (1 + h)
     if math.pi * (forced + 1.5 * ts) ** 2 / ts**2 > MAX_CANDIDATES:

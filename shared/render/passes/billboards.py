@@ -128,6 +128,8 @@ class BillboardPass:
         """
         if self.instanced:
             raise ValueError("an instanced BillboardPass draws with draw_instances()")
+        if slice_ramp is not None and not self.slice_sets:
+            raise ValueError(f"slice_ramp {slice_ramp!r} needs a BillboardPass made with slice_sets=True")
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
         ramp = (0.0, 0.0, 0.0) if slice_ramp is None else (float(slice_ramp[0]), float(slice_ramp[1]), 1.0)

@@ -96,3 +96,14 @@ def test_the_distance_ramp_hides_slices_nearer_than_its_start(gl_ctx, slice_sets
     # than all and more than a quarter
     wide = coverage(gl_ctx, whole, view, sets=True, layers=True, ramp=(near - 1.0, far - near + 2.0))
     assert 0.25 * full < wide < 0.75 * full
+
+
+def test_a_ramp_for_a_pass_without_slice_sets_is_refused(gl_ctx, slice_sets):
+    whole, _, _ = slice_sets
+    bp = BillboardPass(gl_ctx)
+    try:
+        with pytest.raises(ValueError, match="slice_sets"):
+            bp.draw(bp.upload(whole), Camera(position=(25, 20, -60), target=(25, 8, 25)), Light(), 1.5,
+                    slice_ramp=(50.0, 10.0))
+    finally:
+        bp.release_all()
