@@ -62,7 +62,8 @@ def timed(ctx, fn):
     return out, (time.perf_counter() - w0) * 1e3, (time.process_time() - c0) * 1e3
 
 
-def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None, surfaces=False):
+def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None, surfaces=False,
+        repeat=3):
     path = CameraPath.load(path or name)
     w, h = size
     aspect, px = w / h, w * h
@@ -85,11 +86,16 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
             target.use(clear=(0, 0, 0, 1))
             return client.renderer.draw(frame, cam, light, aspect, o), py_ms
 
+        # the horizon's lighting atlases for this sun, as the earlier frames of a flight work them out
+        lod(replace(opt, relight_per_frame=-1))
         if shadows:  # the same frame without shadows, side by side: the receivers' share of the frame
             lod(unshadowed)
             _, plain_wall, plain_cpu = timed(ctx, lambda: lod(unshadowed))
         lod()  # warm: first uploads of instance buffers, and occlusion queries for the next frame
-        (st, py_ms), wall, cpu = timed(ctx, lod)
+        # the median of ``repeat`` timings: on a shared 2-core machine one timing of a frame
+        # varied by 1.3x from run to run (7.0 to 8.8 fps on the same code)
+        times = [timed(ctx, lod) for _ in range(repeat)]
+        (st, py_ms), wall, cpu = times[int(np.argsort([t[1] for t in times])[len(times) // 2])]
         img = target.read()[..., :3].astype(np.float32) / 255
         prof.reset()
         client.renderer.shadow_map.invalidate()  # the profiled frame pays for a fresh shadow map
@@ -99,7 +105,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
                              cam, light, aspect, opt, profiler=prof)
         passes.append({k: vars(v).copy() for k, v in prof.passes.items()})
         # per screen pixel: the shadow map's fragments are its own texels', not the screen's
-        screen = {k: v for k, v in prof.passes.items() if k != "shadow"}
+        screen = {k: v for k, v in prof.passes.items() if k not in ("shadow", "relight")}
         frags = sum(max(v.fragments, 0) for v in screen.values())
         passed = sum(max(v.passed, 0) for v in screen.values())  # passes with box queries count none
         quads = sum(v.triangles for k, v in screen.items() if k not in ("geometry", "terrain", "sky")) // 2
@@ -223,6 +229,7 @@ def main():
     ap.add_argument("--sizes", default="1024x768,640x480")
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--far", type=float, default=1500.0)
+    ap.add_argument("--repeat", type=int, default=3, help="time each LOD frame this many times (median)")
     ap.add_argument("--no-reference", action="store_true", help="skip the full-geometry frames")
     ap.add_argument("--no-shadows", action="store_true", help="no sun shadow map (the frames of before)")
     ap.add_argument("--cache", default=None, help="server cache folder (default: the user cache)")
@@ -250,7 +257,8 @@ def main():
                                            cloud_switch_px=tuple(float(v) for v in args.cloud_switch.split(",")))
             for size in sizes:
                 r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures,
-                           shadows=not args.no_shadows, path=args.path, surfaces=args.surfaces)
+                           shadows=not args.no_shadows, path=args.path, surfaces=args.surfaces,
+                           repeat=max(1, args.repeat))
                 rows += r
                 passes += p
             client.close()

@@ -57,6 +57,9 @@ class RenderOptions:
     debug_lod: bool = False
     occlusion: bool = True        # skip far, horizon and middle-ring tiles the depth buffer hides
     shadows: bool = True          # the sun's shadow map over the near and middle rings
+    # Horizon tiles whose lighting atlas (BillboardPass.relight) is worked out per frame at most,
+    # nearest first, 6 to 10 ms each at 512 x 512 texels; the others are lit per fragment meanwhile.
+    relight_per_frame: int = 2
     fog_density: float = 0.0012
     fog_color: tuple = (0.72, 0.79, 0.86)
     zenith_color: tuple = (0.36, 0.52, 0.74)
@@ -99,7 +102,7 @@ class ForestRenderer:
         self.ctx = ctx
         self.geometry_pass = GeometryPass(ctx, instanced=True)
         self.cloud_pass = BillboardPass(ctx, instanced=True)
-        self.horizon_pass = BillboardPass(ctx, slice_sets=True)
+        self.horizon_pass = BillboardPass(ctx, slice_sets=True, relight=True)
         self.terrain_pass = TerrainPass(ctx)
         self.surface_pass = SurfacePass(ctx)
         self.far_pass: FarTilePass | None = None
@@ -271,6 +274,11 @@ class ForestRenderer:
                             count.add(self.far_pass.draw(g, threshold), g.n_indices // 3)
                         self.culler.recycle(q)
                         st.tiles["far"] += 1
+        with prof.section("relight"):
+            if opt.horizon and mode == "normal":
+                todo = self.relight_per_frame(frame, light, opt.relight_per_frame)
+                for g in todo:
+                    self.horizon_pass.relight(g, light)
         with prof.section("horizon", count_passed=not occlude) as cost:
             count = _Counter(st, cost)
             if opt.horizon:
@@ -309,6 +317,13 @@ class ForestRenderer:
                 self.culler.query_tiles(frame.middle, camera.position, camera.forward)
         ctx.depth_func = "<"
         return st
+
+    def relight_per_frame(self, frame, light: Light, limit: int) -> list:
+        """The frame's horizon tiles, nearest first, whose lighting atlas is missing or for another
+        sun: the first ``limit`` of them (all when ``limit`` is negative)."""
+        stale = [g for key, _ in frame.horizon if (g := self.horizon.get(key)) is not None
+                 and g.relight_vao is not None and not self.horizon_pass.is_relit(g, light)]
+        return stale if limit < 0 else stale[:limit]
 
     def _shadows(self, frame, camera: Camera, light: Light, opt: RenderOptions, count: _Counter) -> dict:
         """The shadow map's receiver uniforms; draws the map first where its fit or casters changed."""

@@ -13,6 +13,9 @@ uniform sampler2D texture1;   // object-space normal, alpha = leaf
 uniform sampler2D texture2;   // pre-lit colour
 uniform sampler2D texture3;   // albedo seen from behind the quad (sRGB), when has_back
 uniform sampler2D texture4;   // baked visibility (shared/render/visibility.py), when has_visibility
+#ifdef RELIT
+uniform sampler2D texture5;   // the slices' lighting atlas (relight.frag)
+#endif
 uniform bool has_back;
 uniform bool has_visibility;
 uniform float alpha_cutoff;   // 0.5 shows all coverage; 1.0 shows nothing (crossfade)
@@ -23,6 +26,8 @@ uniform vec3 leaf_material;   // specular, shininess, translucency
 uniform vec3 bark_material;
 uniform mat3 m_model_normal;  // rotation part of m_model (uniform scale)
 #ifdef SLICE_SETS
+in vec3 v_fog;                // fog per vertex (billboard.vert)
+in vec3 v_air;
 uniform vec3 slice_ramp;      // start, width (m), 1 when on: a fragment shows by its distance (its tile's plants fade out)
 #endif
 
@@ -37,6 +42,14 @@ flat in vec2 v_yaw;
 flat in float v_threshold;
 #endif
 out vec4 f_color;
+
+vec3 fogged(vec3 srgb) {
+#ifdef SLICE_SETS
+    return mix(srgb, v_air, v_fog);
+#else
+    return apply_fog(srgb, v_world);
+#endif
+}
 
 void main() {
 #ifdef SLICE_SETS
@@ -71,7 +84,23 @@ void main() {
 #endif
     if (albedo.a < cutoff) discard;
 #if LIGHTING == 1
-    f_color = vec4(apply_fog(texture(texture2, v_uv).rgb, v_world), 1.0);
+    f_color = vec4(fogged(texture(texture2, v_uv).rgb), 1.0);
+    f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
+#elif defined(RELIT)
+    // The texel's lighting from the atlas relight.frag wrote for this sun, the front's in its left
+    // half and the back's in its right; per fragment only what depends on the eye (the side it
+    // sees, the glow through leaves toward the sun) and the shadow map
+    vec3 to_eye = ortho ? -view_forward : camera_pos - v_world;
+    bool front = dot(v_normal, to_eye) >= 0.0;
+    vec4 lit = texture(texture5, vec2(0.5 * v_uv.x + (front ? 0.0 : 0.5), v_uv.y));
+    if (has_back && !front) albedo.rgb = texture(texture3, v_uv).rgb;
+    float sun = plant_shadow(v_world, normalize(v_normal));
+    float forward = max(dot(-normalize(to_eye), sun_dir), 0.0);
+    forward *= forward;
+    forward *= forward;
+    vec3 e = lit.r * ground_color + lit.g * (sky_color - ground_color)
+           + sun_color * sun * (lit.b + vec3(1.0, 1.0, 0.55) * leaf_material.z * lit.a * (0.7 + 0.8 * forward));
+    f_color = vec4(fogged(linear_to_srgb(albedo.rgb * e)), 1.0);
     f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
 #else
     vec4 nt = texture(texture1, v_uv);
@@ -108,7 +137,7 @@ void main() {
         sun_vis = sun_visibility(vis, sun_obj);
     }
     vec3 c = shade(albedo.rgb, n, view_dir, m.x, m.y, leaf ? m.z : 0.0, true, plant_shadow(v_world, quad_n), sky_vis, sun_vis);
-    f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
+    f_color = vec4(fogged(linear_to_srgb(c)), 1.0);
     vec3 dc = debug_color.rgb;
 #ifdef INSTANCED
     if (v_threshold > 0.501) dc = debug_band_color;

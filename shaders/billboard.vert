@@ -1,5 +1,12 @@
 // Billboard-cloud quads: per-vertex position, atlas uv and the quad's normal;
 // INSTANCED adds per-plant position, scale, yaw and alpha-test threshold.
+#ifdef SLICE_SETS
+// Horizon slices take their fog per vertex: past 45 m it changes slowly across a quad, and per
+// fragment its exponentials and the sun's glow cost 18 of a 1024 x 768 horizon pass's 140 ms of CPU.
+#include "lighting.glsl"
+out vec3 v_fog;
+out vec3 v_air;
+#endif
 in vec3 in_position;
 in vec3 in_normal;
 in vec2 in_texcoord_0;
@@ -33,5 +40,8 @@ void main() {
 #endif
     v_world = world.xyz;
     v_uv = in_texcoord_0;
+#ifdef SLICE_SETS
+    fog_terms(v_world, v_fog, v_air);
+#endif
     gl_Position = m_proj * m_view * world;
 }

@@ -49,11 +49,17 @@ uniform vec3 fog_color;
 uniform float fog_density;   // per metre, for the blue channel
 uniform vec3 fog_origin;     // the eye
 
-vec3 apply_fog(vec3 srgb, vec3 world) {
+// f: how much of the air (per channel) lies between the eye and ``world``; air: its colour there.
+void fog_terms(vec3 world, out vec3 f, out vec3 air) {
     vec3 ray = world - fog_origin;
     float d = length(ray);
-    vec3 f = 1.0 - exp(-fog_density * d * vec3(0.55, 0.8, 1.0));
+    f = clamp(1.0 - exp(-fog_density * d * vec3(0.55, 0.8, 1.0)), 0.0, 1.0);
     float toward_sun = pow(max(dot(ray / max(d, 1e-6), sun_dir), 0.0), 8.0);
-    vec3 air = mix(fog_color, fog_color * vec3(1.12, 1.04, 0.9) + vec3(0.06, 0.05, 0.02), toward_sun);
-    return mix(srgb, clamp(air, 0.0, 1.0), clamp(f, 0.0, 1.0));
+    air = clamp(mix(fog_color, fog_color * vec3(1.12, 1.04, 0.9) + vec3(0.06, 0.05, 0.02), toward_sun), 0.0, 1.0);
+}
+
+vec3 apply_fog(vec3 srgb, vec3 world) {
+    vec3 f, air;
+    fog_terms(world, f, air);
+    return mix(srgb, air, f);
 }

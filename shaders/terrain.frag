@@ -1,5 +1,7 @@
 // Forest floor: moss and litter by slope and a cheap procedural variation;
-// lakes where the vertex shader found the ground under water.
+// lakes where the vertex shader found the ground under water (WATER: tiles that reach below the
+// water level; llvmpipe runs both sides of a branch that varies across a block, so a dry tile's
+// program leaves the water out: 57 -> 31 ms of a mixed-300 frame's terrain CPU at 1024 x 768).
 #include "lighting.glsl"
 #include "shadowmap.glsl"
 uniform vec4 debug_color;
@@ -15,6 +17,7 @@ float noise(vec2 p) {
     return mix(mix(hash(i), hash(i + vec2(1, 0)), u.x), mix(hash(i + vec2(0, 1)), hash(i + vec2(1, 1)), u.x), u.y);
 }
 
+#ifdef WATER
 vec3 water(vec3 view_dir) {
     // The sky's colour by Fresnel (Schlick), the lake bed's dark green-blue through it,
     // the sun's glint, and a shore that shades into the bed.
@@ -27,6 +30,7 @@ vec3 water(vec3 view_dir) {
     vec3 glint = sun_color * pow(max(dot(n, h), 0.0), 400.0) * 2.0;
     return srgb_to_linear(mix(deep, sky, fresnel)) + glint;
 }
+#endif
 
 vec3 ground(vec3 view_dir) {
     vec3 n = normalize(v_normal);
@@ -41,6 +45,7 @@ vec3 ground(vec3 view_dir) {
 
 void main() {
     vec3 view_dir = normalize(fog_origin - v_world);
+#ifdef WATER
     // the shore over about one pixel: the share of it under water
     float wet = clamp(0.5 + v_depth / max(fwidth(v_depth), 1e-4), 0.0, 1.0);
     vec3 c;
@@ -51,6 +56,9 @@ void main() {
     } else {
         c = mix(ground(view_dir), water(view_dir), wet);
     }
+#else
+    vec3 c = ground(view_dir);
+#endif
     f_color = vec4(apply_fog(linear_to_srgb(c), v_world), 1.0);
     f_color.rgb = mix(f_color.rgb, debug_color.rgb, debug_color.a);
 }

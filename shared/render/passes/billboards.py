@@ -19,6 +19,7 @@ from shared.render.camera import Camera
 from shared.render.lighting import Light
 from shared.render.materials import cloud_material_uniforms
 from shared.render.passes.instances import INSTANCE_LAYOUT, InstanceBuffer
+from shared.render.passes.shadow_map import snap_sun
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
 
@@ -39,6 +40,11 @@ class GpuCloud:
     bounds: np.ndarray | None = None  # (2, 3) box of the quads, in the cloud's frame
     two_sided: bool = False           # a back colour atlas (texture 3) for quads seen from behind
     has_visibility: bool = False      # a baked visibility atlas (texture 4)
+    lit: moderngl.Texture | None = None   # the lighting atlas (relight passes only; texture 5)
+    lit_sun: tuple | None = None          # the snapped sun it was worked out for
+    relight_vao: moderngl.VertexArray | None = None  # the slices' whole rectangles, drawn into it
+    relight_buffers: list = field(default_factory=list)
+    set_ranges: tuple | None = None   # slice sets: (first index, count) of the x slabs' and the z slabs' triangles
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -69,6 +75,35 @@ def _check_mode(mode: str) -> str:
 # w = a^p / (a^p + b^p) with a, b the |cosines| of the two sets' normals with the horizontal
 # view direction (w = 0.9 at 30 degrees off a set's normal, 0.5 at 45).
 SLICE_SET_POWER = 4
+# A set whose share w stays below this over a whole tile is not drawn at all: it would keep fewer
+# than one texel in 256, and its quads still cost their rasterised fragments (the hash discards
+# them one by one).
+SLICE_SET_SKIP = 1.0 / 256
+
+
+def slice_set_shares(bounds: np.ndarray, eye, forward=None) -> tuple[float, float]:
+    """The largest share (w) the x-slab set and the z-slab set take anywhere in the box ``bounds``
+    (2, 3) seen from ``eye`` (3,), as billboard.frag's SLICE_SETS computes it per fragment
+    (``forward`` (3,): an orthographic view's direction, the same for every point).
+
+    w_x = |dx|^p / (|dx|^p + |dz|^p) for (dx, dz) from a point to the eye, w_z = 1 - w_x; over a
+    box dx and dz range independently, so the extremes of |dz| / |dx| bound them.
+    """
+    p = SLICE_SET_POWER
+    if forward is not None:
+        dx, dz = abs(float(forward[0])), abs(float(forward[2]))
+        lo_x = hi_x = dx
+        lo_z = hi_z = dz
+    else:
+        (x0, _, z0), (x1, _, z1) = np.asarray(bounds, np.float64)
+        ex, ez = float(eye[0]), float(eye[2])
+        lo_x = 0.0 if x0 <= ex <= x1 else min(abs(ex - x0), abs(ex - x1))
+        lo_z = 0.0 if z0 <= ez <= z1 else min(abs(ez - z0), abs(ez - z1))
+        hi_x, hi_z = max(abs(ex - x0), abs(ex - x1)), max(abs(ez - z0), abs(ez - z1))
+    # w_x is largest where |dz| / |dx| is least, w_z where it is most
+    wx = 1.0 if hi_x ** p + lo_z ** p == 0 else hi_x ** p / (hi_x ** p + lo_z ** p)
+    wz = 1.0 if hi_z ** p + lo_x ** p == 0 else hi_z ** p / (hi_z ** p + lo_x ** p)
+    return wx, wz
 
 
 class BillboardPass:
@@ -76,26 +111,48 @@ class BillboardPass:
 
     ``slice_sets``: the clouds are horizon slices in two sets (x and z slabs), crossfaded by
     the view direction per fragment (:data:`SLICE_SET_POWER`).
+
+    ``relight``: normal-mapped clouds drawn without rotation (the horizon's slices) may carry a
+    lighting atlas, worked out by :meth:`relight` once for a sun (snapped as the shadow map's
+    is) instead of per fragment: on llvmpipe the per-fragment lighting was two thirds of the
+    horizon pass (140 of 1024 x 768's mixed-300 horizon CPU ms were 49 with none). A cloud whose
+    atlas is missing or was made for another sun is drawn lit per fragment, as before.
     """
 
     def __init__(self, ctx: moderngl.Context, instanced: bool = False, tight: bool = True,
-                 slice_sets: bool = False):
+                 slice_sets: bool = False, relight: bool = False):
+        if relight and instanced:
+            raise ValueError("relight needs clouds drawn without rotation; an instanced pass yaws each plant")
         self.ctx = ctx
         self.instanced = bool(instanced)
         self.tight = bool(tight)
         self.slice_sets = bool(slice_sets)
+        self.relights = bool(relight)
         # The lighting mode is a #define: one program per mode, no per-fragment branch on a uniform.
         base = {"INSTANCED": 1} if instanced else {}
         if slice_sets:
             base["SLICE_SETS"] = SLICE_SET_POWER
         self.programs = {m: load_program(ctx, "billboard.vert", "billboard.frag", {**base, "LIGHTING": i})
                          for i, m in enumerate(LIGHTING_MODES)}
+        if relight:
+            self.programs["relit"] = load_program(ctx, "billboard.vert", "billboard.frag",
+                                                  {**base, "LIGHTING": 0, "RELIT": 1})
+            self.relight_prog = load_program(ctx, "relight.vert", "relight.frag")
         self.prog = self.programs["normal"]
         self._uploaded: list[GpuCloud] = []
+        self.relit_count = 0   # lighting atlases worked out so far (tests, profiling)
+        self._sun_memo = (None, None)
 
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
         """Quads and the atlases (colour, normal, pre-lit, back, visibility) of ``cloud``."""
         verts, tris = cloud_vertices(cloud, self.tight)
+        ranges = None
+        if self.slice_sets and len(tris):
+            # the x slabs' triangles first, then the z slabs': a set is a range of the index buffer
+            across_x = np.abs(verts[tris[:, 0], 3]) > np.abs(verts[tris[:, 0], 5])
+            tris = np.concatenate([tris[across_x], tris[~across_x]])
+            nx = 3 * int(across_x.sum())
+            ranges = ((0, nx), (nx, tris.size - nx))
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
         inst = InstanceBuffer(self.ctx) if self.instanced else None
@@ -113,9 +170,68 @@ class BillboardPass:
         c = cloud.corners.reshape(-1, 3)
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
         gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
-                       bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility)
+                       bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility,
+                       set_ranges=ranges)
+        if self.relights and cloud.n_billboards:
+            # whole rectangles, not the tight cards: the atlas's mip levels average texels outside a card
+            rv, rt = cloud_vertices(cloud, tight=False)
+            rvbo, ribo = self.ctx.buffer(rv.tobytes()), self.ctx.buffer(rt.tobytes())
+            gpu.relight_buffers = [rvbo, ribo]
+            gpu.relight_vao = self.ctx.vertex_array(self.relight_prog, [(rvbo, "12x 3f 2f", "in_normal", "in_texcoord_0")],
+                                                    ribo, skip_errors=True)
         self._uploaded.append(gpu)
         return gpu
+
+    def relight(self, gpu: GpuCloud, light: Light) -> bool:
+        """Work out ``gpu``'s lighting atlas for ``light``'s sun unless it has it; True if it did.
+
+        One fragment a texel over every slice's rectangle (``relight.frag``), then mip levels.
+        """
+        if not self.relights:
+            raise ValueError("this BillboardPass was made without relight=True")
+        sun = self._sun_key(light)
+        if gpu.relight_vao is None or gpu.lit_sun == sun:
+            return False
+        ctx = self.ctx
+        w, h = gpu.textures[1].size
+        if gpu.lit is None:  # the front's lighting in the left half, the back's in the right
+            gpu.lit = ctx.texture((2 * w, h), 4)
+            gpu.lit.repeat_x = gpu.lit.repeat_y = False
+        fbo = ctx.framebuffer(color_attachments=[gpu.lit])
+        prev_fbo, prev_viewport = ctx.fbo, ctx.viewport
+        try:
+            fbo.use()
+            fbo.clear(1.0, 0.75, 0.0, 0.0)  # outside the rectangles: the sky, no sun
+            ctx.disable(moderngl.DEPTH_TEST)
+            gpu.textures[1].use(1)
+            gpu.textures[4].use(4)
+            for i, side in enumerate((1.0, -1.0)):
+                ctx.viewport = (i * w, 0, w, h)
+                set_uniforms(self.relight_prog, {"texture1": 1, "texture4": 4, "has_visibility": gpu.has_visibility,
+                                                 "sun_obj": sun, "side": side})
+                gpu.relight_vao.render(moderngl.TRIANGLES)
+        finally:
+            if not isinstance(prev_fbo.mglo, moderngl.InvalidObject):  # a target released since it was bound
+                prev_fbo.use()
+                ctx.viewport = prev_viewport
+            ctx.enable(moderngl.DEPTH_TEST)  # as every pass leaves it
+            fbo.release()
+        gpu.lit.build_mipmaps()
+        gpu.lit.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)  # smooth across texels, one level (4 ns)
+        gpu.lit_sun = sun
+        self.relit_count += 1
+        return True
+
+    def is_relit(self, gpu: GpuCloud, light: Light) -> bool:
+        """Whether ``gpu`` is drawn from a lighting atlas made for ``light``'s (snapped) sun."""
+        return gpu.lit_sun is not None and gpu.lit_sun == self._sun_key(light)
+
+    def _sun_key(self, light: Light) -> tuple:
+        """The snapped sun of ``light``, kept for the last sun asked (asked once a tile a frame)."""
+        raw = tuple(float(v) for v in light.sun_dir)
+        if self._sun_memo[0] != raw:
+            self._sun_memo = (raw, tuple(float(v) for v in snap_sun(raw)))
+        return self._sun_memo[1]
 
     def draw(self, gpu: GpuCloud, camera: Camera, light: Light, aspect: float,
              model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, mode: str = "normal",
@@ -133,12 +249,26 @@ class BillboardPass:
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
         ramp = (0.0, 0.0, 0.0) if slice_ramp is None else (float(slice_ramp[0]), float(slice_ramp[1]), 1.0)
+        _check_mode(mode)
+        # the atlas is the cloud's own frame's: a rotated cloud is lit per fragment
+        if mode == "normal" and self.is_relit(gpu, light) and np.allclose(rot, np.eye(3), atol=1e-6):
+            mode = "relit"
         prog = self._begin(gpu, mode, {**view_uniforms(camera, light, aspect, fog, debug_color, m),
                                         "alpha_cutoff": float(alpha_cutoff), "slice_ramp": ramp})
         if "m_model_normal" in prog:
             prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
-        self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)
-        return 1
+        vao = self._vao(gpu, mode)
+        if gpu.set_ranges is None or model_matrix is not None:
+            vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+            return 1
+        shares = slice_set_shares(gpu.bounds, camera.position,
+                                  camera.forward if camera.is_ortho else None)
+        calls = 0
+        for (first, count), w in zip(gpu.set_ranges, shares):
+            if count and w >= SLICE_SET_SKIP:
+                vao.render(moderngl.TRIANGLES, vertices=count, first=first)
+                calls += 1
+        return calls
 
     def draw_instances(self, gpu: GpuCloud, instances: np.ndarray, frame_uniforms: dict, mode: str = "normal",
                        debug_color=NO_DEBUG, band_color=(0.0, 0.0, 0.0)) -> int:
@@ -166,12 +296,14 @@ class BillboardPass:
     def _begin(self, gpu: GpuCloud, mode: str, uniforms: dict) -> moderngl.Program:
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
-        for i, t in enumerate(gpu.textures):
+        for i, t in enumerate(gpu.textures[:5]):
             t.use(i)
-        prog = self.programs[_check_mode(mode)]
+        if mode == "relit":
+            gpu.lit.use(5)
+        prog = self.programs[mode if mode == "relit" else _check_mode(mode)]
         set_uniforms(prog, {**uniforms, **cloud_material_uniforms(gpu.materials),
                             "texture0": 0, "texture1": 1, "texture2": 2, "texture3": 3, "texture4": 4,
-                            "has_back": gpu.two_sided, "has_visibility": gpu.has_visibility})
+                            "texture5": 5, "has_back": gpu.two_sided, "has_visibility": gpu.has_visibility})
         return prog
 
     def release(self, gpu: GpuCloud) -> None:
@@ -179,8 +311,11 @@ class BillboardPass:
         for vao in gpu.vaos.values():
             vao.release()
         gpu.vaos = {}
-        for obj in gpu.buffers + gpu.textures:
+        extra = [o for o in (gpu.lit, gpu.relight_vao) if o is not None] + gpu.relight_buffers
+        for obj in gpu.buffers + gpu.textures + extra:
             obj.release()
+        gpu.lit = gpu.relight_vao = gpu.lit_sun = None
+        gpu.relight_buffers = []
         if gpu.instances is not None:
             gpu.instances.release()
         if gpu in self._uploaded:

@@ -1,7 +1,9 @@
 """Draw terrain tiles: one height-field grid mesh per tile, one draw call each.
 
 Where a world has a water level, ground below it is drawn as the lake's flat
-surface (the vertex shader lifts it; the fragment shader shades water).
+surface (the vertex shader lifts it; the fragment shader shades water). Tiles
+that lie wholly above it are drawn by a program without the water (``WATER``
+undefined): llvmpipe would shade both the water and the ground of every fragment.
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ class GpuTerrainTile:
     vbo: moderngl.Buffer
     ibo: moderngl.Buffer
     n_indices: int
+    wet: bool = False   # some of its ground lies below the water level: drawn by the water program
 
     @property
     def nbytes(self) -> int:
@@ -44,7 +47,8 @@ class TerrainPass:
 
     def __init__(self, ctx: moderngl.Context):
         self.ctx = ctx
-        self.prog = load_program(ctx, "terrain.vert", "terrain.frag")
+        self.programs = {False: load_program(ctx, "terrain.vert", "terrain.frag"),
+                         True: load_program(ctx, "terrain.vert", "terrain.frag", {"WATER": 1})}
         self._uploaded: list[GpuTerrainTile] = []
         self.water_level: float | None = None  # of the world last uploaded from
 
@@ -52,26 +56,29 @@ class TerrainPass:
         """The mesh of pyramid tile (level, x, z); coarser grids for coarser (farther) tiles."""
         self.water_level = getattr(world, "water_level", None)
         pos, nrm, tris = terrain_tile_mesh(world, x, z, level=level, resolution=16 if level else 24)
+        wet = self.water_level is not None and len(pos) > 0 and float(pos[:, 1].min()) < self.water_level
         vbo = self.ctx.buffer(np.hstack([pos, nrm]).astype("f4").tobytes())
         ibo = self.ctx.buffer(tris.astype("u4").tobytes())
-        vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 3f", "in_position", "in_normal")], ibo)
-        gpu = GpuTerrainTile(vao, vbo, ibo, tris.size)
+        vao = self.ctx.vertex_array(self.programs[wet], [(vbo, "3f 3f", "in_position", "in_normal")], ibo)
+        gpu = GpuTerrainTile(vao, vbo, ibo, tris.size, wet)
         self._uploaded.append(gpu)
         return gpu
 
     def begin(self, frame_uniforms: dict) -> None:
         """Set the view uniforms (:func:`shared.render.passes.view.view_uniforms`) for the tiles that follow."""
         # below the water level the ground is drawn as the lake's surface
-        set_uniforms(self.prog, {**frame_uniforms,
-                                 "water_level": -1e9 if self.water_level is None else float(self.water_level)})
+        for prog in self.programs.values():
+            set_uniforms(prog, {**frame_uniforms,
+                                "water_level": -1e9 if self.water_level is None else float(self.water_level)})
 
     def draw(self, gpu: GpuTerrainTile, canopy: GpuCanopy | None = None) -> int:
         """One draw call for the tile; ``canopy`` darkens the ground under a far or horizon tile."""
+        prog = self.programs[gpu.wet]
         if canopy is None:
-            set_uniforms(self.prog, {"canopy_on": False})
+            set_uniforms(prog, {"canopy_on": False})
         else:
             canopy.texture.use(CANOPY_UNIT)
-            set_uniforms(self.prog, canopy.uniforms)
+            set_uniforms(prog, canopy.uniforms)
         gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         return 1
 

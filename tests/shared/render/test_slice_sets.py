@@ -9,7 +9,12 @@ from shared.gl.target import OffscreenTarget
 from shared.plant.generator import generate
 from shared.render.camera import Camera
 from shared.render.lighting import Light
-from shared.render.passes.billboards import BillboardPass
+from shared.render.passes.billboards import (
+    SLICE_SET_POWER,
+    SLICE_SET_SKIP,
+    BillboardPass,
+    slice_set_shares,
+)
 from shared.render.passes.far_tiles import FarTilePass
 from shared.world.far_tile import merge_far_tile
 
@@ -105,5 +110,162 @@ def test_a_ramp_for_a_pass_without_slice_sets_is_refused(gl_ctx, slice_sets):
         with pytest.raises(ValueError, match="slice_sets"):
             bp.draw(bp.upload(whole), Camera(position=(25, 20, -60), target=(25, 8, 25)), Light(), 1.5,
                     slice_ramp=(50.0, 10.0))
+    finally:
+        bp.release_all()
+
+
+def picture(ctx, bp, gpu, cam, light) -> np.ndarray:
+    """(H, W, 4) float of ``gpu`` drawn by ``bp`` over black, with fog."""
+    with OffscreenTarget(ctx, SIZE, samples=0) as t:
+        t.use(clear=(0, 0, 0, 0))
+        bp.draw(gpu, cam, light, SIZE[0] / SIZE[1], fog=((0.7, 0.8, 0.9), 0.0012))
+        return t.read().astype(np.float32)
+
+
+def block_means(img, covered, k=4):
+    """(H/k, W/k, 3) mean colour of the covered pixels of each k x k block, and where half are covered."""
+    h, w = (n // k for n in covered.shape)
+    c = covered[:h * k, :w * k].reshape(h, k, w, k).sum((1, 3))
+    s = (img[:h * k, :w * k, :3] * covered[:h * k, :w * k, None]).reshape(h, k, w, k, 3).sum((1, 3))
+    return s / np.maximum(c, 1)[..., None], c >= k * k // 2
+
+
+RELIGHT_VIEWS = {
+    "front of the z set": Camera(position=(25, 20, -60), target=(25, 8, 25), fov=50, near=5, far=1000),
+    "diagonal": Camera(position=(-50, 20, -50), target=(25, 8, 25), fov=50, near=5, far=1000),
+    "from behind, toward the sun": Camera(position=(60, 15, 110), target=(25, 8, 25), fov=50, near=5, far=1000),
+}
+
+
+def test_relit_slices_match_the_slices_lit_per_fragment(gl_ctx, slice_sets):
+    """The lighting atlas gives the picture the per-fragment lighting gives, from either side of the
+    slices and toward the sun (the light through the leaves), and the draw does read it."""
+    whole, _, _ = slice_sets
+    light = Light(sun_dir=(-0.3, 0.6, -0.74))
+    bp = BillboardPass(gl_ctx, slice_sets=True, relight=True)
+    try:
+        gpu = bp.upload(whole)
+        before = {k: picture(gl_ctx, bp, gpu, cam, light) for k, cam in RELIGHT_VIEWS.items()}
+        assert bp.relight(gpu, light) and bp.is_relit(gpu, light)
+        for name, cam in RELIGHT_VIEWS.items():
+            after = picture(gl_ctx, bp, gpu, cam, light)
+            covered = before[name][..., 3] > 127
+            assert covered.mean() > 0.05
+            # the same fragments survive, as bright, and alike over 4 x 4 pixels. Per pixel they differ:
+            # lighting filtered across texels is smoother than the lighting of filtered normals
+            assert np.array_equal(covered, after[..., 3] > 127)
+            bias = (after[..., :3] - before[name][..., :3])[covered].mean(0)
+            a, m = block_means(after, covered)
+            b, _ = block_means(before[name], covered)
+            contrast = after[..., :3][covered].std() / before[name][..., :3][covered].std()
+            print(f"{name}: mean difference {bias} levels, over 4 x 4 blocks {np.abs(a - b)[m].mean():.2f}, "
+                  f"contrast {contrast:.2f}")
+            assert np.all(np.abs(bias) < 3.0) and np.abs(a - b)[m].mean() < 5.0 and contrast > 0.7
+        # a lighting atlas of zeros (no sky, every side facing away from a sun behind bark) turns them black
+        # (only the fog's air is left of them)
+        gpu.lit.write(np.zeros((*gpu.lit.size, 4), np.uint8).tobytes())
+        gpu.lit.build_mipmaps()
+        dark = picture(gl_ctx, bp, gpu, RELIGHT_VIEWS["diagonal"], light)
+        covered = dark[..., 3] > 127
+        assert dark[..., :3][covered].mean() < 0.5 * before["diagonal"][..., :3][covered].mean()
+    finally:
+        bp.release_all()
+
+
+def test_the_lighting_atlas_follows_the_snapped_sun(gl_ctx, slice_sets):
+    whole, _, _ = slice_sets
+    bp = BillboardPass(gl_ctx, slice_sets=True, relight=True)
+    try:
+        gpu = bp.upload(whole)
+        sun = np.array([-0.3, 0.6, -0.74])
+        light = Light(sun_dir=tuple(sun / np.linalg.norm(sun)))
+        assert not bp.is_relit(gpu, light)
+        assert bp.relight(gpu, light)
+        assert not bp.relight(gpu, light)  # the same sun: nothing to do
+        # within the shadow map's sun step, the same atlas
+        nudged = Light(sun_dir=tuple(np.array(light.sun_dir) + np.array([0.001, 0.0, 0.0])))
+        assert bp.is_relit(gpu, nudged) and not bp.relight(gpu, nudged)
+        # a sun 10 degrees round: stale, drawn per fragment (as a pass that never relights draws it)
+        # until relit, then lit from the new atlas
+        c, s = np.cos(np.radians(10)), np.sin(np.radians(10))
+        x, y, z = light.sun_dir
+        turned = Light(sun_dir=(c * x - s * z, y, s * x + c * z))
+        assert not bp.is_relit(gpu, turned)
+        cam = RELIGHT_VIEWS["diagonal"]
+        plain = BillboardPass(gl_ctx, slice_sets=True)
+        try:
+            expected = picture(gl_ctx, plain, plain.upload(whole), cam, turned)
+        finally:
+            plain.release_all()
+        assert np.array_equal(picture(gl_ctx, bp, gpu, cam, turned), expected)
+        assert bp.relight(gpu, turned) and bp.relit_count == 2
+        assert not np.array_equal(picture(gl_ctx, bp, gpu, cam, turned), expected)
+    finally:
+        bp.release_all()
+    assert gpu.lit is None and gpu.relight_vao is None
+
+
+def test_relight_is_refused_where_it_cannot_hold(gl_ctx, slice_sets):
+    whole, _, _ = slice_sets
+    with pytest.raises(ValueError, match="instanced"):
+        BillboardPass(gl_ctx, instanced=True, relight=True)
+    bp = BillboardPass(gl_ctx, slice_sets=True)
+    try:
+        with pytest.raises(ValueError, match="relight=True"):
+            bp.relight(bp.upload(whole), Light())
+    finally:
+        bp.release_all()
+
+
+def test_set_shares_bound_every_point_of_the_tile():
+    """slice_set_shares is the largest w each set takes in the box, as the shader computes w."""
+    rng = np.random.default_rng(0)
+    box = np.array([[0.0, 0.0, 0.0], [50.0, 20.0, 50.0]])
+    p = SLICE_SET_POWER
+    for eye in [(25, 10, -60), (200, 10, 25), (-80, 5, -30), (140, 30, 160), (25, 10, 25), (60, 10, 20)]:
+        wx, wz = slice_set_shares(box, eye)
+        pts = rng.uniform(box[0], box[1], (4000, 3))
+        d = np.abs(np.asarray(eye, float) - pts)
+        w = d[:, 0] ** p / (d[:, 0] ** p + d[:, 2] ** p)
+        assert w.max() <= wx + 1e-9 and (1 - w).max() <= wz + 1e-9
+        # and the bound is reached at a corner of the footprint
+        corners = np.array([[x, 0, z] for x in box[:, 0] for z in box[:, 2]])
+        dc = np.abs(np.asarray(eye, float) - corners)
+        wc = dc[:, 0] ** p / np.maximum(dc[:, 0] ** p + dc[:, 2] ** p, 1e-300)
+        inside_x, inside_z = 0 <= eye[0] <= 50, 0 <= eye[2] <= 50
+        if not (inside_x or inside_z):
+            assert wx == pytest.approx(wc.max(), rel=1e-6) and wz == pytest.approx((1 - wc).max(), rel=1e-6)
+    # from inside the footprint every direction occurs
+    assert slice_set_shares(box, (25, 10, 25)) == (1.0, 1.0)
+
+
+def test_a_set_that_would_show_nothing_is_not_drawn(gl_ctx, slice_sets):
+    """Seen along the x axis, the z slabs keep under 1 in 256 texels: one draw call instead of two,
+    and the picture is the one drawn with both."""
+    whole, _, _ = slice_sets
+    along_x = Camera(position=(200, 12, 25), target=(25, 8, 25), fov=35, near=5, far=1000)
+    c = whole.corners.reshape(-1, 3)
+    assert slice_set_shares(np.stack([c.min(0), c.max(0)]), along_x.position)[1] < SLICE_SET_SKIP
+    bp = BillboardPass(gl_ctx, slice_sets=True)
+    try:
+        gpu = bp.upload(whole)
+        q = gl_ctx.query(samples=True)
+        with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
+            t.use(clear=(0, 0, 0, 0))
+            with q:
+                calls = bp.draw(gpu, along_x, Light(), SIZE[0] / SIZE[1])
+            skipped = t.read()
+            t.use(clear=(0, 0, 0, 0))
+            gpu.set_ranges = None  # the whole index buffer, both sets
+            assert bp.draw(gpu, along_x, Light(), SIZE[0] / SIZE[1]) == 1
+            both = t.read()
+        assert calls == 1 and q.samples > 0
+        assert (skipped[..., 3] > 127).mean() > 0.05
+        assert np.mean(np.any(skipped != both, axis=-1)) < 0.005
+        # seen diagonally, both sets are drawn
+        gpu2 = bp.upload(whole)
+        with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
+            t.use()
+            assert bp.draw(gpu2, RELIGHT_VIEWS["diagonal"], Light(), SIZE[0] / SIZE[1]) == 2
     finally:
         bp.release_all()

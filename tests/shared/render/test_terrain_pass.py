@@ -73,3 +73,35 @@ def test_the_shore_follows_the_ground_not_the_grid(gl_ctx):
     wrong = (rendered != truth) & shore
     # measured: 6 % of the band wrong with the signed depth, 18 % with a clamped one
     assert wrong.sum() / shore.sum() < 0.12, f"{wrong.sum()} of {shore.sum()} shore pixels wrong"
+
+
+def test_dry_tiles_are_drawn_without_the_water_and_look_the_same(gl_ctx):
+    """A tile wholly above the water level gets the program without water (llvmpipe would shade
+    the water of every fragment too); its picture is the water program's, and a tile of the lake
+    keeps the water."""
+    world = load_world("mixed-300")
+    bx, bz, _, _ = world.terrain.basins[0]
+    tp = TerrainPass(gl_ctx)
+    try:
+        lake = tp.upload(world, 0, int(np.floor(bx / world.tile_size)), int(np.floor(bz / world.tile_size)))
+        far = tp.upload(world, 0, 30, 30)
+        assert lake.wet and not far.wet
+        cx = cz = 30.5 * world.tile_size
+        ground = float(height(world, cx, cz))
+        cam = Camera(position=(cx, ground + 35.0, cz - 5.0), target=(cx, ground, cz), fov=60, near=1.0, far=1000.0)
+
+        def picture():
+            with OffscreenTarget(gl_ctx, (96, 96), samples=0) as t:
+                t.use(clear=(0, 0, 0, 1))
+                gl_ctx.enable(moderngl.DEPTH_TEST)
+                tp.begin(view_uniforms(cam, Light(), 1.0))
+                tp.draw(far)
+                return t.read()[..., :3].astype(int)
+        dry = picture()
+        far.wet = True  # the same tile through the water program
+        far.vao = gl_ctx.vertex_array(tp.programs[True], [(far.vbo, "3f 3f", "in_position", "in_normal")], far.ibo)
+        wet = picture()
+        assert (dry.sum(-1) > 0).mean() > 0.5
+        assert np.abs(dry - wet).max() <= 1
+    finally:
+        tp.release_all()

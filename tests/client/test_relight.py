@@ -1,0 +1,62 @@
+"""The renderer works out the horizon's lighting atlases a few a frame, nearest first, and again when the sun moves."""
+import numpy as np
+import pytest
+
+from client.renderer import ForestRenderer, RenderOptions
+from client.scene import Frame, TileRef
+from server.bake.cloud_baker import build_cloud
+from server.bake.horizon import bake_horizon_tile
+from shared.gl.target import OffscreenTarget
+from shared.plant.generator import generate
+from shared.render.camera import Camera
+from shared.render.lighting import Light
+from shared.render.passes.far_tiles import FarTilePass
+from shared.world.far_tile import merge_far_tile
+
+
+@pytest.fixture(scope="module")
+def horizon_tile(gl_ctx):
+    clouds = [build_cloud(generate("oak", detail=0.2), ctx=gl_ctx, n_billboards=6, atlas_size=128)]
+    rng = np.random.default_rng(2)
+    n = 30
+    pos = np.column_stack([rng.uniform(0, 50, n), np.zeros(n), rng.uniform(0, 50, n)])
+    tile = merge_far_tile(clouds, pos, rng.uniform(0, 2 * np.pi, n), rng.uniform(0.7, 1.2, n), np.zeros(n, int))
+    fp = FarTilePass(gl_ctx, clouds)
+    h = bake_horizon_tile(gl_ctx, fp, tile, level=0, k=3, texels=64)
+    fp.release_all()
+    return h
+
+
+def test_relight_a_few_a_frame_nearest_first_and_again_for_a_new_sun(gl_ctx, horizon_tile):
+    r = ForestRenderer(gl_ctx)
+    keys = [TileRef(0, i, 0, "horizon") for i in range(3)]
+    try:
+        for k in keys:
+            r.upload("horizon", k, horizon_tile)
+        frame = Frame([], [], horizon=[(k, 0.5) for k in keys])  # nearest first, as the scene lists them
+        cam = Camera(position=(25, 20, -60), target=(25, 8, 25), fov=50, near=5, far=1000)
+        opt = RenderOptions(terrain=False, shadows=False, relight_per_frame=2)  # not the default: a test of the limit
+        sun = Light()
+
+        def draw(light, o=opt):
+            with OffscreenTarget(gl_ctx, (96, 64), samples=0) as t:
+                t.use(clear=(0, 0, 0, 0))
+                r.draw(frame, cam, light, 1.5, o)
+
+        def relit(light):
+            return [r.horizon_pass.is_relit(r.horizon[k], light) for k in keys]
+
+        draw(sun)
+        assert relit(sun) == [True, True, False]
+        draw(sun)
+        assert relit(sun) == [True, True, True] and r.horizon_pass.relit_count == 3
+        draw(sun)
+        assert r.horizon_pass.relit_count == 3  # nothing stale: nothing worked out again
+        # colour-only frames have no use for it
+        turned = Light(sun_dir=(0.5, 0.5, 0.7))
+        draw(turned, RenderOptions(terrain=False, shadows=False, lighting="color"))
+        assert relit(turned) == [False, False, False]
+        draw(turned, RenderOptions(terrain=False, shadows=False, relight_per_frame=-1))
+        assert relit(turned) == [True, True, True] and r.horizon_pass.relit_count == 6
+    finally:
+        r.close()
