@@ -44,7 +44,6 @@ class GpuCloud:
     lit_sun: tuple | None = None          # the snapped sun it was worked out for
     relight_vao: moderngl.VertexArray | None = None  # the slices' whole rectangles, drawn into it
     relight_buffers: list = field(default_factory=list)
-    set_ranges: tuple | None = None   # slice sets: (first index, count) of the x slabs' and the z slabs' triangles
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -75,35 +74,6 @@ def _check_mode(mode: str) -> str:
 # w = a^p / (a^p + b^p) with a, b the |cosines| of the two sets' normals with the horizontal
 # view direction (w = 0.9 at 30 degrees off a set's normal, 0.5 at 45).
 SLICE_SET_POWER = 4
-# A set whose share w stays below this over a whole tile is not drawn at all: it would keep fewer
-# than one texel in 256, and its quads still cost their rasterised fragments (the hash discards
-# them one by one).
-SLICE_SET_SKIP = 1.0 / 256
-
-
-def slice_set_shares(bounds: np.ndarray, eye, forward=None) -> tuple[float, float]:
-    """The largest share (w) the x-slab set and the z-slab set take anywhere in the box ``bounds``
-    (2, 3) seen from ``eye`` (3,), as billboard.frag's SLICE_SETS computes it per fragment
-    (``forward`` (3,): an orthographic view's direction, the same for every point).
-
-    w_x = |dx|^p / (|dx|^p + |dz|^p) for (dx, dz) from a point to the eye, w_z = 1 - w_x; over a
-    box dx and dz range independently, so the extremes of |dz| / |dx| bound them.
-    """
-    p = SLICE_SET_POWER
-    if forward is not None:
-        dx, dz = abs(float(forward[0])), abs(float(forward[2]))
-        lo_x = hi_x = dx
-        lo_z = hi_z = dz
-    else:
-        (x0, _, z0), (x1, _, z1) = np.asarray(bounds, np.float64)
-        ex, ez = float(eye[0]), float(eye[2])
-        lo_x = 0.0 if x0 <= ex <= x1 else min(abs(ex - x0), abs(ex - x1))
-        lo_z = 0.0 if z0 <= ez <= z1 else min(abs(ez - z0), abs(ez - z1))
-        hi_x, hi_z = max(abs(ex - x0), abs(ex - x1)), max(abs(ez - z0), abs(ez - z1))
-    # w_x is largest where |dz| / |dx| is least, w_z where it is most
-    wx = 1.0 if hi_x ** p + lo_z ** p == 0 else hi_x ** p / (hi_x ** p + lo_z ** p)
-    wz = 1.0 if hi_z ** p + lo_x ** p == 0 else hi_z ** p / (hi_z ** p + lo_x ** p)
-    return wx, wz
 
 
 class BillboardPass:
@@ -146,13 +116,6 @@ class BillboardPass:
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
         """Quads and the atlases (colour, normal, pre-lit, back, visibility) of ``cloud``."""
         verts, tris = cloud_vertices(cloud, self.tight)
-        ranges = None
-        if self.slice_sets and len(tris):
-            # the x slabs' triangles first, then the z slabs': a set is a range of the index buffer
-            across_x = np.abs(verts[tris[:, 0], 3]) > np.abs(verts[tris[:, 0], 5])
-            tris = np.concatenate([tris[across_x], tris[~across_x]])
-            nx = 3 * int(across_x.sum())
-            ranges = ((0, nx), (nx, tris.size - nx))
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
         inst = InstanceBuffer(self.ctx) if self.instanced else None
@@ -170,8 +133,7 @@ class BillboardPass:
         c = cloud.corners.reshape(-1, 3)
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
         gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
-                       bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility,
-                       set_ranges=ranges)
+                       bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility)
         if self.relights and cloud.n_billboards:
             # whole rectangles, not the tight cards: the atlas's mip levels average texels outside a card
             rv, rt = cloud_vertices(cloud, tight=False)
@@ -257,18 +219,8 @@ class BillboardPass:
                                         "alpha_cutoff": float(alpha_cutoff), "slice_ramp": ramp})
         if "m_model_normal" in prog:
             prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
-        vao = self._vao(gpu, mode)
-        if gpu.set_ranges is None or model_matrix is not None:
-            vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
-            return 1
-        shares = slice_set_shares(gpu.bounds, camera.position,
-                                  camera.forward if camera.is_ortho else None)
-        calls = 0
-        for (first, count), w in zip(gpu.set_ranges, shares):
-            if count and w >= SLICE_SET_SKIP:
-                vao.render(moderngl.TRIANGLES, vertices=count, first=first)
-                calls += 1
-        return calls
+        self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        return 1
 
     def draw_instances(self, gpu: GpuCloud, instances: np.ndarray, frame_uniforms: dict, mode: str = "normal",
                        debug_color=NO_DEBUG, band_color=(0.0, 0.0, 0.0)) -> int:

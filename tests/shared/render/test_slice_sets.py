@@ -9,12 +9,7 @@ from shared.gl.target import OffscreenTarget
 from shared.plant.generator import generate
 from shared.render.camera import Camera
 from shared.render.lighting import Light
-from shared.render.passes.billboards import (
-    SLICE_SET_POWER,
-    SLICE_SET_SKIP,
-    BillboardPass,
-    slice_set_shares,
-)
+from shared.render.passes.billboards import BillboardPass
 from shared.render.passes.far_tiles import FarTilePass
 from shared.world.far_tile import merge_far_tile
 
@@ -213,59 +208,5 @@ def test_relight_is_refused_where_it_cannot_hold(gl_ctx, slice_sets):
     try:
         with pytest.raises(ValueError, match="relight=True"):
             bp.relight(bp.upload(whole), Light())
-    finally:
-        bp.release_all()
-
-
-def test_set_shares_bound_every_point_of_the_tile():
-    """slice_set_shares is the largest w each set takes in the box, as the shader computes w."""
-    rng = np.random.default_rng(0)
-    box = np.array([[0.0, 0.0, 0.0], [50.0, 20.0, 50.0]])
-    p = SLICE_SET_POWER
-    for eye in [(25, 10, -60), (200, 10, 25), (-80, 5, -30), (140, 30, 160), (25, 10, 25), (60, 10, 20)]:
-        wx, wz = slice_set_shares(box, eye)
-        pts = rng.uniform(box[0], box[1], (4000, 3))
-        d = np.abs(np.asarray(eye, float) - pts)
-        w = d[:, 0] ** p / (d[:, 0] ** p + d[:, 2] ** p)
-        assert w.max() <= wx + 1e-9 and (1 - w).max() <= wz + 1e-9
-        # and the bound is reached at a corner of the footprint
-        corners = np.array([[x, 0, z] for x in box[:, 0] for z in box[:, 2]])
-        dc = np.abs(np.asarray(eye, float) - corners)
-        wc = dc[:, 0] ** p / np.maximum(dc[:, 0] ** p + dc[:, 2] ** p, 1e-300)
-        inside_x, inside_z = 0 <= eye[0] <= 50, 0 <= eye[2] <= 50
-        if not (inside_x or inside_z):
-            assert wx == pytest.approx(wc.max(), rel=1e-6) and wz == pytest.approx((1 - wc).max(), rel=1e-6)
-    # from inside the footprint every direction occurs
-    assert slice_set_shares(box, (25, 10, 25)) == (1.0, 1.0)
-
-
-def test_a_set_that_would_show_nothing_is_not_drawn(gl_ctx, slice_sets):
-    """Seen along the x axis, the z slabs keep under 1 in 256 texels: one draw call instead of two,
-    and the picture is the one drawn with both."""
-    whole, _, _ = slice_sets
-    along_x = Camera(position=(200, 12, 25), target=(25, 8, 25), fov=35, near=5, far=1000)
-    c = whole.corners.reshape(-1, 3)
-    assert slice_set_shares(np.stack([c.min(0), c.max(0)]), along_x.position)[1] < SLICE_SET_SKIP
-    bp = BillboardPass(gl_ctx, slice_sets=True)
-    try:
-        gpu = bp.upload(whole)
-        q = gl_ctx.query(samples=True)
-        with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
-            t.use(clear=(0, 0, 0, 0))
-            with q:
-                calls = bp.draw(gpu, along_x, Light(), SIZE[0] / SIZE[1])
-            skipped = t.read()
-            t.use(clear=(0, 0, 0, 0))
-            gpu.set_ranges = None  # the whole index buffer, both sets
-            assert bp.draw(gpu, along_x, Light(), SIZE[0] / SIZE[1]) == 1
-            both = t.read()
-        assert calls == 1 and q.samples > 0
-        assert (skipped[..., 3] > 127).mean() > 0.05
-        assert np.mean(np.any(skipped != both, axis=-1)) < 0.005
-        # seen diagonally, both sets are drawn
-        gpu2 = bp.upload(whole)
-        with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
-            t.use()
-            assert bp.draw(gpu2, RELIGHT_VIEWS["diagonal"], Light(), SIZE[0] / SIZE[1]) == 2
     finally:
         bp.release_all()
