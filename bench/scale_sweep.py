@@ -70,6 +70,10 @@ def measure_one(wfile: Path, label: str, frames: int, size, far: float) -> dict:
                 time.sleep(0.05)
                 client.update(cam, size, far)
             target.use(clear=(0, 0, 0, 1))
+            # the horizon's lighting atlases for this sun, as the earlier frames of a flight work them out
+            client.render(cam, Light(), size[0] / size[1], RenderOptions(relight_per_frame=-1),
+                          size[1] / (2 * np.tan(np.radians(30))))
+            target.use(clear=(0, 0, 0, 1))
             t0 = time.perf_counter()
             client.render(cam, Light(), size[0] / size[1], RenderOptions(), size[1] / (2 * np.tan(np.radians(30))))
             ctx.finish()

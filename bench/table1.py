@@ -25,6 +25,7 @@ import json
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -174,6 +175,10 @@ def run_world(ctx, url, name, frames, size, samples, far):
         cam = path.camera(client.scene.world, t)
         settle(client, cam, size, far)
         focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
+        # the horizon's lighting atlases for this sun, as the earlier frames of a flight work them out
+        target.use(clear=(0, 0, 0, 1))
+        client.renderer.draw(client.scene.frame(cam.position, cam.projection(aspect) @ cam.view(), focal),
+                             cam, light, aspect, replace(opt, relight_per_frame=-1))
         imgs = {}
         for mode in rows:
             # the reference's plants are whole where the slice band would fade them into slices
@@ -185,7 +190,12 @@ def run_world(ctx, url, name, frames, size, samples, far):
             elif mode == "geometry":  # every plant within GEOMETRY_REACH, whatever the LOD config
                 frame = geometry_frame(client, ring_reference(client, frame, cam.position, GEOMETRY_REACH,
                                                               nearest=True, focal=focal))
+            if mode != "geometry":  # warm: a mode's first draw pays for its instance buffers; the
+                # geometry frames take seconds
+                target.use(clear=(0, 0, 0, 1))
+                client.renderer.draw(frame, cam, light, aspect, opt)
             target.use(clear=(0, 0, 0, 1))
+            ctx.finish()  # llvmpipe draws asynchronously: the warm draw's work must not land in the timing
             t0 = time.perf_counter()
             st = client.renderer.draw(frame, cam, light, aspect, opt)
             ctx.finish()

@@ -20,19 +20,29 @@ in vec3 v_normal;
 in vec2 v_uv;
 out vec4 f_light;
 
-void main() {
-    vec4 nt = textureLod(texture1, v_uv, 0.0);
+// the stored shares of one texel of the normal (and visibility) atlas
+vec4 texel_light(ivec2 p, vec3 qn) {
+    vec4 nt = texelFetch(texture1, p, 0);
     vec3 n = normalize(nt.xyz * 2.0 - 1.0);
-    vec3 qn = normalize(v_normal);
     if (side < 0.0) n = reflect(n, qn);
     if (dot(n, side * qn) < 0.0) n = -n;
     float sky_vis = 1.0;
     float sun_vis = 1.0;
     if (has_visibility) {
-        vec3 vis = textureLod(texture4, v_uv, 0.0).rgb;
+        vec3 vis = texelFetch(texture4, p, 0).rgb;
         sky_vis = vis.r;
         sun_vis = sun_visibility(vis, sun_obj);
     }
     float q = dot(n, sun_obj) * sun_vis;
-    f_light = vec4(sky_vis, sky_vis * (0.5 + 0.5 * n.y), max(q, 0.0), nt.a > 0.5 ? max(-q, 0.0) : 0.0);
+    return vec4(sky_vis, sky_vis * (0.5 + 0.5 * n.y), max(q, 0.0), nt.a > 0.5 ? max(-q, 0.0) : 0.0);
+}
+
+void main() {
+    // the atlas has half the normal atlas's texels a side: each of its texels is the mean of the
+    // 2 x 2 it covers, lit one by one (lighting filtered, as its mip levels go on to do)
+    vec3 qn = normalize(v_normal);
+    ivec2 size = textureSize(texture1, 0);
+    ivec2 b = clamp(ivec2(floor(v_uv * vec2(size) - 0.5)), ivec2(0), size - 2);
+    f_light = 0.25 * (texel_light(b, qn) + texel_light(b + ivec2(1, 0), qn)
+                      + texel_light(b + ivec2(0, 1), qn) + texel_light(b + ivec2(1, 1), qn));
 }

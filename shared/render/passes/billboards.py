@@ -44,6 +44,8 @@ class GpuCloud:
     lit_sun: tuple | None = None          # the snapped sun it was worked out for
     relight_vao: moderngl.VertexArray | None = None  # the slices' whole rectangles, drawn into it
     relight_buffers: list = field(default_factory=list)
+    source: object | None = None      # relight passes: the cloud, whose normal and visibility atlases
+                                      # leave the GPU once it is relit (uploaded again to relight it)
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -62,6 +64,11 @@ def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarra
     return np.hstack([cards.positions, cards.normals, cards.uvs]).astype("f4"), cards.triangles.astype("u4")
 
 
+def _placeholder(ctx: moderngl.Context) -> moderngl.Texture:
+    """A 1 x 1 texture where a program declares a sampler that the cloud does not feed."""
+    return upload_texture(ctx, np.zeros((1, 1, 4), np.uint8), repeat=False, mipmaps=False)
+
+
 def _check_mode(mode: str) -> str:
     if mode not in LIGHTING_MODES:
         raise ValueError(f"lighting mode {mode!r} must be one of {LIGHTING_MODES}")
@@ -74,6 +81,9 @@ def _check_mode(mode: str) -> str:
 # w = a^p / (a^p + b^p) with a, b the |cosines| of the two sets' normals with the horizontal
 # view direction (w = 0.9 at 30 degrees off a set's normal, 0.5 at 45).
 SLICE_SET_POWER = 4
+# The slices' lighting atlas (BillboardPass.relight) has this many times fewer texels a side than
+# their normal atlas, each the mean of the lighting of those it covers.
+LIGHTING_SHRINK = 2
 
 
 class BillboardPass:
@@ -85,8 +95,12 @@ class BillboardPass:
     ``relight``: normal-mapped clouds drawn without rotation (the horizon's slices) may carry a
     lighting atlas, worked out by :meth:`relight` once for a sun (snapped as the shadow map's
     is) instead of per fragment: on llvmpipe the per-fragment lighting was two thirds of the
-    horizon pass (140 of 1024 x 768's mixed-300 horizon CPU ms were 49 with none). A cloud whose
-    atlas is missing or was made for another sun is drawn lit per fragment, as before.
+    horizon pass (140 of 1024 x 768's mixed-300 horizon CPU ms were 49 with none). A cloud gets
+    its atlas as it is uploaded, for the sun last drawn, and is drawn from it, one made for an
+    earlier sun until :meth:`relight` catches up (the renderer does, nearest first, a few a
+    frame). Its normal and visibility atlases stay on the CPU (the tile's payload); each relight
+    uploads their level 0 for the pass only. Kept on the GPU beside the atlas they held 2.7 MB
+    a horizon tile (on llvmpipe, process memory) more.
     """
 
     def __init__(self, ctx: moderngl.Context, instanced: bool = False, tight: bool = True,
@@ -112,6 +126,7 @@ class BillboardPass:
         self._uploaded: list[GpuCloud] = []
         self.relit_count = 0   # lighting atlases worked out so far (tests, profiling)
         self._sun_memo = (None, None)
+        self._last_light: Light | None = None   # what an uploaded cloud's first lighting atlas is made for
 
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
         """Quads and the atlases (colour, normal, pre-lit, back, visibility) of ``cloud``."""
@@ -119,35 +134,43 @@ class BillboardPass:
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
         inst = InstanceBuffer(self.ctx) if self.instanced else None
+        # a relit cloud is lit from its lighting atlas from the start: its normal and visibility
+        # atlases only pass through the GPU to make it (relight)
+        relit = self.relights and cloud.n_billboards > 0
         # alpha_max 254: the dithered coverage never reaches 255, so threshold 1.0 shows nothing
         texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254, srgb=True),
-                upload_texture(self.ctx, cloud.normal, repeat=False),
+                _placeholder(self.ctx) if relit else upload_texture(self.ctx, cloud.normal, repeat=False),
                 upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254),
                 # the colour seen from behind each quad (leaves whose sides differ); 1x1 when one-sided
                 upload_texture(self.ctx, cloud.back, repeat=False, srgb=True, mipmaps=cloud.two_sided),
                 # what each texel sees of the sky and the sun; 1x1 when the cloud has none
+                _placeholder(self.ctx) if relit else
                 upload_texture(self.ctx, cloud.visibility, repeat=False, mipmaps=cloud.has_visibility,
                                anisotropy=1.0)]
-        if cloud.has_visibility:  # smooth across texels: the nearest mip level, not two (4 ns, not 13)
+        if cloud.has_visibility and not relit:  # smooth across texels: the nearest mip level, not two (4 ns, not 13)
             texs[-1].filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
         c = cloud.corners.reshape(-1, 3)
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
         gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
                        bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility)
-        if self.relights and cloud.n_billboards:
+        if relit:
             # whole rectangles, not the tight cards: the atlas's mip levels average texels outside a card
             rv, rt = cloud_vertices(cloud, tight=False)
             rvbo, ribo = self.ctx.buffer(rv.tobytes()), self.ctx.buffer(rt.tobytes())
             gpu.relight_buffers = [rvbo, ribo]
+            gpu.source = cloud
             gpu.relight_vao = self.ctx.vertex_array(self.relight_prog, [(rvbo, "12x 3f 2f", "in_normal", "in_texcoord_0")],
                                                     ribo, skip_errors=True)
+            # for the sun last drawn (the renderer relights it, nearest first, if that one moves)
+            self.relight(gpu, self._last_light or Light())
         self._uploaded.append(gpu)
         return gpu
 
     def relight(self, gpu: GpuCloud, light: Light) -> bool:
         """Work out ``gpu``'s lighting atlas for ``light``'s sun unless it has it; True if it did.
 
-        One fragment a texel over every slice's rectangle (``relight.frag``), then mip levels.
+        One fragment a texel over every slice's rectangle (``relight.frag``), from level 0 of the
+        cloud's normal and visibility atlases uploaded for the pass, then mip levels.
         """
         if not self.relights:
             raise ValueError("this BillboardPass was made without relight=True")
@@ -155,7 +178,12 @@ class BillboardPass:
         if gpu.relight_vao is None or gpu.lit_sun == sun:
             return False
         ctx = self.ctx
-        w, h = gpu.textures[1].size
+        self._last_light = light
+        # level 0 of the normal and visibility atlases, on the GPU for this pass only
+        temporary = [upload_texture(ctx, gpu.source.normal, repeat=False, mipmaps=False),
+                     upload_texture(ctx, gpu.source.visibility, repeat=False, mipmaps=False)]
+        normal, visibility = temporary
+        w, h = (max(1, n // LIGHTING_SHRINK) for n in normal.size)
         if gpu.lit is None:  # the front's lighting in the left half, the back's in the right
             gpu.lit = ctx.texture((2 * w, h), 4)
             gpu.lit.repeat_x = gpu.lit.repeat_y = False
@@ -165,8 +193,8 @@ class BillboardPass:
             fbo.use()
             fbo.clear(1.0, 0.75, 0.0, 0.0)  # outside the rectangles: the sky, no sun
             ctx.disable(moderngl.DEPTH_TEST)
-            gpu.textures[1].use(1)
-            gpu.textures[4].use(4)
+            normal.use(1)
+            visibility.use(4)
             for i, side in enumerate((1.0, -1.0)):
                 ctx.viewport = (i * w, 0, w, h)
                 set_uniforms(self.relight_prog, {"texture1": 1, "texture4": 4, "has_visibility": gpu.has_visibility,
@@ -178,6 +206,8 @@ class BillboardPass:
                 ctx.viewport = prev_viewport
             ctx.enable(moderngl.DEPTH_TEST)  # as every pass leaves it
             fbo.release()
+            for t in temporary:
+                t.release()
         gpu.lit.build_mipmaps()
         gpu.lit.filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)  # smooth across texels, one level (4 ns)
         gpu.lit_sun = sun
@@ -185,7 +215,7 @@ class BillboardPass:
         return True
 
     def is_relit(self, gpu: GpuCloud, light: Light) -> bool:
-        """Whether ``gpu`` is drawn from a lighting atlas made for ``light``'s (snapped) sun."""
+        """Whether ``gpu``'s lighting atlas was made for ``light``'s (snapped) sun."""
         return gpu.lit_sun is not None and gpu.lit_sun == self._sun_key(light)
 
     def _sun_key(self, light: Light) -> tuple:
@@ -212,8 +242,12 @@ class BillboardPass:
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
         ramp = (0.0, 0.0, 0.0) if slice_ramp is None else (float(slice_ramp[0]), float(slice_ramp[1]), 1.0)
         _check_mode(mode)
-        # the atlas is the cloud's own frame's: a rotated cloud is lit per fragment
-        if mode == "normal" and self.is_relit(gpu, light) and np.allclose(rot, np.eye(3), atol=1e-6):
+        if self.relights:
+            self._last_light = light
+        if mode == "normal" and gpu.lit is not None:
+            # the atlas holds the light in the cloud's own frame
+            if not np.allclose(rot, np.eye(3), atol=1e-6):
+                raise ValueError("a relit cloud is drawn without rotation (its lighting atlas is in its own frame)")
             mode = "relit"
         prog = self._begin(gpu, mode, {**view_uniforms(camera, light, aspect, fog, debug_color, m),
                                         "alpha_cutoff": float(alpha_cutoff), "slice_ramp": ramp})
@@ -266,7 +300,7 @@ class BillboardPass:
         extra = [o for o in (gpu.lit, gpu.relight_vao) if o is not None] + gpu.relight_buffers
         for obj in gpu.buffers + gpu.textures + extra:
             obj.release()
-        gpu.lit = gpu.relight_vao = gpu.lit_sun = None
+        gpu.lit = gpu.relight_vao = gpu.lit_sun = gpu.source = None
         gpu.relight_buffers = []
         if gpu.instances is not None:
             gpu.instances.release()

@@ -137,10 +137,16 @@ def test_relit_slices_match_the_slices_lit_per_fragment(gl_ctx, slice_sets):
     slices and toward the sun (the light through the leaves), and the draw does read it."""
     whole, _, _ = slice_sets
     light = Light(sun_dir=(-0.3, 0.6, -0.74))
+    plain = BillboardPass(gl_ctx, slice_sets=True)
+    try:
+        gp = plain.upload(whole)
+        before = {k: picture(gl_ctx, plain, gp, cam, light) for k, cam in RELIGHT_VIEWS.items()}
+    finally:
+        plain.release_all()
     bp = BillboardPass(gl_ctx, slice_sets=True, relight=True)
     try:
-        gpu = bp.upload(whole)
-        before = {k: picture(gl_ctx, bp, gpu, cam, light) for k, cam in RELIGHT_VIEWS.items()}
+        gpu = bp.upload(whole)  # relit as it is uploaded, for the default sun
+        assert bp.is_relit(gpu, Light()) and not bp.is_relit(gpu, light)
         assert bp.relight(gpu, light) and bp.is_relit(gpu, light)
         for name, cam in RELIGHT_VIEWS.items():
             after = picture(gl_ctx, bp, gpu, cam, light)
@@ -177,27 +183,39 @@ def test_the_lighting_atlas_follows_the_snapped_sun(gl_ctx, slice_sets):
         assert not bp.is_relit(gpu, light)
         assert bp.relight(gpu, light)
         assert not bp.relight(gpu, light)  # the same sun: nothing to do
+        # the per-fragment lighting's normal and visibility atlases never stay on the GPU
+        assert gpu.textures[1].size == (1, 1) and gpu.textures[4].size == (1, 1)
+        # and a cloud uploaded after a draw is relit for that draw's sun
+        picture(gl_ctx, bp, gpu, RELIGHT_VIEWS["diagonal"], light)
+        assert bp.is_relit(bp.upload(whole), light)
         # within the shadow map's sun step, the same atlas
         nudged = Light(sun_dir=tuple(np.array(light.sun_dir) + np.array([0.001, 0.0, 0.0])))
         assert bp.is_relit(gpu, nudged) and not bp.relight(gpu, nudged)
-        # a sun 10 degrees round: stale, drawn per fragment (as a pass that never relights draws it)
-        # until relit, then lit from the new atlas
+        # a sun 10 degrees round: stale, drawn from the old atlas until relit; then as a cloud
+        # relit for that sun straight away
         c, s = np.cos(np.radians(10)), np.sin(np.radians(10))
         x, y, z = light.sun_dir
         turned = Light(sun_dir=(c * x - s * z, y, s * x + c * z))
         assert not bp.is_relit(gpu, turned)
         cam = RELIGHT_VIEWS["diagonal"]
-        plain = BillboardPass(gl_ctx, slice_sets=True)
+        fresh = BillboardPass(gl_ctx, slice_sets=True, relight=True)
         try:
-            expected = picture(gl_ctx, plain, plain.upload(whole), cam, turned)
+            g2 = fresh.upload(whole)
+            assert fresh.relight(g2, turned)
+            expected = picture(gl_ctx, fresh, g2, cam, turned)
         finally:
-            plain.release_all()
+            fresh.release_all()
+        stale = picture(gl_ctx, bp, gpu, cam, turned)
+        assert not np.array_equal(stale, expected)
+        assert bp.relight(gpu, turned) and bp.relit_count == 4  # upload, light, the second upload, turned
         assert np.array_equal(picture(gl_ctx, bp, gpu, cam, turned), expected)
-        assert bp.relight(gpu, turned) and bp.relit_count == 2
-        assert not np.array_equal(picture(gl_ctx, bp, gpu, cam, turned), expected)
+        # drawn rotated, the atlas would light it in the wrong frame
+        with pytest.raises(ValueError, match="without rotation"):
+            bp.draw(gpu, cam, turned, 1.5, model_matrix=np.array([[0, 0, 1, 0], [0, 1, 0, 0], [-1, 0, 0, 0],
+                                                                   [0, 0, 0, 1]], float))
     finally:
         bp.release_all()
-    assert gpu.lit is None and gpu.relight_vao is None
+    assert gpu.lit is None and gpu.relight_vao is None and gpu.source is None
 
 
 def test_relight_is_refused_where_it_cannot_hold(gl_ctx, slice_sets):
