@@ -57,8 +57,9 @@ class RenderOptions:
     debug_lod: bool = False
     occlusion: bool = True        # skip far, horizon and middle-ring tiles the depth buffer hides
     shadows: bool = True          # the sun's shadow map over the near and middle rings
-    # Horizon tiles whose lighting atlas (BillboardPass.relight) is worked out per frame at most,
-    # nearest first, 6 to 10 ms each at 512 x 512 texels; the others are lit per fragment meanwhile.
+    # Horizon tiles whose lighting atlas (BillboardPass.relight) is worked out again per frame at
+    # most when the sun moves, nearest first, about 4 ms each; the others are drawn from their
+    # atlas of the sun before meanwhile (each tile gets its first as it is uploaded).
     relight_per_frame: int = 2
     fog_density: float = 0.0012
     fog_color: tuple = (0.72, 0.79, 0.86)
@@ -276,7 +277,7 @@ class ForestRenderer:
                         st.tiles["far"] += 1
         with prof.section("relight"):
             if opt.horizon and mode == "normal":
-                todo = self.relight_per_frame(frame, light, opt.relight_per_frame)
+                todo = self.stale_lighting(frame, light, opt.relight_per_frame)
                 for g in todo:
                     self.horizon_pass.relight(g, light)
         with prof.section("horizon", count_passed=not occlude) as cost:
@@ -318,8 +319,8 @@ class ForestRenderer:
         ctx.depth_func = "<"
         return st
 
-    def relight_per_frame(self, frame, light: Light, limit: int) -> list:
-        """The frame's horizon tiles, nearest first, whose lighting atlas is missing or for another
+    def stale_lighting(self, frame, light: Light, limit: int) -> list:
+        """The frame's horizon tiles, nearest first, whose lighting atlas was made for another
         sun: the first ``limit`` of them (all when ``limit`` is negative)."""
         stale = [g for key, _ in frame.horizon if (g := self.horizon.get(key)) is not None
                  and g.relight_vao is not None and not self.horizon_pass.is_relit(g, light)]

@@ -45,7 +45,7 @@ class GpuCloud:
     relight_vao: moderngl.VertexArray | None = None  # the slices' whole rectangles, drawn into it
     relight_buffers: list = field(default_factory=list)
     source: object | None = None      # relight passes: the cloud, whose normal and visibility atlases
-                                      # leave the GPU once it is relit (uploaded again to relight it)
+                                      # each relight uploads for its pass (they stay off the GPU)
 
 
 def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -282,7 +282,7 @@ class BillboardPass:
     def _begin(self, gpu: GpuCloud, mode: str, uniforms: dict) -> moderngl.Program:
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
-        for i, t in enumerate(gpu.textures[:5]):
+        for i, t in enumerate(gpu.textures):
             t.use(i)
         if mode == "relit":
             gpu.lit.use(5)
