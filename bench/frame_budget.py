@@ -86,8 +86,6 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
             target.use(clear=(0, 0, 0, 1))
             return client.renderer.draw(frame, cam, light, aspect, o), py_ms
 
-        # the horizon's lighting atlases for this sun, as the earlier frames of a flight work them out
-        lod(replace(opt, relight_per_frame=-1))
         if shadows:  # the same frame without shadows, side by side: the receivers' share of the frame
             lod(unshadowed)
             _, plain_wall, plain_cpu = timed(ctx, lambda: lod(unshadowed))

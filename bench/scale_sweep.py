@@ -69,14 +69,12 @@ def measure_one(wfile: Path, label: str, frames: int, size, far: float) -> dict:
             while not client.complete() and time.time() < deadline:
                 time.sleep(0.05)
                 client.update(cam, size, far)
-            target.use(clear=(0, 0, 0, 1))
-            # the horizon's lighting atlases for this sun, as the earlier frames of a flight work them out
-            client.render(cam, Light(), size[0] / size[1], RenderOptions(relight_per_frame=-1),
-                          size[1] / (2 * np.tan(np.radians(30))))
-            target.use(clear=(0, 0, 0, 1))
-            t0 = time.perf_counter()
-            client.render(cam, Light(), size[0] / size[1], RenderOptions(), size[1] / (2 * np.tan(np.radians(30))))
-            ctx.finish()
+            for _ in range(2):  # a first draw pays for its instance buffers: the second is timed
+                target.use(clear=(0, 0, 0, 1))
+                ctx.finish()  # llvmpipe draws asynchronously: nothing before may land in the timing
+                t0 = time.perf_counter()
+                client.render(cam, Light(), size[0] / size[1], RenderOptions(), size[1] / (2 * np.tan(np.radians(30))))
+                ctx.finish()
             times.append((time.perf_counter() - t0) * 1e3)
             mem_c.append(rss_mb())
             mem_s.append(tree_rss(server_pid))

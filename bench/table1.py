@@ -25,7 +25,6 @@ import json
 import platform
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -175,10 +174,6 @@ def run_world(ctx, url, name, frames, size, samples, far):
         cam = path.camera(client.scene.world, t)
         settle(client, cam, size, far)
         focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
-        # the horizon's lighting atlases for this sun, as the earlier frames of a flight work them out
-        target.use(clear=(0, 0, 0, 1))
-        client.renderer.draw(client.scene.frame(cam.position, cam.projection(aspect) @ cam.view(), focal),
-                             cam, light, aspect, replace(opt, relight_per_frame=-1))
         imgs = {}
         for mode in rows:
             # the reference's plants are whole where the slice band would fade them into slices

@@ -1,30 +1,16 @@
 """The renderer works out the horizon's lighting atlases again when the sun moves, a few a frame, nearest first."""
-import numpy as np
 import pytest
 
 from client.renderer import ForestRenderer, RenderOptions
 from client.scene import Frame, TileRef
-from server.bake.cloud_baker import build_cloud
-from server.bake.horizon import bake_horizon_tile
 from shared.gl.target import OffscreenTarget
-from shared.plant.generator import generate
 from shared.render.camera import Camera
 from shared.render.lighting import Light
-from shared.render.passes.far_tiles import FarTilePass
-from shared.world.far_tile import merge_far_tile
 
 
 @pytest.fixture(scope="module")
-def horizon_tile(gl_ctx):
-    clouds = [build_cloud(generate("oak", detail=0.2), ctx=gl_ctx, n_billboards=6, atlas_size=128)]
-    rng = np.random.default_rng(2)
-    n = 30
-    pos = np.column_stack([rng.uniform(0, 50, n), np.zeros(n), rng.uniform(0, 50, n)])
-    tile = merge_far_tile(clouds, pos, rng.uniform(0, 2 * np.pi, n), rng.uniform(0.7, 1.2, n), np.zeros(n, int))
-    fp = FarTilePass(gl_ctx, clouds)
-    h = bake_horizon_tile(gl_ctx, fp, tile, level=0, k=3, texels=64)
-    fp.release_all()
-    return h
+def horizon_tile(bake_oak_horizon):
+    return bake_oak_horizon(n=30, seed=2, detail=0.2, atlas=128, texels=64)
 
 
 def test_relight_a_few_a_frame_nearest_first_and_again_for_a_new_sun(gl_ctx, horizon_tile):

@@ -241,7 +241,6 @@ class BillboardPass:
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
         ramp = (0.0, 0.0, 0.0) if slice_ramp is None else (float(slice_ramp[0]), float(slice_ramp[1]), 1.0)
-        _check_mode(mode)
         if self.relights:
             self._last_light = light
         if mode == "normal" and gpu.lit is not None:
@@ -286,7 +285,7 @@ class BillboardPass:
             t.use(i)
         if mode == "relit":
             gpu.lit.use(5)
-        prog = self.programs[mode if mode == "relit" else _check_mode(mode)]
+        prog = self.programs["relit" if mode == "relit" else _check_mode(mode)]
         set_uniforms(prog, {**uniforms, **cloud_material_uniforms(gpu.materials),
                             "texture0": 0, "texture1": 1, "texture2": 2, "texture3": 3, "texture4": 4,
                             "texture5": 5, "has_back": gpu.two_sided, "has_visibility": gpu.has_visibility})

@@ -2,31 +2,19 @@
 import numpy as np
 import pytest
 
-from server.bake.cloud_baker import build_cloud
-from server.bake.horizon import bake_horizon_tile
 from shared.cloud.asset import BillboardCloud
 from shared.gl.target import OffscreenTarget
-from shared.plant.generator import generate
 from shared.render.camera import Camera
 from shared.render.lighting import Light
 from shared.render.passes.billboards import BillboardPass
-from shared.render.passes.far_tiles import FarTilePass
-from shared.world.far_tile import merge_far_tile
 
 SIZE = (192, 128)
 
 
 @pytest.fixture(scope="module")
-def slice_sets(gl_ctx):
+def slice_sets(bake_oak_horizon):
     """The horizon slices of a 50 m tile of oaks, split into its x-normal and z-normal sets."""
-    clouds = [build_cloud(generate("oak", detail=0.3), ctx=gl_ctx, n_billboards=6, atlas_size=256)]
-    rng = np.random.default_rng(4)
-    n = 90
-    pos = np.column_stack([rng.uniform(0, 50, n), np.zeros(n), rng.uniform(0, 50, n)])
-    tile = merge_far_tile(clouds, pos, rng.uniform(0, 2 * np.pi, n), rng.uniform(0.7, 1.2, n), np.zeros(n, int))
-    fp = FarTilePass(gl_ctx, clouds)
-    h = bake_horizon_tile(gl_ctx, fp, tile, level=0, k=3, texels=128)
-    fp.release_all()
+    h = bake_oak_horizon(n=90, seed=4, detail=0.3, atlas=256, texels=128)
 
     def subset(sel):
         return BillboardCloud(h.corners[sel], h.normals[sel], h.clusters[sel], h.rects[sel], h.color, h.normal,
