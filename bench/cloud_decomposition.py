@@ -19,9 +19,8 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from server.bake.cloud_baker import bake_vertices, build_cloud, plan_cloud
+from server.bake.cloud_baker import build_cloud, plan_cloud
+from server.bake.select import moved_geometry
 from server.metric import AlbedoMetric, compare, mean_rows
 from server.quality_report import MODELS_DIR, _models
 from shared.cloud.params import build_params
@@ -30,17 +29,7 @@ from shared.gl.context import create_context, describe
 
 def draw_plans(metric: AlbedoMetric, model, plans, grow: float, onto_planes: bool) -> float:
     """IoU of the plans' triangles drawn as geometry: turned (and grown), optionally moved onto their planes."""
-    verts, draws, _ = bake_vertices(model, plans, True, grow)
-    pos = verts[:, :3].astype(np.float64)
-    if onto_planes:
-        for plan, _, first, count in draws:
-            pl = plans[plan]
-            n = pl.normal / np.linalg.norm(pl.normal)
-            seg = pos[first:first + count]
-            seg -= ((seg - pl.corners.mean(0)) @ n)[:, None] * n[None]
-    verts[:, :3] = pos
-    per_material = [np.concatenate([np.arange(f, f + c) for _, m, f, c in draws if m == mi] or [np.zeros(0, int)])
-                    .reshape(-1, 3) for mi in range(len(model.materials))]
+    verts, per_material = moved_geometry(model, plans, True, grow, onto_planes)
     imgs = metric.render_mesh(verts, per_material, model.materials)
     return mean_rows([compare(r, i) for r, i in zip(metric.reference, imgs)])["iou"]
 
@@ -59,7 +48,7 @@ def main() -> int:
     for name, model in _models(args.models, Path(args.models_dir), 0.2):
         metric = AlbedoMetric(ctx, model, n_views=args.views)
         cloud = build_cloud(model, ctx=ctx, n_billboards=p["n_billboards"])
-        plans, _, _ = plan_cloud(model, p)
+        plans, _, _ = plan_cloud(model, p, ctx)  # the plans the cloud was baked from
         row = [metric.floor["iou"], draw_plans(metric, model, plans, 1.0, False),
                draw_plans(metric, model, plans, p["leaf_grow"], False),
                draw_plans(metric, model, plans, p["leaf_grow"], True), metric.score(cloud)["iou"]]

@@ -14,6 +14,8 @@ approximation can be expected to beat it, so every table prints it beside the nu
 """
 from __future__ import annotations
 
+from functools import cached_property
+
 import moderngl
 import numpy as np
 from skimage.metrics import structural_similarity
@@ -46,6 +48,14 @@ def metric_directions(n: int = 32, min_elevation: float = -30.0) -> np.ndarray:
     return np.stack([r * np.cos(phi), y, r * np.sin(phi)], 1)
 
 
+def view_of(center: np.ndarray, radius: float, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(projection, view) 4x4 of the orthographic camera that sees the sphere (``center``,
+    ``radius``) whole from the unit ``direction`` (from the plant toward the eye)."""
+    up = (0.0, 0.0, -1.0) if abs(direction[1]) > 0.99 else (0.0, 1.0, 0.0)
+    r = float(radius)
+    return orthographic(r, r, r * 0.5, r * 3.5), look_at(center + direction * 2 * r, center, up=up)
+
+
 def downsample(hi: np.ndarray, factor: int = SUPERSAMPLE) -> tuple[np.ndarray, np.ndarray]:
     """A (H*f, W*f, 4) uint8 render -> (coverage (H, W) in [0, 1], colour (H, W, 3) in [0, 1]
     averaged over the covered samples)."""
@@ -62,12 +72,29 @@ def composite(cov: np.ndarray, rgb: np.ndarray) -> np.ndarray:
     return rgb * cov[..., None] + GREY * (1.0 - cov[..., None])
 
 
+def soft_iou(ca: np.ndarray, cb: np.ndarray) -> float:
+    """sum(min) / sum(max) of two (H, W) coverages in [0, 1] (1 where both are empty)."""
+    union = np.maximum(ca, cb)
+    return float(np.minimum(ca, cb).sum() / union.sum()) if union.sum() > 0 else 1.0
+
+
+def compare_coverage(ref_hi: np.ndarray, test_hi: np.ndarray) -> float:
+    """Only the soft IoU of :func:`compare` (no colour, no SSIM)."""
+    return soft_iou(coverage(ref_hi), coverage(test_hi))
+
+
+def coverage(hi: np.ndarray, factor: int = SUPERSAMPLE) -> np.ndarray:
+    """(H, W) coverage in [0, 1] of a supersampled (H*f, W*f, 4) uint8 render."""
+    h, w = hi.shape[0] // factor, hi.shape[1] // factor
+    return (hi[:h * factor, :w * factor, 3] > 127).reshape(h, factor, w, factor).mean(axis=(1, 3))
+
+
 def compare(ref_hi: np.ndarray, test_hi: np.ndarray) -> dict:
     """The metric's numbers between two supersampled (H*4, W*4, 4) uint8 renders."""
     ca, ra = downsample(ref_hi)
     cb, rb = downsample(test_hi)
     union = np.maximum(ca, cb)
-    iou = float(np.minimum(ca, cb).sum() / union.sum()) if union.sum() > 0 else 1.0
+    iou = soft_iou(ca, cb)
     pa, pb = composite(ca, ra), composite(cb, rb)
     ssim = float(structural_similarity(pa, pb, channel_axis=2, data_range=1.0))
     any_cov = union > 0
@@ -111,7 +138,11 @@ class AlbedoMetric:
         self.reference = self.render_mesh(np.hstack([model.positions, model.normals, model.uvs]),
                                           [model.triangles[model.material == mi] for mi in range(len(model.materials))],
                                           model.materials)
-        self.floor = mean_rows([compare(r, shifted(r)) for r in self.reference])
+
+    @cached_property
+    def floor(self) -> dict:
+        """:func:`mean_rows` of the geometry against itself a quarter pixel off."""
+        return mean_rows([compare(r, shifted(r)) for r in self.reference])
 
     def render_mesh(self, vertices: np.ndarray, triangles: list, materials) -> list[np.ndarray]:
         """Supersampled (4H, 4W, 4) uint8 renders per view of a mesh drawn as the geometry is:
@@ -138,15 +169,13 @@ class AlbedoMetric:
         return gl.own(ctx.framebuffer([gl.own(ctx.renderbuffer((px, px), 4))], gl.own(ctx.depth_renderbuffer((px, px)))))
 
     def _render(self, fbo, px: int, prog, parts, direction: np.ndarray) -> np.ndarray:
-        r, c = self.radius, self.center
-        up = (0.0, 0.0, -1.0) if abs(direction[1]) > 0.99 else (0.0, 1.0, 0.0)
-        view = look_at(c + direction * 2 * r, c, up=up)
+        proj, view = view_of(self.center, self.radius, direction)
         fbo.use()
         self.ctx.viewport = (0, 0, px, px)
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         self.ctx.enable(moderngl.DEPTH_TEST)
         self.ctx.disable(moderngl.CULL_FACE)
-        set_uniforms(prog, {"m_proj": orthographic(r, r, r * 0.5, r * 3.5), "m_view": view,
+        set_uniforms(prog, {"m_proj": proj, "m_view": view,
                             "view_forward": -direction, "texture0": 0, "texture1": 1})
         for vao, tex, cutoff, *back in parts:
             tex.use(0)

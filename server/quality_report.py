@@ -30,7 +30,7 @@ MODELS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "models"
 BASELINE = ("baseline", 192)   # method, quads: 64 clusters x 3 crossed quads
 DEFAULT_METHOD = "hierarchy"
 QUICK = {"models": "oak,fern,oak_large", "methods": DEFAULT_METHOD, "budgets": "16,64", "views": 8}
-FIELDS = ("model", "method", "budget", "quads", "clusters", "build_s", "atlas", "atlas_fill",
+FIELDS = ("model", "method", "budget", "quads", "clusters", "build_s", "atlas", "atlas_fill", "plan",
           "iou", "ssim", "rmse", "color_diff", "worst_view", "worst_iou")
 
 
@@ -92,7 +92,8 @@ def run_report(args) -> int:
                 rows.append({"model": name, "method": method, "budget": budget, "quads": cloud.n_billboards,
                              "clusters": cloud.meta.get("n_clusters", 0), "build_s": round(build_s, 2),
                              "atlas": cloud.atlas_size[0], "atlas_fill": round(cloud.meta.get("atlas_fill", 0), 3),
-                             **{k: q[k] for k in FIELDS[8:]}})
+                             "plan": cloud.meta.get("selected", "planner"),  # which candidate won
+                             **{k: q[k] for k in FIELDS[FIELDS.index("iou"):]}})
                 if method == DEFAULT_METHOD and budget == BILLBOARD_BUDGET and (worst is None or q["iou"] < worst[0]):
                     worst = (q["iou"], name, metric, cloud, q["worst_view"])
                 bar.update(1)
@@ -136,14 +137,14 @@ def tables(rows: list[dict], floors: dict) -> str:
                      f"{_mean(sub, 'rmse'):.3f} | {_mean(sub, 'color_diff'):.1f} | {_mean(sub, 'build_s'):.2f} | "
                      f"{_mean(sub, 'atlas_fill'):.2f} |")
     lines += ["", f"Per model: {DEFAULT_METHOD} at {BILLBOARD_BUDGET} against the {BASELINE[1]}-quad baseline and the floor.",
-              "", "| model | quads | IoU | SSIM | baseline IoU | baseline SSIM | floor IoU | floor SSIM |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|"]
+              "", "| model | plan | quads | IoU | SSIM | baseline IoU | baseline SSIM | floor IoU | floor SSIM |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, f in floors.items():
         ours = [r for r in rows if r["model"] == name and r["method"] == DEFAULT_METHOD and r["budget"] == BILLBOARD_BUDGET]
         base = [r for r in rows if r["model"] == name and r["method"] == BASELINE[0]]
         if ours and base:
             o, b = ours[0], base[0]
-            lines.append(f"| {name} | {o['quads']} | {o['iou']:.3f} | {o['ssim']:.3f} | {b['iou']:.3f} | {b['ssim']:.3f} | "
+            lines.append(f"| {name} | {o.get('plan', 'planner')} | {o['quads']} | {o['iou']:.3f} | {o['ssim']:.3f} | {b['iou']:.3f} | {b['ssim']:.3f} | "
                          f"{f['iou']:.3f} | {f['ssim']:.3f} |")
     return "\n".join(lines) + "\n"
 

@@ -5,6 +5,8 @@
 // simulators export them) the one facing the viewer shows; a lone leaf still
 // shows from behind. CLOUD: a quad seen from behind shows its back atlas when
 // the cloud has one (two-sided colour), with the front atlas's coverage.
+// COVERAGE: only whether a surface covers (drawn without a depth test); writing no
+// depth keeps the rasteriser's early depth path and skips the colour.
 uniform sampler2D texture0;   // geometry: material texture; cloud: front colour atlas
 uniform sampler2D texture1;   // cloud: back colour atlas
 uniform bool has_back;
@@ -20,6 +22,9 @@ const float BACKFACE_DEPTH_BIAS = 1e-4;
 void main() {
     vec4 tex = texture(texture0, v_uv);
     if (tex.a < alpha_cutoff) discard;
+#ifdef COVERAGE
+    f_color = vec4(1.0);
+#else
     bool facing = dot(v_normal, view_forward) < 0.0;
 #ifdef CLOUD
     if (!facing && has_back) tex.rgb = texture(texture1, v_uv).rgb;
@@ -28,4 +33,5 @@ void main() {
     gl_FragDepth = facing ? gl_FragCoord.z : min(gl_FragCoord.z + BACKFACE_DEPTH_BIAS, 1.0);
 #endif
     f_color = vec4(tex.rgb, 1.0);
+#endif
 }

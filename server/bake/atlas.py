@@ -47,6 +47,10 @@ def atlas_size_for(extents: np.ndarray, density: float, min_size: int, max_size:
     size = min_size
     while size < max_size and size * size * fill < texels:
         size *= 2
+    # The fill is a guess: a few large rectangles leave more of a shelf empty (two squares
+    # of 0.6 of the side fill 0.72 and do not fit side by side). Packed, then, to be sure.
+    while size < max_size and layout(ext, size, padding, max_density=density)[1] < 0.97 * density:
+        size *= 2
     return size
 
 

@@ -12,7 +12,7 @@ import moderngl
 import numpy as np
 
 from shared.cloud.asset import BillboardCloud, cloud_id
-from shared.cloud.billboards import plan_billboards
+from shared.cloud.billboards import CLUSTER_METHODS, plan_billboards, slab_billboards
 from shared.cloud.dither import dither_alpha
 from shared.cloud.params import DEFAULTS, build_params  # noqa: F401  (DEFAULTS: the CLI's help)
 from shared.gl.context import create_context
@@ -39,7 +39,8 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     p = build_params(**params)
     timings = {}
     t0 = time.perf_counter()
-    plans, info, target = plan_cloud(model, p)
+    ctx = ctx or create_context(window=False)
+    plans, info, target = plan_cloud(model, p, ctx)
     timings["plan_s"] = time.perf_counter() - t0
     if progress:
         progress("plan", 1, 1)
@@ -51,7 +52,6 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     rects_px, density = layout(np.maximum(ext, 1e-3), atlas_size=size, max_density=target)
 
     t0 = time.perf_counter()
-    ctx = ctx or create_context(window=False)
     color, normal, prelit, visibility, back = _bake(ctx, model, plans, rects_px, size, sun_direction(*p["prelit_sun"]),
                                                     p["turn_leaves"] and p["leaf_grow"], progress, timings)
     timings["bake_s"] = time.perf_counter() - t0
@@ -98,15 +98,26 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     return cloud
 
 
-def plan_cloud(model: PlantModel, p: dict):
+def plan_cloud(model: PlantModel, p: dict, ctx: moderngl.Context | None = None):
     """The billboards of a cloud with the full parameters ``p`` (:func:`build_params`): (plans,
-    the planner's info, the texel target in texels per metre)."""
+    the planner's info, the texel target in texels per metre). With ``p["slab_families"]``
+    (the default planner only) the plant is also planned on each slab family set and the
+    plan whose picture is nearest the plant's is kept (:mod:`server.bake.select`; ``ctx``
+    draws them, a new headless context if None)."""
     lo, hi = model.bounds()
     target = p["texels_across"] / max(float(np.linalg.norm(hi - lo)), 1e-6)
     plans, info = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
                                   flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
                                   box_method=p["box_method"], refine=p["refine"],
                                   texels=(p["atlas_size"] ** 2, target), trunk_pair_from=p["trunk_pair_from"])
+    families = p.get("slab_families") or []
+    if families and p["method"] in CLUSTER_METHODS and p["crossed_triangles"] == "best":
+        from .select import select_plans
+        candidates = [("planner", plans, info)]
+        candidates += [(f"slabs:{f}", *slab_billboards(model, p["n_billboards"], f, p["trunk_pair_from"]))
+                       for f in families]
+        plans, info = select_plans(ctx or create_context(window=False), model, candidates, p["turn_leaves"],
+                                   p["leaf_grow"])
     return plans, info, target
 
 
@@ -148,11 +159,15 @@ def bake_vertices(model: PlantModel, plans, turn_leaves: bool, grow: float = 1.0
         piece_area = np.bincount(pieces, weights=0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1))
         alone = np.clip(piece_area[pieces] / quad_area[plan_of[leaf]], 0.0, 1.0)
         pos[leaf] = turn_onto_planes(v, pieces, plane_n, 1.0 + (grow - 1.0) * (1.0 - alone)[:, None, None])
-    depth = np.zeros(len(plans))
-    for i, pl in enumerate(plans):
-        sel = plan_of == i
-        n = pl.normal / np.linalg.norm(pl.normal)
-        depth[i] = max(float(np.abs((pos[sel] - pl.corners.mean(0)) @ n).max()), 1e-4)
+    # Each plan's slab half depth: its triangles are one run of ``order``.
+    normal = np.array([pl.normal / np.linalg.norm(pl.normal) for pl in plans])
+    centre = np.array([pl.corners.mean(0) for pl in plans])
+    off = np.abs(np.einsum("tkc,tc->tk", pos - centre[plan_of][:, None], normal[plan_of])).max(axis=1)
+    starts = np.r_[0, np.cumsum([len(pl.triangles) for pl in plans])[:-1]]
+    depth = np.full(len(plans), 1e-4)
+    some = np.array([len(pl.triangles) > 0 for pl in plans])
+    if some.any():
+        depth[some] = np.maximum(np.maximum.reduceat(off, starts[some]), 1e-4)
     key = plan_of * len(model.materials) + mats  # sorted by plan already; stable within
     idx = np.argsort(key, kind="stable")
     verts = np.concatenate([pos[idx].reshape(-1, 3), model.normals[tri[idx]].reshape(-1, 3),

@@ -21,6 +21,7 @@ texture. Methods:
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -386,6 +387,63 @@ def texel_error(tris, plans: list[BillboardPlan], texels: tuple[int, float]) -> 
     return float(tris.depth_weight.sum()) / density
 
 
+# One plant's _plant_triangles while it lives: the planner and each slab candidate of one
+# build ask for the same (0.07 s for 111k triangles, and the derived arrays once).
+_PLANT_TRIANGLES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _plant_triangles(model, n_billboards: int, trunk_pair_from: int):
+    """(vertices (T, 3, 3), :class:`shared.cloud.planes.Triangles`, the trunk's indices or None,
+    (T,) bool of the triangles the layers leave out or None, the budget left to the layers).
+    Shared between callers: none may write to them."""
+    key = (int(n_billboards), int(trunk_pair_from))
+    cached = _PLANT_TRIANGLES.setdefault(model, {})
+    if key not in cached:
+        cached.clear()  # one budget at a time is what a build asks for
+        cached[key] = _compute_plant_triangles(model, n_billboards, trunk_pair_from)
+    return cached[key]
+
+
+def _compute_plant_triangles(model, n_billboards: int, trunk_pair_from: int):
+    from shared.cloud.planes import leaf_groups, triangles_of
+
+    vertices = model.positions[model.triangles].astype(np.float64)
+    is_leaf = np.array([m.is_leaf for m in model.materials])[model.material]
+    axis = np.where(is_leaf[:, None], 0.0, model.axis[model.branch])
+    tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)), axis)
+    trunk = trunk_triangles(model) if trunk_pair_from and n_billboards >= max(trunk_pair_from, 3) else None
+    exclude = None
+    if trunk is not None:
+        # The labellings still cluster every triangle; the trunk's weigh nothing in their
+        # errors and plane fits, and their planes leave them out.
+        tris.area[trunk] = 0.0
+        exclude = np.zeros(len(tris), bool)
+        exclude[trunk] = True
+        n_billboards -= 2
+    return vertices, tris, trunk, exclude, n_billboards
+
+
+def slab_billboards(model, n_billboards: int, families: str, trunk_pair_from: int = 0):
+    """The whole plant on families of parallel slabs (:mod:`shared.cloud.slabs`; ``families``
+    a name of :data:`shared.cloud.slabs.FAMILIES`), every triangle on its best plane, and the
+    trunk a crossed pair from a budget of ``trunk_pair_from`` as :func:`best_plane_billboards`
+    has it; returns (plans, info)."""
+    from shared.cloud.slabs import family_directions, slab_fit
+
+    if not isinstance(n_billboards, (int, np.integer)) or n_billboards < 1:
+        raise ValueError(f"n_billboards {n_billboards!r} must be a positive int")
+    directions = family_directions(families)
+    vertices, tris, trunk, exclude, n_left = _plant_triangles(model, n_billboards, trunk_pair_from)
+    fit = slab_fit(tris, directions, max(1, n_left))
+    members = [np.arange(len(tris))]
+    plans = plans_from_fits(vertices, members, [fit], exclude)
+    if trunk is not None:
+        plans += trunk_pair(vertices, trunk, 1)
+    total = max(float(tris.area.sum()), 1e-30)
+    return plans, {"n_clusters": 1, "plane_error": float(fit.error / total), "refined": False,
+                   "slabs": families, "trunk_pair": trunk is not None}
+
+
 def best_plane_billboards(model, method: str, n_billboards: int, random_state=0, box_method: str = "jitter",
                           flat_threshold: float = 0.25, cluster_fractions=None, refine: bool = True,
                           texels: tuple[int, float] | None = None, trunk_pair_from: int = 0):
@@ -401,22 +459,10 @@ def best_plane_billboards(model, method: str, n_billboards: int, random_state=0,
     From a budget of ``trunk_pair_from`` (0: never) the trunk takes two of the quads, a
     crossed pair through its axis (:func:`trunk_pair`), and the rest plan without it."""
     from shared.cloud.clustering import make_clusterer
-    from shared.cloud.planes import allocate, leaf_groups, triangles_of
+    from shared.cloud.planes import allocate
     from shared.cloud.refine import polish, refine_allocation
 
-    vertices = model.positions[model.triangles].astype(np.float64)
-    is_leaf = np.array([m.is_leaf for m in model.materials])[model.material]
-    axis = np.where(is_leaf[:, None], 0.0, model.axis[model.branch])
-    tris = triangles_of(vertices, leaf_groups(model.triangles, len(model.positions)), axis)
-    trunk = trunk_triangles(model) if trunk_pair_from and n_billboards >= max(trunk_pair_from, 3) else None
-    exclude = None
-    if trunk is not None:
-        # The labellings still cluster every triangle; the trunk's weigh nothing in their
-        # errors and plane fits, and their planes leave them out.
-        tris.area[trunk] = 0.0
-        exclude = np.zeros(len(tris), bool)
-        exclude[trunk] = True
-        n_billboards -= 2
+    vertices, tris, trunk, exclude, n_billboards = _plant_triangles(model, n_billboards, trunk_pair_from)
     total = max(float(tris.area.sum()), 1e-30)  # errors are reported per unit of area (none: a bare trunk)
     if cluster_fractions is None:
         cluster_fractions = REFINED_FRACTIONS if refine else FIRST_FRACTIONS

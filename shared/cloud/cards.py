@@ -70,7 +70,14 @@ def _simplify(poly: np.ndarray, eps: float) -> np.ndarray:
     return np.array(keep)
 
 
-def card_polygon(mask: np.ndarray, pad: float = 1.0, min_saving: float = 0.3) -> np.ndarray:
+# Margin in texels. A mip level l averages 2^l texels a side, so a covered texel's alpha
+# reaches up to 2^l - 1 texels past it there: 1 texel cut 9 pixels of leaves off a 16-quad
+# cloud of crown-spanning slabs at 128 px (tests/shared/cloud/test_cards.py); 2 cut none, for
+# 1 to 3 % more card area.
+CARD_PAD = 2.0
+
+
+def card_polygon(mask: np.ndarray, pad: float = CARD_PAD, min_saving: float = 0.3) -> np.ndarray:
     """Convex polygon (K, 2), 3 <= K <= 8, around the True texels of ``mask`` (h, w).
 
     Coordinates are in [0, 1]^2 of the mask: x along columns, y along rows from
@@ -113,7 +120,7 @@ def card_polygon(mask: np.ndarray, pad: float = 1.0, min_saving: float = 0.3) ->
 _CARDS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def cloud_cards(cloud, pad: float = 1.0) -> CardMesh:
+def cloud_cards(cloud, pad: float = CARD_PAD) -> CardMesh:
     """The tight cards of every billboard of ``cloud`` (a :class:`shared.cloud.asset.BillboardCloud`),
     remembered per cloud object (its atlases and rects must not change after the first call)."""
     key = float(pad)

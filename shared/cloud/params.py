@@ -26,7 +26,8 @@ COARSE_LEVEL = 2
 # What the chain's levels keep of the earlier defaults: the frame budget and the wire were
 # measured with them (bench/frame_budget.py, bench/bench_wire.py), and unrefined clouds in
 # 1024 and smaller atlases fill the gaps of their deeper layers with the larger growth.
-CHAIN_OVERRIDES = {"leaf_grow": 1.3, "texels_across": 512}
+# No slab candidates either: slabs span the crown, as refined layers do.
+CHAIN_OVERRIDES = {"leaf_grow": 1.3, "texels_across": 512, "slab_families": ()}
 
 # How a served asset's atlases are encoded (shared.cloud.atlas_codec.encode_atlas arguments, and
 # alpha_of: the atlas whose equal alpha an atlas shares, stored once; see BillboardCloud.to_bytes).
@@ -67,6 +68,9 @@ DEFAULTS = {
     # quads, 16 views: IoU +0.012 to +0.021 on the birch, aspen and oak, within 0.002 on
     # the bushes and the fern; at 16 the two quads cost more than they give (-0.005..+0.014).
     "trunk_pair_from": 32,
+    # Candidates beside the planner's: the whole plant on slab families (shared.cloud.slabs),
+    # the plan kept the one whose picture is nearest the plant's (server.bake.select).
+    "slab_families": ("axes_diagonals",),
     "box_method": "jitter",
     "prelit_sun": (35.0, 50.0),  # azimuth, elevation in degrees
 }
@@ -97,4 +101,11 @@ def build_params(**overrides) -> dict:
         raise ValueError(f"leaf_grow {p['leaf_grow']!r} must be within 0.5..2")
     p["leaf_grow"] = float(p["leaf_grow"])
     p["prelit_sun"] = [float(x) for x in p["prelit_sun"]]
+    from shared.cloud.slabs import FAMILIES
+    fams = p["slab_families"]
+    fams = [f for f in fams.split(",") if f] if isinstance(fams, str) else list(fams)
+    bad = [f for f in fams if f not in FAMILIES]
+    if bad:
+        raise ValueError(f"slab_families {bad!r} must be among {sorted(FAMILIES)}")
+    p["slab_families"] = fams
     return p

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from server.bake.cloud_baker import build_cloud
+from shared.cloud.cards import CARD_PAD
 from shared.cloud.params import CHAIN_OVERRIDES
 from shared.gl.target import OffscreenTarget
 from shared.plant.generator import generate
@@ -29,6 +30,7 @@ def setup(gl_ctx):
     g = np.stack(np.meshgrid(np.arange(3) * 5.0 + 1.0, np.arange(3) * 5.0 + 1.0), -1).reshape(-1, 2)
     pos = np.column_stack([g[:, 0], np.zeros(len(g)), g[:, 1]])
     tile = merge_far_tile([cloud], pos, rng.uniform(0, 6.28, len(g)), np.ones(len(g)), np.zeros(len(g), int))
+    tile.card_margin = CARD_PAD / cloud.meta["texels_per_metre"]  # how far the cards reach past the leaves
     yield r, tile
     r.close()
 
@@ -49,7 +51,8 @@ def test_surface_covers_what_the_plants_cover_seen_from_above(gl_ctx, setup):
     g = renderer.surfaces[ref]
     assert g is not None and renderer.has_surface(ref)
     lo, hi = tile.bounds
-    assert hi[1] - 0.6 <= g.bounds[1, 1] <= hi[1] + 0.6, "the surface reaches the crowns' top"
+    # tile bounds are the cards', which reach CARD_PAD texels past the covered texels
+    assert hi[1] - tile.card_margin - 0.6 <= g.bounds[1, 1] <= hi[1] + 0.6, "the surface reaches the crowns' top"
     assert lo[1] <= g.top <= g.bounds[1, 1]
     opt = RenderOptions(terrain=False, horizon=False, occlusion=False, shadows=False, fog_density=0.0, surfaces=True)
     empty = top_view(gl_ctx, renderer, Frame([None], [[None]]), opt)

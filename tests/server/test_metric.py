@@ -42,8 +42,9 @@ def test_refinement_brings_the_cloud_closer_to_its_plant(gl_ctx, plant, budget):
 
     m = generate(plant, seed=0, detail=0.5)
     metric = AlbedoMetric(gl_ctx, m, n_views=8, size=96)
-    plain = build_cloud(m, ctx=gl_ctx, n_billboards=budget, atlas_size=512, refine=False)
-    refined = build_cloud(m, ctx=gl_ctx, n_billboards=budget, atlas_size=512)
+    # the planner alone: slab candidates would be judged beside either
+    plain = build_cloud(m, ctx=gl_ctx, n_billboards=budget, atlas_size=512, refine=False, slab_families=())
+    refined = build_cloud(m, ctx=gl_ctx, n_billboards=budget, atlas_size=512, slab_families=())
     assert refined.n_billboards <= budget
     assert refined.meta["plane_error"] < plain.meta["plane_error"]
     assert metric.score(refined)["iou"] > metric.score(plain)["iou"] + 0.02

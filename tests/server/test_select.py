@@ -1,0 +1,66 @@
+import numpy as np
+import pytest
+
+from server.bake.cloud_baker import build_cloud, plan_cloud
+from server.bake.select import moved_geometry, select_plans
+from server.metric import compare, compare_coverage
+from shared.cloud.billboards import BillboardPlan, plan_billboards, quad
+from shared.cloud.params import build_params
+from shared.plant.generator import generate
+
+
+def one_flat_plane(model) -> list[BillboardPlan]:
+    """Every triangle on one horizontal plane through the plant's centre: nothing from the side."""
+    lo, hi = model.bounds()
+    c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    corners = quad(c, [1.0, 0, 0], [0, 0, -1.0], h[0], h[2])
+    return [BillboardPlan(corners, np.array([0, 1.0, 0]), 0, np.arange(model.n_triangles), float(h[1]))]
+
+
+def test_the_plan_that_looks_like_the_plant_is_kept_in_either_order(gl_ctx):
+    m = generate("hazel", seed=1, detail=0.5)
+    good, info = plan_billboards(m, "hierarchy", 16)
+    bad = one_flat_plane(m)
+    for cands in ([("good", good, info), ("flat", bad, {})], [("flat", bad, {}), ("good", good, info)]):
+        plans, chosen = select_plans(gl_ctx, m, cands, True, 1.15)
+        assert chosen["selected"] == "good" and plans is good
+        scores = chosen["candidates"]
+        assert scores["good"]["iou"] > scores["flat"]["iou"] + 0.2
+        assert scores["flat"]["quads"] == 1 and scores["good"]["quads"] == len(good)
+    plans, chosen = select_plans(gl_ctx, m, [("flat", bad, {})], True, 1.0)
+    assert chosen["selected"] == "flat" and "candidates" not in chosen
+    with pytest.raises(ValueError, match="at least one"):
+        select_plans(gl_ctx, m, [], True, 1.0)
+
+
+def test_moved_geometry_lies_on_its_planes():
+    m = generate("hazel", seed=1, detail=0.5)
+    plans = one_flat_plane(m)
+    verts, per_material = moved_geometry(m, plans, True, 1.0)
+    assert np.allclose(verts[:, 1], plans[0].corners[0, 1], atol=1e-5)
+    assert sum(len(t) for t in per_material) == m.n_triangles
+    kept, _ = moved_geometry(m, plans, False, 1.0, onto_planes=False)
+    assert np.ptp(kept[:, 1]) > 0.5  # left where they are
+
+
+def test_coverage_iou_is_the_metrics_iou():
+    rng = np.random.default_rng(0)
+    a = (rng.random((64, 64, 4)) * 255).astype(np.uint8)
+    b = (rng.random((64, 64, 4)) * 255).astype(np.uint8)
+    assert compare_coverage(a, b) == pytest.approx(compare(a, b)["iou"], abs=1e-12)
+
+
+def test_a_default_cloud_records_which_plan_won(gl_ctx):
+    m = generate("birch", seed=2, detail=0.5)
+    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=16, atlas_size=512)
+    meta = cloud.meta
+    assert set(meta["candidates"]) == {"planner"} | {f"slabs:{f}" for f in build_params()["slab_families"]}
+    assert len(meta["candidates"]) >= 2
+    won = meta["candidates"][meta["selected"]]
+    assert won["iou"] == max(c["iou"] for c in meta["candidates"].values())
+    assert cloud.n_billboards == won["quads"]
+    # without slab families the planner's plan goes straight to the bake
+    plans, info, _ = plan_cloud(m, build_params(n_billboards=16, slab_families=()), gl_ctx)
+    assert "selected" not in info and "slabs" not in info
+    with pytest.raises(ValueError, match="slab_families"):
+        build_params(slab_families=("axes", "spheres"))
