@@ -130,6 +130,9 @@ def cmd_cloud(args) -> int:
         print(f"{stem}: {cloud.n_billboards} billboards ({cloud.meta.get('n_clusters')} clusters, method {args.method}), "
               f"atlas {cloud.atlas_size[0]}x{cloud.atlas_size[1]} ({cloud.meta['atlas_fill']:.0%} of texels used), "
               f"built in {t_build:.2f} s")
+        if "candidates" in cloud.meta:  # which plan the picture chose, and what each scored
+            print("plan kept: " + cloud.meta["selected"] + " (" + ", ".join(
+                f"{name} IoU {c['iou']:.3f}" for name, c in cloud.meta["candidates"].items()) + " over the selection views)")
         metrics = None
         if args.views:
             with tqdm(total=2, desc="quality", unit="pass", leave=False) as bar:

@@ -92,7 +92,7 @@ def run_report(args) -> int:
                 rows.append({"model": name, "method": method, "budget": budget, "quads": cloud.n_billboards,
                              "clusters": cloud.meta.get("n_clusters", 0), "build_s": round(build_s, 2),
                              "atlas": cloud.atlas_size[0], "atlas_fill": round(cloud.meta.get("atlas_fill", 0), 3),
-                             "plan": cloud.meta.get("selected", "planner"),  # which candidate won
+                             "plan": cloud.meta.get("selected", "planner"),  # which candidate won (planner: no choice)
                              **{k: q[k] for k in FIELDS[FIELDS.index("iou"):]}})
                 if method == DEFAULT_METHOD and budget == BILLBOARD_BUDGET and (worst is None or q["iou"] < worst[0]):
                     worst = (q["iou"], name, metric, cloud, q["worst_view"])

@@ -5,8 +5,8 @@
 // simulators export them) the one facing the viewer shows; a lone leaf still
 // shows from behind. CLOUD: a quad seen from behind shows its back atlas when
 // the cloud has one (two-sided colour), with the front atlas's coverage.
-// COVERAGE: only whether a surface covers (drawn without a depth test); writing no
-// depth keeps the rasteriser's early depth path and skips the colour.
+// COVERAGE: only whether a surface covers (into a one-channel target without depth):
+// no depth written, no back-face test, no colour fetched beyond the coverage's.
 uniform sampler2D texture0;   // geometry: material texture; cloud: front colour atlas
 uniform sampler2D texture1;   // cloud: back colour atlas
 uniform bool has_back;

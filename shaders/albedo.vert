@@ -2,8 +2,9 @@
 // quads of a billboard cloud with their front normal.
 //
 // VIEWS (a count): one instanced draw renders every view, instance i into tile i of a
-// grid of TILES_X columns over the framebuffer. Orthographic views of the plant's
-// bounding sphere never reach past their tile, and one draw instead of one per view
+// grid of TILES_X columns over the framebuffer. Nothing clips at a tile's edge: what lies
+// within the plant's bounding sphere (the views' extent) stays in its tile (moved cloud
+// geometry reached 0.79 of it on three models), and one draw instead of one per view
 // lets llvmpipe's threads rasterise all views at once.
 in vec3 in_position;
 in vec3 in_normal;

@@ -12,7 +12,8 @@ import moderngl
 import numpy as np
 
 from shared.cloud.asset import BillboardCloud, cloud_id
-from shared.cloud.billboards import CLUSTER_METHODS, plan_billboards, slab_billboards
+from shared.cloud.billboards import (CLUSTERS_BESIDE_SLABS, CLUSTERS_BESIDE_SLABS_FROM, plan_billboards,
+                                     slab_billboards)
 from shared.cloud.dither import dither_alpha
 from shared.cloud.params import DEFAULTS, build_params  # noqa: F401  (DEFAULTS: the CLI's help)
 from shared.gl.context import create_context
@@ -40,10 +41,8 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     timings = {}
     t0 = time.perf_counter()
     ctx = ctx or create_context(window=False)
-    plans, info, target = plan_cloud(model, p, ctx)
+    plans, info, target = plan_cloud(model, p, ctx, progress)
     timings["plan_s"] = time.perf_counter() - t0
-    if progress:
-        progress("plan", 1, 1)
     corners = np.array([pl.corners for pl in plans])
     normals = np.array([pl.normal for pl in plans])
     ext = np.stack([np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1),
@@ -98,27 +97,55 @@ def build_cloud(model: PlantModel, ctx: moderngl.Context | None = None, progress
     return cloud
 
 
-def plan_cloud(model: PlantModel, p: dict, ctx: moderngl.Context | None = None):
+def plan_cloud(model: PlantModel, p: dict, ctx: moderngl.Context | None = None, progress=None):
     """The billboards of a cloud with the full parameters ``p`` (:func:`build_params`): (plans,
     the planner's info, the texel target in texels per metre). With ``p["slab_families"]``
-    (the default planner only) the plant is also planned on each slab family set and the
-    plan whose picture is nearest the plant's is kept (:mod:`server.bake.select`; ``ctx``
-    draws them, a new headless context if None)."""
+    (the default method only) there are candidates (:func:`candidate_plans`) and the plan
+    whose picture is nearest the plant's is kept (:mod:`server.bake.select`; ``ctx`` draws
+    them, a new headless context if None). ``progress``: callable("plan", done, total)
+    after each candidate and the choice."""
+    candidates, target = candidate_plans(model, p, progress)
+    if len(candidates) == 1:
+        return candidates[0][1], candidates[0][2], target
+    from .select import select_plans
+    plans, info = select_plans(ctx or create_context(window=False), model, candidates, p["turn_leaves"],
+                               p["leaf_grow"])
+    if progress:
+        progress("plan", len(candidates) + 1, len(candidates) + 1)
+    return plans, info, target
+
+
+def candidate_plans(model: PlantModel, p: dict, progress=None):
+    """([(name, plans, info)], texel target in texels per metre): the planner's plan alone, or,
+    with ``p["slab_families"]`` and the default method, the planner's (from a budget of
+    :data:`shared.cloud.billboards.CLUSTERS_BESIDE_SLABS_FROM` its clusters only) and the
+    plant on each slab family set."""
     lo, hi = model.bounds()
     target = p["texels_across"] / max(float(np.linalg.norm(hi - lo)), 1e-6)
+    families = p.get("slab_families") or []
+    # The default method only: the others are compared with it as they plan (the quality report).
+    select = bool(families) and p["method"] == DEFAULTS["method"] and p["crossed_triangles"] == "best"
+    steps = 2 + len(families) if select else 1
+    clusters_only = select and p["refine"] and p["n_billboards"] >= CLUSTERS_BESIDE_SLABS_FROM
+
+    def step(done: int) -> None:
+        if progress:
+            progress("plan", done, steps)
+
+    step(0)
     plans, info = plan_billboards(model, p["method"], p["n_billboards"], random_state=p["random_state"],
                                   flat_threshold=p["flat_threshold"], crossed_triangles=p["crossed_triangles"],
                                   box_method=p["box_method"], refine=p["refine"],
-                                  texels=(p["atlas_size"] ** 2, target), trunk_pair_from=p["trunk_pair_from"])
-    families = p.get("slab_families") or []
-    if families and p["method"] in CLUSTER_METHODS and p["crossed_triangles"] == "best":
-        from .select import select_plans
-        candidates = [("planner", plans, info)]
-        candidates += [(f"slabs:{f}", *slab_billboards(model, p["n_billboards"], f, p["trunk_pair_from"]))
-                       for f in families]
-        plans, info = select_plans(ctx or create_context(window=False), model, candidates, p["turn_leaves"],
-                                   p["leaf_grow"])
-    return plans, info, target
+                                  texels=(p["atlas_size"] ** 2, target), trunk_pair_from=p["trunk_pair_from"],
+                                  cluster_fractions=CLUSTERS_BESIDE_SLABS if clusters_only else None)
+    step(1)
+    if not select:
+        return [("planner", plans, info)], target
+    candidates = [("clusters" if clusters_only else "planner", plans, info)]
+    for i, f in enumerate(families):
+        candidates.append((f"slabs:{f}", *slab_billboards(model, p["n_billboards"], f, p["trunk_pair_from"])))
+        step(2 + i)
+    return candidates, target
 
 
 def _bake(ctx, model, plans, rects_px, size, sun, turn_leaves: float, progress, timings: dict):

@@ -221,11 +221,11 @@ def baseline_planes(model, n_clusters: int, random_state=0) -> list[BillboardPla
 def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_threshold: float = 0.25,
                     crossed_triangles: str = "best", box_method: str = "jitter",
                     refine: bool = True, texels: tuple[int, float] | None = None,
-                    trunk_pair_from: int = 0) -> tuple[list[BillboardPlan], dict]:
+                    trunk_pair_from: int = 0, cluster_fractions=None) -> tuple[list[BillboardPlan], dict]:
     """Billboards for ``model`` within a budget of ``n_billboards``; returns (plans, info).
-    ``refine``, ``texels``, ``trunk_pair_from``: refinement of the default planner
-    (``crossed_triangles="best"``), the atlas it has and the budget from which the trunk
-    gets a crossed pair, :func:`best_plane_billboards`."""
+    ``refine``, ``texels``, ``trunk_pair_from``, ``cluster_fractions``: refinement of the
+    default planner (``crossed_triangles="best"``), the atlas it has, the budget from which
+    the trunk gets a crossed pair and the labellings tried, :func:`best_plane_billboards`."""
     if method not in METHODS:
         raise ValueError(f"method {method!r} must be one of {METHODS}")
     if not isinstance(n_billboards, (int, np.integer)) or n_billboards < 1:
@@ -243,7 +243,8 @@ def plan_billboards(model, method: str, n_billboards: int, random_state=0, flat_
 
     if crossed_triangles == "best":
         return best_plane_billboards(model, method, n_billboards, random_state, box_method, flat_threshold,
-                                     refine=refine, texels=texels, trunk_pair_from=trunk_pair_from)
+                                     cluster_fractions=cluster_fractions, refine=refine, texels=texels,
+                                     trunk_pair_from=trunk_pair_from)
     from shared.cloud.boxes import fit_boxes
     from shared.cloud.clustering import make_clusterer
 
@@ -365,6 +366,17 @@ def trunk_pair(vertices: np.ndarray, triangles: np.ndarray, cluster: int) -> lis
 # quads (the fern, 14 fronds, took the third); half and more never won.
 FIRST_FRACTIONS = (1 / 3, 1 / 2, 2 / 3, 1.0)
 REFINED_FRACTIONS = (0.0, 1 / 3)
+# From a budget of CLUSTERS_BESIDE_SLABS_FROM, beside slab candidates (server.bake.select),
+# the planner offers the branch hierarchy's clusters only: its one-cluster layers are the
+# kind of plan the slabs are (the whole plant on planes across the crown), and with that many
+# planes the slabs are the better of the two: at 64, 128 and 256 quads the one-cluster
+# layers won none of the 9 models' choices (the birch at 64: 0.718 against the slabs' 0.716
+# in the full metric), while the clusters are what the fern's 14 fronds need. On the
+# 111k-triangle oak the one-cluster labelling costs 1.3 s of the planner's 2.9. Below, with
+# 1 to 4 planes a family, the slabs are coarse: there the one-cluster layers won 18 of the
+# 27 choices at 8, 16 and 32 quads, by up to 0.05.
+CLUSTERS_BESIDE_SLABS = (1 / 3,)
+CLUSTERS_BESIDE_SLABS_FROM = 64
 
 
 # The fraction of an atlas the shelf packer (server.bake.atlas.layout) fills with rectangles.
@@ -395,13 +407,18 @@ _PLANT_TRIANGLES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 def _plant_triangles(model, n_billboards: int, trunk_pair_from: int):
     """(vertices (T, 3, 3), :class:`shared.cloud.planes.Triangles`, the trunk's indices or None,
     (T,) bool of the triangles the layers leave out or None, the budget left to the layers).
-    Shared between callers: none may write to them."""
+    Shared between callers, read-only; a model must not change while it is planned."""
     key = (int(n_billboards), int(trunk_pair_from))
-    cached = _PLANT_TRIANGLES.setdefault(model, {})
-    if key not in cached:
-        cached.clear()  # one budget at a time is what a build asks for
-        cached[key] = _compute_plant_triangles(model, n_billboards, trunk_pair_from)
-    return cached[key]
+    cached = _PLANT_TRIANGLES.get(model)
+    if cached is not None and cached[0] == key:
+        return cached[1]
+    value = _compute_plant_triangles(model, n_billboards, trunk_pair_from)
+    for a in (value[0], value[2], value[3], value[1].area, value[1].normal, value[1].centroid, value[1].size,
+              value[1].axis):
+        if a is not None:
+            a.setflags(write=False)  # shared: a caller that writes would change every later plan
+    _PLANT_TRIANGLES[model] = (key, value)  # one budget at a time is what a build asks for
+    return value
 
 
 def _compute_plant_triangles(model, n_billboards: int, trunk_pair_from: int):

@@ -103,9 +103,12 @@ def build_params(**overrides) -> dict:
     p["prelit_sun"] = [float(x) for x in p["prelit_sun"]]
     from shared.cloud.slabs import FAMILIES
     fams = p["slab_families"]
-    fams = [f for f in fams.split(",") if f] if isinstance(fams, str) else list(fams)
-    bad = [f for f in fams if f not in FAMILIES]
+    try:
+        fams = [f for f in fams.split(",") if f] if isinstance(fams, str) else list(fams)
+    except TypeError:
+        raise ValueError(f"slab_families {fams!r} must be a list of names or a comma-separated string") from None
+    bad = [f for f in fams if not isinstance(f, str) or f not in FAMILIES]
     if bad:
         raise ValueError(f"slab_families {bad!r} must be among {sorted(FAMILIES)}")
-    p["slab_families"] = fams
+    p["slab_families"] = list(dict.fromkeys(fams))  # once each, in the order given (it breaks ties)
     return p

@@ -141,7 +141,8 @@ def plane_errors(tris: Triangles, normals: np.ndarray, offsets: np.ndarray) -> n
 _CHUNK = 1 << 16  # (triangles x planes) per block: many planes over a whole plant stay in cache
 
 
-def _assign(tris: Triangles, normals, offsets) -> PlaneFit:
+def assign_planes(tris: Triangles, normals, offsets) -> PlaneFit:
+    """Every triangle on its plane of least error among (P, 3) ``normals``, (P,) ``offsets``."""
     rows = max(1, _CHUNK // max(len(normals), 1))
     owner = np.empty(len(tris), np.int64)
     err = np.empty(len(tris))
@@ -179,9 +180,9 @@ def fit_planes(tris: Triangles, normals: np.ndarray, offsets: np.ndarray, iterat
     (k-planes), keeping a step only when it lowers the error; planes left empty are dropped."""
     if len(tris) == 0:
         raise ValueError("fit_planes needs at least one triangle")
-    fit = _assign(tris, np.asarray(normals, np.float64), np.asarray(offsets, np.float64))
+    fit = assign_planes(tris, np.asarray(normals, np.float64), np.asarray(offsets, np.float64))
     for _ in range(iterations):
-        better = _assign(tris, *_refit(tris, fit))
+        better = assign_planes(tris, *_refit(tris, fit))
         if better.error >= fit.error:
             break
         fit = better

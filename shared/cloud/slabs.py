@@ -10,12 +10,13 @@ nearest of K directions (16 views, soft IoU against the geometry): birch 0.811 w
 axes, 0.875 with the 3 axes and the 4 diagonals, 0.900 with 13, against 0.771 turned to
 its own layer of the default cloud; oak 0.915, 0.951, 0.961 against 0.913.
 
-A slab family is every plane of one orientation; the plant's budget of planes is shared
-among the families by the area that faces each best, and each triangle goes to the plane of
-least error (:func:`shared.cloud.planes.plane_errors`) among them all, the planes moved to the
-weighted median depth of their triangles (which minimises the depth term) until the error
-stops falling. The normals never move: fitted to their leaves they collapse onto the
-leaves' mean normal and lose what the families are for (birch 0.613 against 0.723).
+A slab family is every plane of one orientation; the plant's budget of planes goes to the
+families where a plane lowers the depth error most (:func:`allocate_slabs`), and each
+triangle goes to the plane of least error (:func:`shared.cloud.planes.plane_errors`) among
+them all, the planes moved to the median depth of their triangles weighted by the depth
+term's factor (which minimises that term) until the error stops falling. The normals
+never move: fitted to their leaves they collapse onto the leaves' mean normal and lose what
+the families are for (birch 0.613 against 0.723).
 
 Shapes: T triangles, K directions, P planes.
 """
@@ -23,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shared.cloud.planes import PlaneFit, Triangles, _assign
+from shared.cloud.planes import PlaneFit, Triangles
 
 _DIAGONALS = np.array([[1, 1, 1], [1, -1, 1], [-1, 1, 1], [-1, -1, 1.0]]) / np.sqrt(3.0)
 # The orientations a family set offers, as plant-space unit normals (y up; a plant has no
@@ -58,34 +59,55 @@ def group_medians(values: np.ndarray, weights: np.ndarray, groups: np.ndarray, n
 
 def slab_depths(x: np.ndarray, w: np.ndarray, n: int, iterations: int = 4) -> tuple[np.ndarray, float]:
     """``n`` plane depths for (N,) sorted depths ``x`` of non-negative weights ``w``: weighted
-    1D k-medians, Lloyd steps from the evenly spaced weighted quantiles. Returns ((n,) sorted
-    depths, sum of w |x - nearest depth|)."""
+    1D k-medians, Lloyd steps from the evenly spaced weighted quantiles of the distinct depths.
+    A plane left with no depth moves to the depth that costs most where it is. Returns ((n,)
+    sorted depths, sum of w |x - nearest depth|); more planes than distinct depths cost 0."""
     if len(x) == 0 or n < 1:
         raise ValueError(f"slab_depths needs depths and n >= 1, got {len(x)} depths and n={n!r}")
     cum = np.cumsum(w) if np.sum(w) > 0 else np.arange(1.0, len(x) + 1)
-    at = np.minimum(np.searchsorted(cum, (np.arange(n) + 0.5) / n * cum[-1]), len(x) - 1)
-    centres = x[at].astype(np.float64)
+    distinct = np.unique(x)
+    if len(distinct) <= n:  # a plane at every depth
+        return np.pad(distinct, (0, n - len(distinct)), mode="edge").astype(np.float64), 0.0
+    # quantiles over the distinct depths: one heavy depth cannot take several planes
+    first = np.searchsorted(x, distinct)
+    dcum = cum[np.r_[first[1:] - 1, len(x) - 1]]
+    at = np.minimum(np.searchsorted(dcum, (np.arange(n) + 0.5) / n * dcum[-1]), len(distinct) - 1)
+    centres = np.unique(distinct[at]).astype(np.float64)
+    while len(centres) < n:  # quantiles that fell on one depth: the next free ones
+        free = np.setdiff1d(distinct, centres)
+        near = np.abs(free[:, None] - centres[None]).min(1)
+        centres = np.sort(np.r_[centres, free[np.argmax(near)]])
+
+    def assign(c):
+        return np.clip(np.searchsorted(0.5 * (c[1:] + c[:-1]), x), 0, n - 1)
+
     for _ in range(iterations):
         cut = np.searchsorted(x, 0.5 * (centres[1:] + centres[:-1]))  # first index of each next cell
         lo, hi = np.r_[0, cut], np.r_[cut, len(x)]
         base = np.where(lo > 0, cum[np.maximum(lo - 1, 0)], 0.0)
         half = base + 0.5 * (cum[np.maximum(hi - 1, 0)] - base)
         mid = np.clip(np.searchsorted(cum, half), lo, np.maximum(hi - 1, lo))
-        moved = np.sort(np.where(hi > lo, x[np.minimum(mid, len(x) - 1)], centres))
+        moved = np.where(hi > lo, x[np.minimum(mid, len(x) - 1)], np.nan)
+        for j in np.flatnonzero(np.isnan(moved)):  # an empty cell: to the costliest depth
+            have = moved[~np.isnan(moved)]
+            cost = w * np.abs(x - have[np.clip(np.searchsorted(0.5 * (have[1:] + have[:-1]), x), 0, len(have) - 1)])
+            moved[j] = x[np.argmax(cost)]
+        moved = np.sort(moved)
         if np.array_equal(moved, centres):
             break
         centres = moved
-    near = np.clip(np.searchsorted(0.5 * (centres[1:] + centres[:-1]), x), 0, n - 1)
-    return centres, float((w * np.abs(x - centres[near])).sum())
+    return centres, float((w * np.abs(x - centres[assign(centres)])).sum())
 
 
 def allocate_slabs(depths: list, weights: list, n_planes: int) -> list[np.ndarray]:
-    """Depths of the planes of each family: every family with weight gets one, and each
-    further plane goes to the family whose depth error (:func:`slab_depths`) it lowers
-    most (ties to the lower family). depths, weights: per family (N_k,) arrays, depths
-    sorted. Returns per family its (n_k,) plane depths, sum n_k <= ``n_planes``."""
+    """Depths of the planes of each family: every family with weight gets one (the heaviest,
+    when there are fewer planes than families), and each further plane goes to the family
+    whose depth error (:func:`slab_depths`) it lowers most (ties to the lower family).
+    depths, weights: per family (N_k,) arrays, depths sorted. Returns per family its (n_k,)
+    plane depths, sum n_k <= ``n_planes``."""
     live = [k for k in range(len(depths)) if len(depths[k]) and float(np.sum(weights[k])) > 0]
-    live = live[:n_planes] if n_planes < len(live) else live
+    if n_planes < len(live):  # fewer planes than families: the heaviest families (ties: lower index)
+        live = sorted(sorted(live, key=lambda k: -float(np.sum(weights[k])))[:n_planes])
     count = {k: 1 for k in live}
     fits = {k: slab_depths(depths[k], weights[k], 1) for k in live}
     nxt = {k: slab_depths(depths[k], weights[k], 2) for k in live}
@@ -99,6 +121,32 @@ def allocate_slabs(depths: list, weights: list, n_planes: int) -> list[np.ndarra
     return [fits[k][0] if k in fits else np.zeros(0) for k in range(len(depths))]
 
 
+def _assign_slabs(along, tilt, dweight, normals, fam_of, offsets) -> PlaneFit:
+    """:func:`shared.cloud.planes.assign_planes` for planes in families: a family's planes
+    differ only in depth, so a triangle's best among them is the nearest, and only that one
+    of each family is scored (T x K errors, not T x P).
+
+    along (T, K) depths along the families; tilt (T, K) the tilt term (area-weighted);
+    dweight (T,) the depth term's factor; fam_of (P,) each plane's family; offsets (P,)."""
+    n_tri, n_fam = along.shape
+    best_err = np.full(n_tri, np.inf)
+    owner = np.zeros(n_tri, np.int64)
+    for k in range(n_fam):
+        planes = np.flatnonzero(fam_of == k)
+        if len(planes) == 0:
+            continue
+        order = planes[np.argsort(offsets[planes], kind="stable")]
+        o = offsets[order]
+        i = np.clip(np.searchsorted(o, along[:, k]), 1, max(len(o) - 1, 1)) if len(o) > 1 else np.zeros(n_tri, int)
+        if len(o) > 1:  # the nearer of the two around it (ties: the lower depth)
+            i = np.where(np.abs(along[:, k] - o[i - 1]) <= np.abs(o[i] - along[:, k]), i - 1, i)
+        err = tilt[:, k] + dweight * np.abs(along[:, k] - o[i])
+        better = err < best_err
+        best_err = np.where(better, err, best_err)
+        owner = np.where(better, order[i], owner)
+    return PlaneFit(normals, offsets, owner, best_err, float(best_err.sum()))
+
+
 def slab_fit(tris: Triangles, directions: np.ndarray, n_planes: int, iterations: int = 4) -> PlaneFit:
     """Up to ``n_planes`` planes in the (K, 3) ``directions`` and every triangle on its best one.
 
@@ -107,8 +155,8 @@ def slab_fit(tris: Triangles, directions: np.ndarray, n_planes: int, iterations:
     most, at the depths that minimise it (:func:`allocate_slabs`; measured on 4 models at 64
     and 128 quads: IoU +0.001 to +0.007 against planes shared by area, at even quantiles).
     Then, until the error stops falling: every triangle to its plane of least error among
-    all families, every plane to the weighted median depth of its triangles. Planes left
-    empty are dropped. Deterministic.
+    all families, every plane to the median depth of its triangles weighted by the depth
+    term's factor. Planes left empty are dropped. Deterministic.
     """
     d = np.asarray(directions, np.float64)
     if d.ndim != 2 or d.shape[1] != 3 or len(d) == 0:
@@ -120,8 +168,7 @@ def slab_fit(tris: Triangles, directions: np.ndarray, n_planes: int, iterations:
     d = d / np.linalg.norm(d, axis=1, keepdims=True)
     tilt = np.abs(np.abs(tris.direction @ d.T) - tris.leaf[:, None])  # (T, K)
     family = np.argmin(tilt, axis=1)
-    weight = tris.area + 1e-12 * (tris.area.sum() <= 0)  # a bare trunk: equal weights
-    dweight = tris.depth_weight + 1e-12 * (tris.area.sum() <= 0)
+    dweight = tris.depth_weight + 1e-12 * (tris.area.sum() <= 0)  # a bare trunk: equal weights
     depths, weights = [], []
     for k in range(len(d)):
         x = tris.centroid[family == k] @ d[k]
@@ -129,14 +176,16 @@ def slab_fit(tris: Triangles, directions: np.ndarray, n_planes: int, iterations:
         depths.append(x[order])
         weights.append(dweight[family == k][order])
     per_family = allocate_slabs(depths, weights, int(n_planes))
-    normals = np.concatenate([np.repeat(d[k][None], len(o), 0) for k, o in enumerate(per_family)])
+    fam_of = np.concatenate([np.full(len(o), k) for k, o in enumerate(per_family)])
+    normals = d[fam_of]
     offsets = np.concatenate(per_family)
-    fit = _assign(tris, normals, offsets)
+    along = tris.centroid @ d.T  # (T, K) depth of every triangle along every family
+    tilt *= tris.area[:, None]
+    fit = _assign_slabs(along, tilt, dweight, normals, fam_of, offsets)
     for _ in range(iterations):
-        depth = np.einsum("tc,tc->t", tris.centroid, normals[fit.owner])
-        moved = group_medians(depth, weight, fit.owner, len(normals))
+        moved = group_medians(along[np.arange(len(tris)), fam_of[fit.owner]], dweight, fit.owner, len(normals))
         moved = np.where(np.isnan(moved), offsets, moved)
-        better = _assign(tris, normals, moved)
+        better = _assign_slabs(along, tilt, dweight, normals, fam_of, moved)
         if better.error >= fit.error:
             break
         fit, offsets = better, moved

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from server.bake.cloud_baker import build_cloud, plan_cloud
-from server.bake.select import moved_geometry, select_plans
+from server.bake.cloud_baker import build_cloud, candidate_plans, plan_cloud
+from server.bake.select import CoverageViews, moved_geometry, select_plans, selection_views
 from server.metric import compare, compare_coverage
 from shared.cloud.billboards import BillboardPlan, plan_billboards, quad
 from shared.cloud.params import build_params
@@ -58,9 +58,52 @@ def test_a_default_cloud_records_which_plan_won(gl_ctx):
     assert len(meta["candidates"]) >= 2
     won = meta["candidates"][meta["selected"]]
     assert won["iou"] == max(c["iou"] for c in meta["candidates"].values())
+    # the slabs are a real candidate: on this birch they come within 0.1 of the planner's layers
+    slabs = [c["iou"] for n, c in meta["candidates"].items() if n.startswith("slabs:")]
+    assert min(slabs) > meta["candidates"]["planner"]["iou"] - 0.1
     assert cloud.n_billboards == won["quads"]
     # without slab families the planner's plan goes straight to the bake
     plans, info, _ = plan_cloud(m, build_params(n_billboards=16, slab_families=()), gl_ctx)
     assert "selected" not in info and "slabs" not in info
+    # from 64 quads the planner offers the hierarchy's clusters beside the slabs; below, and
+    # alone, its best labelling (here the one cluster)
+    cands, _ = candidate_plans(m, build_params(n_billboards=64, atlas_size=512))
+    assert cands[0][0] == "clusters" and cands[0][2]["n_clusters"] > 1
+    cands, _ = candidate_plans(m, build_params(n_billboards=16))
+    assert cands[0][0] == "planner" and cands[0][2]["n_clusters"] == 1
+    assert candidate_plans(m, build_params(n_billboards=16, slab_families=()))[0][0][0] == "planner"
     with pytest.raises(ValueError, match="slab_families"):
         build_params(slab_families=("axes", "spheres"))
+    with pytest.raises(ValueError, match="slab_families"):
+        build_params(slab_families=3)
+    assert build_params(slab_families="axes_diagonals,axes,axes_diagonals")["slab_families"] == ["axes_diagonals", "axes"]
+    # other methods plan as they do: they are compared with the default one
+    _, info, _ = plan_cloud(m, build_params(method="kmeans", n_billboards=16), gl_ctx)
+    assert "selected" not in info
+
+
+def test_the_served_chain_plans_without_slabs():
+    from server.recipes import CHAIN_PARAMS
+
+    assert len(CHAIN_PARAMS) >= 2 and all(p["slab_families"] == [] for p in CHAIN_PARAMS)
+
+
+def test_views_follow_the_plants_size_and_see_what_the_metric_sees(gl_ctx):
+    from server.metric import AlbedoMetric
+
+    assert selection_views(111_712) == 6 and selection_views(8_604) == 16 and selection_views(58_008) == 12
+    assert selection_views(10_000_000) == 6 and selection_views(0) == 16
+    m = generate("hazel", seed=1, detail=0.5)
+    views = CoverageViews(gl_ctx, m, n_views=5, size=64)
+    assert views.reference.shape == (5, 64, 64)
+    # one instanced draw into tiles covers the same pixels as the metric's draws one view at a time
+    metric = AlbedoMetric(gl_ctx, m, n_views=5, size=16)
+    for tile, ref in zip(views.reference, metric.reference):
+        one = ref[..., 3][::-1] > 127
+        assert one.sum() > 100 and (tile ^ one).mean() < 0.002
+    assert views.iou(views.reference) == 1.0 and views.iou(np.zeros_like(views.reference)) == 0.0
+    with pytest.raises(ValueError, match="index arrays"):
+        views.render(np.zeros((3, 8)), [], m.materials)
+    views.close()
+    with pytest.raises(ValueError, match="n_views"):
+        CoverageViews(gl_ctx, m, n_views=0)

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from shared.cloud.billboards import slab_billboards, trunk_triangles
-from shared.cloud.planes import _assign, triangles_of
+from shared.cloud.planes import assign_planes, triangles_of
 from shared.cloud.slabs import FAMILIES, allocate_slabs, family_directions, group_medians, slab_depths, slab_fit
 from shared.plant.generator import generate
 
@@ -25,6 +25,23 @@ def test_slab_depths_find_the_clumps_and_planes_go_where_they_save_most():
     assert [len(p) for p in per] == [1, 0, 0]
     with pytest.raises(ValueError, match="n >= 1"):
         slab_depths(x, w, 0)
+
+
+def test_fewer_planes_than_families_go_to_the_heaviest():
+    x = np.linspace(0, 1, 10)
+    per = allocate_slabs([x, x, x], [np.full(10, 0.01), np.full(10, 0.02), np.full(10, 300.0)], 2)
+    assert [len(p) for p in per] == [0, 1, 1]
+
+
+def test_a_heavy_depth_does_not_take_several_planes():
+    # most of the weight on one depth: two planes still reach the light depths beside it
+    x = np.array([0.0, 0.0, 0.0, 1.0, 2.0, 3.0])
+    w = np.array([10.0, 10.0, 10.0, 1.0, 1.0, 1.0])
+    costs = [slab_depths(x, w, n)[1] for n in (1, 2, 3, 4)]
+    assert costs[1] == pytest.approx(2.0) and costs[2] == pytest.approx(1.0) and costs[3] == 0.0
+    assert all(a > b for a, b in zip(costs, costs[1:])), "each plane more lowers the error"
+    per = allocate_slabs([x], [w], 4)
+    assert len(per[0]) == 4 and len(np.unique(per[0])) == 4
 
 
 def test_group_medians_match_a_sort_per_group():
@@ -75,7 +92,7 @@ def test_slab_fit_puts_each_triangle_on_one_plane_of_the_offered_orientations():
     again = slab_fit(tris, d, 20)
     assert np.array_equal(again.owner, fit.owner) and np.array_equal(again.offsets, fit.offsets)
     # each triangle is on its least-error plane
-    check = _assign(tris, fit.normals, fit.offsets)
+    check = assign_planes(tris, fit.normals, fit.offsets)
     assert np.array_equal(check.owner, fit.owner)
 
 
@@ -100,3 +117,16 @@ def test_slab_billboards_bake_every_triangle_once_within_the_budget():
     assert set(layers.tolist()) | trunk == set(range(m.n_triangles)) and not trunk & set(layers.tolist())
     # both trunk quads hold the trunk's triangles
     assert all(set(p.triangles.tolist()) == trunk for p in plans[-2:])
+
+
+def test_plant_triangles_are_shared_read_only_and_follow_the_budget():
+    from shared.cloud.billboards import _plant_triangles
+
+    m = generate("birch", seed=2, detail=0.5)
+    a = _plant_triangles(m, 16, 32)
+    assert a is _plant_triangles(m, 16, 32) and a[2] is None and a[4] == 16  # no trunk pair below 32
+    b = _plant_triangles(m, 64, 32)
+    assert b[2] is not None and b[4] == 62 and np.all(b[1].area[b[2]] == 0)
+    assert np.all(_plant_triangles(m, 16, 32)[1].area[b[2]] > 0), "a budget without the pair weighs the trunk"
+    with pytest.raises(ValueError, match="read-only"):
+        b[1].area[0] = 1.0
