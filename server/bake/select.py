@@ -24,9 +24,9 @@ from shared.plant.model import PlantModel
 
 # Views of 256 x 256 pixels, coverage per pixel: not averaged over blocks, which would
 # forgive a leaf moved by less than a block (at 64 px averaged over 4 x 4 the planner's layers
-# scored 0.10 below their full-metric IoU on the birch and the oak, the slabs 0.03). On 7
-# models the choice agreed with the full metric (32 views, 256 px, 4 x 4 samples) wherever
-# that told the candidates apart by more than 0.01.
+# scored 0.10 below their full-metric IoU on the birch and the oak, the slabs 0.03). On the 9
+# test models the selection views rank the candidates as the full metric (32 views, 256 px,
+# 4 x 4 samples) does (bench/plan_candidates.py, docs/quality.md).
 SELECT_SIZE = 256
 # Views: as many as a fixed number of triangle-views buys, 6 to 16. A view costs a draw of
 # the whole plant per candidate (27 ms for the oak's 111k triangles here), so the oak gets
