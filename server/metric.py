@@ -25,6 +25,7 @@ from shared.gl.shaders import load_program
 from shared.gl.upload import set_uniforms, upload_texture
 from shared.plant.model import PlantModel
 from shared.render.camera import look_at, orthographic
+from shared.render.materials import upload_material_texture
 
 from .bake.gl_objects import GLObjects
 
@@ -61,7 +62,7 @@ def downsample(hi: np.ndarray, factor: int = SUPERSAMPLE) -> tuple[np.ndarray, n
     averaged over the covered samples)."""
     h, w = hi.shape[0] // factor, hi.shape[1] // factor
     blocks = hi[:h * factor, :w * factor].reshape(h, factor, w, factor, 4).astype(np.float64)
-    cov = (blocks[..., 3] > 127).mean(axis=(1, 3))
+    cov = coverage(hi, factor)
     rgb = (blocks[..., :3] / 255.0 * (blocks[..., 3:] > 127)).sum(axis=(1, 3))
     rgb /= np.maximum(cov * factor * factor, 1)[..., None]
     return cov, rgb
@@ -159,8 +160,7 @@ class AlbedoMetric:
                 ibo = gl.own(ctx.buffer(np.asarray(tris, "u4").tobytes()))
                 vao = gl.own(ctx.vertex_array(self._geo, [(vbo, "3f 3f 2f", "in_position", "in_normal",
                                                            "in_texcoord_0")], ibo, skip_errors=True))
-                tex = gl.own(upload_texture(ctx, mat.texture, repeat=not mat.is_leaf,
-                                            alpha_cutoff=0.5 if mat.is_leaf else None))
+                tex = gl.own(upload_material_texture(ctx, mat, srgb=False))
                 parts.append((vao, tex, 0.5 if mat.is_leaf else 0.0))
             return [self._render(fbo, px, self._geo, parts, d) for d in self.directions]
 

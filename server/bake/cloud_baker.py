@@ -18,10 +18,11 @@ from shared.cloud.dither import dither_alpha
 from shared.cloud.params import DEFAULTS, build_params  # noqa: F401  (DEFAULTS: the CLI's help)
 from shared.gl.context import create_context
 from shared.gl.shaders import load_program
-from shared.gl.upload import set_uniforms, upload_texture
+from shared.gl.upload import set_uniforms
 from shared.plant.model import PlantModel
 from shared.render.camera import look_at, orthographic
 from shared.render.lighting import Light, sun_direction
+from shared.render.materials import upload_material_texture
 from shared.render.visibility import Occluder, VisibilityBaker
 
 from .atlas import atlas_size_for, dilate_rgba, layout, nearest_flat
@@ -208,8 +209,7 @@ def bake_vertices(model: PlantModel, plans, turn_leaves: bool, grow: float = 1.0
 
 def _bake_into(ctx, gl: GLObjects, model, plans, rects_px, size, sun, turn_leaves, progress, timings):
     bake = load_program(ctx, "plant.vert", "bake.frag")
-    textures = [gl.own(upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None))
-                for m in model.materials]
+    textures = [gl.own(upload_material_texture(ctx, m, srgb=False)) for m in model.materials]
     verts, draws, depth = bake_vertices(model, plans, bool(turn_leaves), float(turn_leaves or 1.0))
     bake_vbo = gl.own(ctx.buffer(verts.tobytes()))
     vao_bake = gl.own(ctx.vertex_array(bake, [(bake_vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")],

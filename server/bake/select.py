@@ -94,12 +94,11 @@ class CoverageViews:
         self.cols = int(np.ceil(np.sqrt(n_views)))
         self.rows = int(np.ceil(n_views / self.cols))
         from shared.gl.shaders import load_program
-        from shared.gl.upload import upload_texture
+        from shared.render.materials import upload_material_texture
         self.prog = load_program(ctx, "albedo.vert", "albedo.frag", {"VIEWS": n_views, "TILES_X": self.cols,
                                                                       "COVERAGE": 1})
         # The materials' textures, once for every mesh drawn (released by close()).
-        self._textures = [upload_texture(ctx, m.texture, repeat=not m.is_leaf, alpha_cutoff=0.5 if m.is_leaf else None)
-                          for m in model.materials]
+        self._textures = [upload_material_texture(ctx, m, srgb=False) for m in model.materials]
         self.reference = self.render(np.hstack([model.positions, model.normals, model.uvs]),
                                      [model.triangles[model.material == mi] for mi in range(len(model.materials))],
                                      model.materials)

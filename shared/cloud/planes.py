@@ -186,12 +186,17 @@ def fit_planes(tris: Triangles, normals: np.ndarray, offsets: np.ndarray, iterat
         if better.error >= fit.error:
             break
         fit = better
+    return drop_empty_planes(fit)
+
+
+def drop_empty_planes(fit: PlaneFit) -> PlaneFit:
+    """``fit`` without the planes no triangle chose (owners renumbered, order kept)."""
     used = np.unique(fit.owner)
-    if len(used) < fit.n_planes:
-        remap = np.full(fit.n_planes, -1)
-        remap[used] = np.arange(len(used))
-        fit = PlaneFit(fit.normals[used], fit.offsets[used], remap[fit.owner], fit.errors, fit.error)
-    return fit
+    if len(used) == fit.n_planes:
+        return fit
+    remap = np.full(fit.n_planes, -1)
+    remap[used] = np.arange(len(used))
+    return PlaneFit(fit.normals[used], fit.offsets[used], remap[fit.owner], fit.errors, fit.error)
 
 
 def cluster_options(tris: Triangles, box, max_planes: int = 3) -> list[PlaneFit]:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from shared.cloud.planes import PlaneFit, Triangles
+from shared.cloud.planes import PlaneFit, Triangles, drop_empty_planes
 
 _DIAGONALS = np.array([[1, 1, 1], [1, -1, 1], [-1, 1, 1], [-1, -1, 1.0]]) / np.sqrt(3.0)
 # The orientations a family set offers, as plant-space unit normals (y up; a plant has no
@@ -42,19 +42,29 @@ def family_directions(name: str) -> np.ndarray:
     return FAMILIES[name].copy()
 
 
+def _run_medians(values: np.ndarray, cum: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Weighted median of each run ``values[start:end]`` (sorted within a run; ``cum`` the
+    running sum of the weights over all runs), the lower one where two halves balance, NaN
+    for an empty run."""
+    base = np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0)
+    half = base + 0.5 * (cum[np.maximum(end - 1, 0)] - base)
+    at = np.clip(np.searchsorted(cum, half), start, np.maximum(end - 1, start))
+    return np.where(end > start, values[np.minimum(at, len(values) - 1)], np.nan)
+
+
+def _nearest(centres: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Index of the nearest of the sorted ``centres`` for every ``x``."""
+    return np.clip(np.searchsorted(0.5 * (centres[1:] + centres[:-1]), x), 0, len(centres) - 1)
+
+
 def group_medians(values: np.ndarray, weights: np.ndarray, groups: np.ndarray, n_groups: int) -> np.ndarray:
     """(n_groups,) the weighted median of the (T,) ``values`` in each of the (T,) ``groups``
     (the lower one where two halves balance; NaN for an empty group), all groups in one sort."""
     order = np.lexsort((values, groups))
-    g, v = groups[order], values[order]
-    cum = np.cumsum(weights[order])
-    start = np.searchsorted(g, np.arange(n_groups))
-    end = np.searchsorted(g, np.arange(n_groups), side="right")
-    base = np.where(start > 0, cum[np.maximum(start - 1, 0)], 0.0)
-    half = base + 0.5 * (cum[np.maximum(end - 1, 0)] - base)
-    at = np.searchsorted(cum, half)
-    at = np.clip(at, start, np.maximum(end - 1, start))
-    return np.where(end > start, v[np.minimum(at, len(v) - 1)], np.nan)
+    g = groups[order]
+    ids = np.arange(n_groups)
+    return _run_medians(values[order], np.cumsum(weights[order]), np.searchsorted(g, ids),
+                        np.searchsorted(g, ids, side="right"))
 
 
 def slab_depths(x: np.ndarray, w: np.ndarray, n: int, iterations: int = 4) -> tuple[np.ndarray, float]:
@@ -78,25 +88,17 @@ def slab_depths(x: np.ndarray, w: np.ndarray, n: int, iterations: int = 4) -> tu
         near = np.abs(free[:, None] - centres[None]).min(1)
         centres = np.sort(np.r_[centres, free[np.argmax(near)]])
 
-    def assign(c):
-        return np.clip(np.searchsorted(0.5 * (c[1:] + c[:-1]), x), 0, n - 1)
-
     for _ in range(iterations):
         cut = np.searchsorted(x, 0.5 * (centres[1:] + centres[:-1]))  # first index of each next cell
-        lo, hi = np.r_[0, cut], np.r_[cut, len(x)]
-        base = np.where(lo > 0, cum[np.maximum(lo - 1, 0)], 0.0)
-        half = base + 0.5 * (cum[np.maximum(hi - 1, 0)] - base)
-        mid = np.clip(np.searchsorted(cum, half), lo, np.maximum(hi - 1, lo))
-        moved = np.where(hi > lo, x[np.minimum(mid, len(x) - 1)], np.nan)
+        moved = _run_medians(x, cum, np.r_[0, cut], np.r_[cut, len(x)])
         for j in np.flatnonzero(np.isnan(moved)):  # an empty cell: to the costliest depth
             have = moved[~np.isnan(moved)]
-            cost = w * np.abs(x - have[np.clip(np.searchsorted(0.5 * (have[1:] + have[:-1]), x), 0, len(have) - 1)])
-            moved[j] = x[np.argmax(cost)]
+            moved[j] = x[np.argmax(w * np.abs(x - have[_nearest(have, x)]))]
         moved = np.sort(moved)
         if np.array_equal(moved, centres):
             break
         centres = moved
-    return centres, float((w * np.abs(x - centres[assign(centres)])).sum())
+    return centres, float((w * np.abs(x - centres[_nearest(centres, x)])).sum())
 
 
 def allocate_slabs(depths: list, weights: list, n_planes: int) -> list[np.ndarray]:
@@ -189,7 +191,4 @@ def slab_fit(tris: Triangles, directions: np.ndarray, n_planes: int, iterations:
         if better.error >= fit.error:
             break
         fit, offsets = better, moved
-    used = np.unique(fit.owner)
-    remap = np.full(fit.n_planes, -1)
-    remap[used] = np.arange(len(used))
-    return PlaneFit(fit.normals[used], fit.offsets[used], remap[fit.owner], fit.errors, fit.error)
+    return drop_empty_planes(fit)

@@ -32,7 +32,9 @@ def plant_material_uniforms(material, alpha_cutoff: float = 0.5) -> dict:
             "two_sided": material.is_leaf}
 
 
-def upload_material_texture(ctx, material):
-    """A material's texture on the GPU: bark tiles (repeat), leaves keep their alpha-test coverage in every mip."""
+def upload_material_texture(ctx, material, srgb: bool = True):
+    """A material's texture on the GPU: bark tiles (repeat), leaves keep their alpha-test coverage
+    in every mip. ``srgb=False``: sampled as stored (the bakes and the metric compare the stored
+    albedo)."""
     return upload_texture(ctx, material.texture, repeat=not material.is_leaf,
-                          alpha_cutoff=0.5 if material.is_leaf else None, srgb=True)
+                          alpha_cutoff=0.5 if material.is_leaf else None, srgb=srgb)
