@@ -53,3 +53,9 @@ def test_cloud_command_writes_a_labelled_preview(tmp_path, capsys):
     preview = np.asarray(Image.open(tmp_path / "fern_preview.png"))
     assert preview.shape[1] == 3 * 256 and preview.shape[0] == 3 * (256 + 18)
     assert json.loads((tmp_path / "fern_metrics.json").read_text())["metrics"]["iou"] > 0
+
+
+def test_cloud_command_says_which_plan_it_kept(tmp_path, capsys):
+    assert main(["cloud", "hazel", "--detail", "0.3", "--billboards", "16", "--views", "0", "--out", str(tmp_path)]) == 0
+    line = [l for l in capsys.readouterr().out.splitlines() if l.startswith("plan kept: ")]
+    assert len(line) == 1 and "planner IoU" in line[0] and "slabs:axes_diagonals IoU" in line[0]

@@ -107,3 +107,13 @@ def test_views_follow_the_plants_size_and_see_what_the_metric_sees(gl_ctx):
     views.close()
     with pytest.raises(ValueError, match="n_views"):
         CoverageViews(gl_ctx, m, n_views=0)
+
+
+def test_planning_reports_progress_per_candidate(gl_ctx):
+    m = generate("hazel", seed=1, detail=0.3)
+    calls = []
+    build_cloud(m, ctx=gl_ctx, n_billboards=16, atlas_size=256, progress=lambda s, d, t: calls.append((s, d, t)))
+    plan = [(d, t) for s, d, t in calls if s == "plan"]
+    n = 1 + len(build_params()["slab_families"])  # the planner's and each slab family's
+    assert plan[0] == (0, n + 1) and plan[-1] == (n + 1, n + 1)
+    assert [d for d, _ in plan] == sorted(d for d, _ in plan) and len(plan) == n + 2
