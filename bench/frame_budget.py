@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/frame_budget.py [--worlds mixed-300,forest-1000,small-forest-300]
         [--sizes 1024x768,640x480] [--frames 8] [--no-reference] [--no-shadows] [--json out.json]
+        [--motion 0.5] [--no-clip]
 
 Flies each built-in world's camera path (no MSAA) and prints, per frame: wall
 and CPU ms of the LOD frame, the Python part of it (scene split), quads, draw
@@ -22,6 +23,11 @@ leaves its snap margin or the sun moves), so the timed frame reuses the map the
 warm-up frame drew; the profiled frame draws it afresh, and its "shadow" pass is
 what a frame pays when the map is redrawn (printed as "shadow redraw" too; its
 fragments per pixel are per screen pixel, but left out of the frame's own count).
+
+The renderer cuts off what the last frame's depth hides (clip lines, client/row_clip.py):
+by default the frame before each timed one is the same camera's, as when the viewer
+stands still; ``--motion M`` draws it from M metres back along the view, as in flight
+(reprojected, or nothing cut past 2 m); ``--no-clip`` draws everything whole.
 """
 from __future__ import annotations
 
@@ -42,6 +48,7 @@ from client.camera_path import CameraPath
 from client.local_server import LocalServer
 from client.profiler import PassProfiler
 from client.renderer import RenderOptions
+from shared.render.camera import Camera
 from shared.gl.context import create_context, describe
 from shared.gl.target import OffscreenTarget
 from shared.render.lighting import Light
@@ -63,12 +70,12 @@ def timed(ctx, fn):
 
 
 def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=True, path=None, surfaces=False,
-        repeat=3):
+        repeat=3, clip_hidden=True, motion=0.0):
     path = CameraPath.load(path or name)
     w, h = size
     aspect, px = w / h, w * h
     target = OffscreenTarget(ctx, size, samples=0)
-    light, opt = Light(), RenderOptions(shadows=shadows, surfaces=surfaces)
+    light, opt = Light(), RenderOptions(shadows=shadows, surfaces=surfaces, clip_hidden=clip_hidden)
     unshadowed = replace(opt, shadows=False)
     prof = PassProfiler(ctx)
     rows, passes, prev = [], [], {}
@@ -79,12 +86,24 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
         vp = cam.projection(aspect) @ cam.view()
 
-        def lod(o=opt):
-            hidden = client.renderer.hidden_tiles(cam, o)  # last frame's occlusion queries
+        def lod(o=opt, c=cam):
+            hidden = client.renderer.hidden_tiles(c, o)  # last frame's occlusion queries
             boxes = client.renderer.surface_boxes() if o.surfaces else None
-            frame, py_ms = timed_py(lambda: client.scene.frame(cam.position, vp, focal, hidden, boxes))
+            m = c.projection(aspect) @ c.view()
+            frame, py_ms = timed_py(lambda: client.scene.frame(c.position, m, focal, hidden, boxes))
             target.use(clear=(0, 0, 0, 1))
-            return client.renderer.draw(frame, cam, light, aspect, o), py_ms
+            return client.renderer.draw(frame, cam if c is cam else c, light, aspect, o), py_ms
+
+        # --motion: the frame before each timed one is drawn ``motion`` metres back along the view, as
+        # in flight; what the renderer keeps from its last frame (occlusion queries, depth for clip
+        # lines) then comes from another camera, as it would
+        back = (Camera(cam.position - motion * cam.forward, cam.target - motion * cam.forward, cam.up, cam.fov,
+                       cam.near, cam.far) if motion > 0 else None)
+
+        def step():
+            if back is not None:
+                lod(c=back)
+            return timed(ctx, lod)
 
         if shadows:  # the same frame without shadows, side by side: the receivers' share of the frame
             lod(unshadowed)
@@ -92,10 +111,12 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         lod()  # warm: first uploads of instance buffers, and occlusion queries for the next frame
         # the median of ``repeat`` timings: on a shared 2-core machine one timing of a frame
         # varied by 1.3x from run to run (7.0 to 8.8 fps on the same code)
-        times = [timed(ctx, lod) for _ in range(repeat)]
+        times = [step() for _ in range(repeat)]
         (st, py_ms), wall, cpu = times[int(np.argsort([t[1] for t in times])[len(times) // 2])]
         img = target.read()[..., :3].astype(np.float32) / 255
         prof.reset()
+        if back is not None:
+            lod(c=back)
         client.renderer.shadow_map.invalidate()  # the profiled frame pays for a fresh shadow map
         target.use(clear=(0, 0, 0, 1))
         client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.hidden_tiles(cam, opt),
@@ -123,8 +144,9 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
                 target.use(clear=(0, 0, 0, 1))
                 f = geometry_frame(client, with_ring(client.scene.frame(cam.position, vp, focal, slices=False),
                                                      near_ring))
+                # drawn whole: clip lines from the LOD frame's depth would be another picture's
                 return client.renderer.draw(ring_reference(client, f, cam.position) if ring else f,
-                                            cam, light, aspect, opt)
+                                            cam, light, aspect, replace(opt, clip_hidden=False))
             # timed as the speed-up's reference: plants to GEOMETRY_REACH as geometry, the rest as drawn
             _, gwall, gcpu = timed(ctx, geo)
             mid = target.read()[..., :3].astype(np.float32) / 255
@@ -237,6 +259,10 @@ def main():
                     help="override the LOD config's cloud_switch_px, e.g. 400,200,60 (the chain's switch heights)")
     ap.add_argument("--path", default=None, help="fly this camera path file instead of each world's own")
     ap.add_argument("--surfaces", action="store_true", help="canopy surfaces for tiles looked down on (opt-in)")
+    ap.add_argument("--motion", type=float, default=0.0,
+                    help="metres the camera moved since the frame before each timed one (flight; default 0)")
+    ap.add_argument("--no-clip", action="store_true",
+                    help="draw every plant and slice whole (no clip lines from the last frame's depth)")
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     pictures = Path(args.pictures) if args.pictures else None
@@ -256,7 +282,7 @@ def main():
             for size in sizes:
                 r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures,
                            shadows=not args.no_shadows, path=args.path, surfaces=args.surfaces,
-                           repeat=max(1, args.repeat))
+                           repeat=max(1, args.repeat), clip_hidden=not args.no_clip, motion=args.motion)
                 rows += r
                 passes += p
             client.close()

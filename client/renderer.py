@@ -11,7 +11,7 @@ calls are about far + horizon + terrain tiles + 4 x species + 1.
 """
 from __future__ import annotations
 
-from contextlib import nullcontext
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 
 import moderngl
@@ -27,13 +27,31 @@ from shared.render.lighting import Light
 from shared.render.passes.billboards import BillboardPass, GpuCloud
 from shared.render.passes.far_tiles import FarTilePass
 from shared.render.passes.geometry import GeometryPass, GpuPlant
+from shared.render.passes.instances import INSTANCE_FLOATS
 from shared.render.passes.shadow_map import ShadowMap
 from shared.render.passes.surfaces import SurfacePass
 from shared.render.passes.terrain import TerrainPass
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
 from .occlusion import OcclusionCuller
+from .row_clip import RowClipper
 from .profiler import NoProfiler
+
+GL_CLIP_DISTANCE0 = 0x3000
+
+
+@contextmanager
+def clip_distance(ctx: moderngl.Context, lines):
+    """GL_CLIP_DISTANCE0 on while drawing, when some of ``lines`` (clip lines, NDC y) cut anything:
+    llvmpipe clips every triangle of a draw with it on, so a draw with none leaves it off."""
+    on = lines is not None and bool(np.any(np.asarray(lines) > -1.0))   # below the screen's bottom: nothing
+    if on:
+        ctx.enable_direct(GL_CLIP_DISTANCE0)
+    try:
+        yield
+    finally:
+        if on:
+            ctx.disable_direct(GL_CLIP_DISTANCE0)
 
 DEBUG_COLORS = {  # LOD debug view: near red, band orange, middle green, far blue, horizon violet
     "near": (0.9, 0.15, 0.1), "band": (1.0, 0.6, 0.0), "middle": (0.2, 0.8, 0.2),
@@ -56,6 +74,9 @@ class RenderOptions:
     lighting: str = "normal"      # normal | prelit | color
     debug_lod: bool = False
     occlusion: bool = True        # skip far, horizon and middle-ring tiles the depth buffer hides
+    # cut off the part of each cloud plant and horizon tile below the rows the last frame's depth
+    # hides there (client/row_clip.py): seen across a canopy, every crown's lower part
+    clip_hidden: bool = True
     shadows: bool = True          # the sun's shadow map over the near and middle rings
     # Horizon tiles whose lighting atlas (BillboardPass.relight) is worked out again per frame at
     # most when the sun moves, nearest first, about 4 ms each; the others are drawn from their
@@ -74,6 +95,8 @@ class FrameStats:
     triangles: int = 0
     plants: dict = field(default_factory=lambda: {"near": 0, "band": 0, "middle": 0})
     tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "surface": 0, "terrain": 0})
+    # cloud plants and horizon tiles left out as wholly hidden by the last frame's depth (client/row_clip.py)
+    clipped: dict = field(default_factory=lambda: {"plants": 0, "horizon": 0})
 
 
 class _Counter:
@@ -109,6 +132,7 @@ class ForestRenderer:
         self.far_pass: FarTilePass | None = None
         self.surface_source: FarTilePass | None = None   # the species clouds canopy surfaces bake from
         self.culler = OcclusionCuller(ctx)
+        self.row_clip = RowClipper(ctx)
         self.shadow_map = ShadowMap(ctx)
         self.sky_prog = load_program(ctx, "sky.vert", "sky.frag")
         self.sky_vao = ctx.vertex_array(self.sky_prog, [])
@@ -239,6 +263,11 @@ class ForestRenderer:
         ctx.depth_func = "<="
         ctx.disable(moderngl.CULL_FACE)
         mode = opt.lighting if opt.lighting in LIGHTING_MODES else "normal"
+        view, proj = camera.view(), camera.projection(aspect)
+        if opt.clip_hidden:  # this frame's lines, from the last frame's depth (none when there is none to use)
+            self.row_clip.begin(view, proj, camera.position, camera.forward, ctx.fbo.size)
+        else:
+            self.row_clip.forget()
         with prof.section("shadow") as cost:
             common.update(self._shadows(frame, camera, light, opt, _Counter(st, cost)))
         with prof.section("geometry") as cost:
@@ -283,15 +312,19 @@ class ForestRenderer:
         with prof.section("horizon", count_passed=not occlude) as cost:
             count = _Counter(st, cost)
             if opt.horizon:
-                for key, threshold in frame.horizon:
-                    g = self.horizon.get(key)
-                    if g is not None:
+                drawn = [(key, threshold, g) for key, threshold in frame.horizon
+                         if (g := self.horizon.get(key)) is not None]
+                clips, hidden = self.row_clip.tiles([g for _, _, g in drawn])
+                st.clipped["horizon"] += int(hidden.sum())
+                for (key, threshold, g), lines, h in zip(drawn, clips, hidden):
+                    if not h:
                         q = self.culler.box_query(g.bounds, eye) if occlude else None
-                        with q.crender if q is not None else nullcontext():
+                        with q.crender if q is not None else nullcontext(), clip_distance(ctx, lines):
                             count.add(self.horizon_pass.draw(g, camera, light, aspect, alpha_cutoff=threshold,
                                                              mode="color" if mode == "prelit" else mode,
                                                              fog=fog, debug_color=dbg("horizon"),
-                                                             slice_ramp=frame.slice_ramp if key in frame.sliced else None),
+                                                             slice_ramp=frame.slice_ramp if key in frame.sliced else None,
+                                                             clip_cards=lines),
                                       g.n_indices // 3)
                         self.culler.recycle(q)
                         st.tiles["horizon"] += 1
@@ -316,6 +349,9 @@ class ForestRenderer:
         if occlude:
             with prof.section("occlusion", count_passed=False):  # the view was set before the far tiles
                 self.culler.query_tiles(frame.middle, camera.position, camera.forward)
+        if opt.clip_hidden:
+            with prof.section("depth readback"):
+                self.row_clip.end(camera.position, camera.forward)
         ctx.depth_func = "<"
         return st
 
@@ -356,7 +392,12 @@ class ForestRenderer:
             if not opt.middle:
                 keep &= band
             inst = inst[keep]
-            calls = self.cloud_pass.draw_instances(g, inst, common, mode, dbg("middle"), DEBUG_COLORS["band"])
+            if self.row_clip.active:
+                n = len(inst)
+                inst = self.row_clip.instances(g, inst)
+                count.stats.clipped["plants"] += n - len(inst)
+            with clip_distance(self.ctx, inst[:, INSTANCE_FLOATS:] if inst.shape[1] > INSTANCE_FLOATS else None):
+                calls = self.cloud_pass.draw_instances(g, inst, common, mode, dbg("middle"), DEBUG_COLORS["band"])
             count.add(calls, 2 * g.quads * len(inst) if calls else 0)
 
     def _draw_geometry(self, frame, common, opt, dbg, count):
@@ -389,5 +430,6 @@ class ForestRenderer:
         self._release_surfaces()
         self.sky_vao.release()
         self.culler.release()
+        self.row_clip.release()
         self.shadow_map.release()
         release_programs(self.ctx)

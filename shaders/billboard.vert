@@ -13,8 +13,19 @@ in vec2 in_texcoord_0;
 #ifdef INSTANCED
 in vec4 in_instance;          // x, y, z, scale
 in vec3 in_yaw_threshold;     // cos yaw, sin yaw, alpha threshold
+// NDC y below which the plant lies behind what the last frame's depth holds there
+// (shared/render/hidden_rows.py); cut off before rasterising while GL_CLIP_DISTANCE0 is on
+in float in_clip;
+in vec4 in_card_clip0;        // the same line for each of the cloud's first 16 billboards,
+in vec4 in_card_clip1;        // used when it has no more (card_clips)
+in vec4 in_card_clip2;
+in vec4 in_card_clip3;
+uniform bool card_clips;
 flat out float v_threshold;
+#else
+uniform float clip_cards[MAX_CLIPPED_CARDS];  // the same line for each billboard of a cloud drawn whole
 #endif
+in float in_card;             // which billboard of the cloud the vertex belongs to
 
 uniform mat4 m_proj;
 uniform mat4 m_view;
@@ -44,4 +55,16 @@ void main() {
     fog_terms(v_world, v_fog, v_air);
 #endif
     gl_Position = m_proj * m_view * world;
+#ifdef INSTANCED
+    float clip_y = in_clip;
+    if (card_clips) {
+        int k = int(in_card);
+        vec4 q = k < 4 ? in_card_clip0 : (k < 8 ? in_card_clip1 : (k < 12 ? in_card_clip2 : in_card_clip3));
+        clip_y = q[k & 3];
+    }
+    gl_ClipDistance[0] = gl_Position.y - clip_y * gl_Position.w;
+#else
+    float clip_y = in_card < float(MAX_CLIPPED_CARDS) ? clip_cards[int(in_card)] : -2.0;
+    gl_ClipDistance[0] = gl_Position.y - clip_y * gl_Position.w;
+#endif
 }

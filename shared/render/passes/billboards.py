@@ -18,7 +18,9 @@ from shared.gl.upload import set_uniforms, upload_texture
 from shared.render.camera import Camera
 from shared.render.lighting import Light
 from shared.render.materials import cloud_material_uniforms
-from shared.render.passes.instances import INSTANCE_LAYOUT, InstanceBuffer
+from shared.render.hidden_rows import NO_CLIP
+from shared.render.passes.instances import (CARD_CLIPS, CLIPPED_INSTANCE_FLOATS, CLIPPED_INSTANCE_LAYOUT,
+                                            CLIPPED_INSTANCE_NAMES, INSTANCE_FLOATS, InstanceBuffer)
 from shared.render.passes.shadow_map import snap_sun
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
@@ -38,6 +40,8 @@ class GpuCloud:
     instances: InstanceBuffer | None = None
     vaos: dict = field(default_factory=dict)
     bounds: np.ndarray | None = None  # (2, 3) box of the quads, in the cloud's frame
+    hull: np.ndarray | None = None    # (V, 3) the cards' corners, in the cloud's frame (its nearest point is one)
+    card_corners: np.ndarray | None = None  # (N, 4, 3) each billboard's rectangle, in the cloud's frame
     two_sided: bool = False           # a back colour atlas (texture 3) for quads seen from behind
     has_visibility: bool = False      # a baked visibility atlas (texture 4)
     lit: moderngl.Texture | None = None   # the lighting atlas (relight passes only; texture 5)
@@ -48,8 +52,9 @@ class GpuCloud:
                                       # each relight uploads for its pass (they stay off the GPU)
 
 
-def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray]:
-    """Interleaved (V, 8) float32 position, normal, uv and (T, 3) uint32 triangles.
+def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Interleaved (V, 8) float32 position, normal, uv; (T, 3) uint32 triangles; (V,) float32
+    billboard index of each vertex.
 
     ``tight``: each billboard is the convex polygon around its coverage
     (:func:`shared.cloud.cards.cloud_cards`), else its whole rectangle.
@@ -59,9 +64,10 @@ def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarra
         nrm = np.repeat(cloud.normals, 4, axis=0)
         tris = (np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(n)[:, None, None]).reshape(-1, 3)
         return (np.hstack([cloud.corners.reshape(-1, 3), nrm, cloud.quad_uvs().reshape(-1, 2)]).astype("f4"),
-                tris.astype("u4"))
+                tris.astype("u4"), np.repeat(np.arange(n), 4).astype("f4"))
     cards = cloud_cards(cloud)
-    return np.hstack([cards.positions, cards.normals, cards.uvs]).astype("f4"), cards.triangles.astype("u4")
+    return (np.hstack([cards.positions, cards.normals, cards.uvs]).astype("f4"), cards.triangles.astype("u4"),
+            cards.card.astype("f4"))
 
 
 def _placeholder(ctx: moderngl.Context) -> moderngl.Texture:
@@ -84,6 +90,9 @@ SLICE_SET_POWER = 4
 # The slices' lighting atlas (BillboardPass.relight) has this many times fewer texels a side than
 # their normal atlas, each the mean of the lighting of those it covers.
 LIGHTING_SHRINK = 2
+# A cloud drawn whole gets a clip line for each of its first this many billboards (a uniform
+# array; horizon tiles have 12); the rest are never clipped.
+MAX_CLIPPED_CARDS = 64
 
 
 class BillboardPass:
@@ -113,7 +122,7 @@ class BillboardPass:
         self.slice_sets = bool(slice_sets)
         self.relights = bool(relight)
         # The lighting mode is a #define: one program per mode, no per-fragment branch on a uniform.
-        base = {"INSTANCED": 1} if instanced else {}
+        base = {"INSTANCED": 1} if instanced else {"MAX_CLIPPED_CARDS": MAX_CLIPPED_CARDS}
         if slice_sets:
             base["SLICE_SETS"] = SLICE_SET_POWER
         self.programs = {m: load_program(ctx, "billboard.vert", "billboard.frag", {**base, "LIGHTING": i})
@@ -130,10 +139,12 @@ class BillboardPass:
 
     def upload(self, cloud: BillboardCloud) -> GpuCloud:
         """Quads and the atlases (colour, normal, pre-lit, back, visibility) of ``cloud``."""
-        verts, tris = cloud_vertices(cloud, self.tight)
+        verts, tris, card = cloud_vertices(cloud, self.tight)
         vbo = self.ctx.buffer(verts.tobytes())
         ibo = self.ctx.buffer(tris.tobytes())
-        inst = InstanceBuffer(self.ctx) if self.instanced else None
+        # clouds are clipped card by card (shared.render.hidden_rows): each vertex knows its billboard
+        buffers = [vbo, ibo, self.ctx.buffer(card.tobytes())]
+        inst = InstanceBuffer(self.ctx, floats=CLIPPED_INSTANCE_FLOATS) if self.instanced else None
         # a relit cloud is lit from its lighting atlas from the start: its normal and visibility
         # atlases only pass through the GPU to make it (relight)
         relit = self.relights and cloud.n_billboards > 0
@@ -151,11 +162,13 @@ class BillboardPass:
             texs[-1].filter = (moderngl.LINEAR_MIPMAP_NEAREST, moderngl.LINEAR)
         c = cloud.corners.reshape(-1, 3)
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
-        gpu = GpuCloud([vbo, ibo], texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
-                       bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility)
+        gpu = GpuCloud(buffers, texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
+                       bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility,
+                       hull=np.unique(verts[:, :3].astype(np.float64), axis=0),
+                       card_corners=cloud.corners.astype(np.float64))
         if relit:
             # whole rectangles, not the tight cards: the atlas's mip levels average texels outside a card
-            rv, rt = cloud_vertices(cloud, tight=False)
+            rv, rt, _ = cloud_vertices(cloud, tight=False)
             rvbo, ribo = self.ctx.buffer(rv.tobytes()), self.ctx.buffer(rt.tobytes())
             gpu.relight_buffers = [rvbo, ribo]
             gpu.source = cloud
@@ -227,8 +240,12 @@ class BillboardPass:
 
     def draw(self, gpu: GpuCloud, camera: Camera, light: Light, aspect: float,
              model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, mode: str = "normal",
-             fog: tuple | None = None, debug_color=NO_DEBUG, slice_ramp: tuple | None = None) -> int:
+             fog: tuple | None = None, debug_color=NO_DEBUG, slice_ramp: tuple | None = None,
+             clip_cards=None) -> int:
         """Draw one cloud. ``fog`` is (colour, density per metre); returns the draw calls issued.
+
+        ``clip_cards``: (N,) NDC y below which each billboard is cut off, while GL_CLIP_DISTANCE0
+        is enabled (:mod:`shared.render.hidden_rows`); the first :data:`MAX_CLIPPED_CARDS` only.
 
         ``slice_ramp`` (start, width) metres, slice sets only: each fragment shows by its distance
         from the eye, none before ``start``, all beyond ``start + width`` (the tile's plants fade
@@ -250,6 +267,12 @@ class BillboardPass:
             mode = "relit"
         prog = self._begin(gpu, mode, {**view_uniforms(camera, light, aspect, fog, debug_color, m),
                                         "alpha_cutoff": float(alpha_cutoff), "slice_ramp": ramp})
+        if "clip_cards" in prog:
+            lines = np.full(MAX_CLIPPED_CARDS, NO_CLIP, np.float32)
+            if clip_cards is not None:
+                c = np.asarray(clip_cards, np.float32).ravel()[:MAX_CLIPPED_CARDS]
+                lines[:len(c)] = c
+            prog["clip_cards"].write(lines.tobytes())
         if "m_model_normal" in prog:
             prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
         self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)
@@ -257,13 +280,18 @@ class BillboardPass:
 
     def draw_instances(self, gpu: GpuCloud, instances: np.ndarray, frame_uniforms: dict, mode: str = "normal",
                        debug_color=NO_DEBUG, band_color=(0.0, 0.0, 0.0)) -> int:
-        """Draw ``instances`` (N, 7) rows (x, y, z, scale, cos yaw, sin yaw, alpha threshold) of one cloud."""
+        """Draw ``instances`` (N, 7) rows (x, y, z, scale, cos yaw, sin yaw, alpha threshold) of one
+        cloud, or (N, 24) with each plant's clip line and its first 16 billboards' (NDC y,
+        :mod:`shared.render.hidden_rows`; the billboards' are used when the cloud has at most 16)."""
         if gpu.instances is None:
             raise ValueError("this cloud was uploaded by a BillboardPass without instancing")
+        instances = np.asarray(instances, np.float32)
+        if instances.ndim == 2 and instances.shape[1] == INSTANCE_FLOATS:
+            instances = np.hstack([instances, np.full((len(instances), 1 + CARD_CLIPS), NO_CLIP, np.float32)])
         n = gpu.instances.fill(instances)
         if n == 0:
             return 0
-        self._begin(gpu, mode, {**frame_uniforms, "alpha_cutoff": 0.5,
+        self._begin(gpu, mode, {**frame_uniforms, "alpha_cutoff": 0.5, "card_clips": gpu.quads <= CARD_CLIPS,
                                 "debug_color": tuple(debug_color), "debug_band_color": tuple(band_color)})
         self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices, instances=n)
         return 1
@@ -271,10 +299,12 @@ class BillboardPass:
     def _vao(self, gpu: GpuCloud, mode: str) -> moderngl.VertexArray:
         vao = gpu.vaos.get(mode)
         if vao is None:
-            vbo, ibo = gpu.buffers
+            vbo, ibo = gpu.buffers[:2]
             bindings = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")]
+            if len(gpu.buffers) > 2:
+                bindings.append((gpu.buffers[2], "1f", "in_card"))
             if gpu.instances is not None:
-                bindings.append((gpu.instances.buffer, INSTANCE_LAYOUT, "in_instance", "in_yaw_threshold"))
+                bindings.append((gpu.instances.buffer, CLIPPED_INSTANCE_LAYOUT, *CLIPPED_INSTANCE_NAMES))
             vao = gpu.vaos[mode] = self.ctx.vertex_array(self.programs[mode], bindings, ibo, skip_errors=True)
         return vao
 

@@ -194,7 +194,7 @@ class ShadowMap:
     def _vao(self, g) -> tuple:
         entry = self._vaos.get(id(g))
         if entry is None or entry[2] is not g:
-            vbo, ibo = g.buffers
+            vbo, ibo = g.buffers[:2]
             inst = InstanceBuffer(self.ctx)
             vao = self.ctx.vertex_array(self.prog, [(vbo, "3f 12x 2f", "in_position", "in_texcoord_0"),
                                                     (inst.buffer, INSTANCE_LAYOUT, "in_instance", "in_yaw_threshold")],

@@ -1,0 +1,178 @@
+"""Clip lines from the last frame's depth: the part of each plant and slice tile below them is hidden.
+
+After a frame the renderer reads the bound framebuffer's depth (through a single-sample copy
+when it is multisampled) and keeps the farthest depth of each cell of ``fine`` x ``fine``
+pixels. For the next frame those cells are seen from its camera: as they are when the camera
+has not moved, reprojected when it moved or turned a little (each cell's farthest point moved
+into the new view; what the move uncovers hides nothing), and not at all (nothing clipped) past
+``max_move`` metres or ``max_turn_deg`` degrees, or when the size or the lens changed: then
+the frame is drawn whole and its depth serves the next. Pooled into cells of ``fine * pool``
+pixels, they give each cloud instance and horizon tile its clip line
+(:mod:`shared.render.hidden_rows`).
+"""
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from shared.render.hidden_rows import (NO_CLIP, column_max_table, depth_cells, hidden_below, instance_bounds,
+                                       pool_cells, reproject_cells)
+from shared.render.passes.instances import CARD_CLIPS
+
+
+_IDENTITY = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 0.0]])   # an instance row that leaves a cloud where it is
+
+
+class RowClipper:
+    """Depth cells of the last frame; owns the single-sample copy it reads multisampled targets through."""
+
+    def __init__(self, ctx: moderngl.Context, fine: int = 4, pool: int = 2, margin_px: float = 2.0,
+                 max_move: float = 2.0, max_turn_deg: float = 4.0, min_px: float = 48.0,
+                 min_gain: float = 1.0, backoff: int = 8):
+        self.ctx = ctx
+        # plants whose reach on screen is under this many pixels are drawn unclipped: working out
+        # their lines cost more than their fragments (mixed-300's ferns: 15 ms a frame at 16 px)
+        self.min_px = float(min_px)
+        # a frame whose lines cut less than ``min_gain`` rectangle pixels per screen pixel reads no
+        # depth for the next ``backoff`` frames (the readback is 4 to 5 ms at 1024 x 768)
+        self.min_gain, self.backoff = float(min_gain), int(backoff)
+        self.cut_px = 0.0        # rectangle pixels this frame's lines and hidden objects left out
+        self._skip = 0
+        self.fine, self.pool, self.margin_px = int(fine), int(pool), float(margin_px)
+        self.cell = self.fine * self.pool
+        self.max_move, self.min_cos = float(max_move), float(np.cos(np.radians(max_turn_deg)))
+        self._last = None        # (cells, view_proj, proj, eye, forward, size) of the last frame read
+        self._table = None       # this frame's column_max_table, or None: clip nothing
+        self._view = self._proj = None
+        self._copy = None        # (framebuffer, depth renderbuffer) single-sample, for multisampled targets
+
+    def begin(self, view: np.ndarray, proj: np.ndarray, eye, forward, size) -> bool:
+        """Make this frame's cells from the last frame's; False when there are none to use."""
+        self._view, self._proj = np.asarray(view, np.float64), np.asarray(proj, np.float64)
+        self._table = None
+        self.cut_px = 0.0
+        if self._last is None:
+            return False
+        cells, vp0, proj0, eye0, fwd0, size0 = self._last
+        eye, forward = np.asarray(eye, np.float64), np.asarray(forward, np.float64)
+        if (tuple(size) != size0 or not np.allclose(proj0, self._proj, rtol=1e-6, atol=1e-9)
+                or np.linalg.norm(eye - eye0) > self.max_move or float(forward @ fwd0) < self.min_cos):
+            return False
+        vp = self._vp = self._proj @ self._view
+        if not np.allclose(vp, vp0, rtol=1e-7, atol=1e-9):
+            cells = reproject_cells(cells, vp0, vp)
+        self._table = column_max_table(pool_cells(cells, self.pool))
+        self._height, self._size = size0[1], size0
+        self._eye = eye
+        self._focal = abs(self._proj[1, 1]) * size0[1] / 2   # pixels per metre at 1 m (perspective)
+        return True
+
+    @property
+    def active(self) -> bool:
+        """Whether this frame clips anything."""
+        return self._table is not None
+
+    def instances(self, gpu, rows: np.ndarray) -> np.ndarray:
+        """(N, 7) instance rows of cloud ``gpu`` -> (M, 24): the wholly hidden left out, each with its
+        clip line, or for a cloud of at most 16 billboards each billboard's."""
+        rows = np.asarray(rows, np.float32)
+        if self._table is None or gpu.hull is None or len(rows) == 0:
+            return rows
+        reach = float(np.abs(gpu.bounds).max(axis=0) @ np.abs(gpu.bounds).max(axis=0)) ** 0.5
+        dist = np.linalg.norm(rows[:, :3] - self._eye, axis=1)
+        big = np.flatnonzero(reach * rows[:, 3] * self._focal >= self.min_px * np.maximum(dist, 1e-3))
+        lines = np.full((len(rows), 1 + CARD_CLIPS), NO_CLIP, np.float32)
+        keep = np.ones(len(rows), bool)
+        if len(big):
+            sub = rows[big]
+            cards = gpu.card_corners
+            if cards is not None and 1 < len(cards) <= CARD_CLIPS:
+                # each billboard by its rectangle, all in one call; a plant is hidden when all are
+                k = len(cards)
+                ext, near = instance_bounds(cards.reshape(-1, 3), sub, self._vp, group=4)
+                c, h = hidden_below(self._table, ext.reshape(-1, 4), near.ravel(), self.margin_px, self.cell,
+                                    self._height)
+                lines[big, 1:1 + k] = c.reshape(-1, k)
+                hidden = h.reshape(-1, k).all(axis=1)
+                self._count_cut(ext.reshape(-1, 4), c, h)
+            else:
+                ext, near = instance_bounds(gpu.hull, sub, self._vp)
+                c, hidden = hidden_below(self._table, ext, near, self.margin_px, self.cell, self._height)
+                lines[big, 0] = c
+                self._count_cut(ext, c, hidden)
+            keep[big] = ~hidden
+        return np.hstack([rows, lines])[keep]
+
+    def _count_cut(self, extent: np.ndarray, clip: np.ndarray, hidden: np.ndarray) -> None:
+        x0, x1, y0, y1 = (np.clip(v, -1.0, 1.0) for v in extent.T)
+        top = np.where(hidden, y1, np.clip(clip, -1.0, 1.0))
+        w, h = self._size
+        self.cut_px += float(np.sum(np.maximum(x1 - x0, 0) * np.maximum(top - y0, 0))) * w * h / 4
+
+    def tiles(self, gpus: list) -> tuple[list, np.ndarray]:
+        """Clouds drawn in world space (horizon tiles): ([(K,) clip line of each billboard], wholly
+        hidden (N,)); a tile is hidden when all its billboards are."""
+        n = len(gpus)
+        if self._table is None or n == 0:
+            return [None] * n, np.zeros(n, bool)
+        cards = [g.card_corners if g.card_corners is not None else np.full((1, 4, 3), np.nan) for g in gpus]
+        counts = np.array([len(c) for c in cards])
+        ext, near = instance_bounds(np.concatenate(cards).reshape(-1, 3), _IDENTITY, self._vp, group=4)
+        clip, hidden = hidden_below(self._table, ext[0], near[0], self.margin_px, self.cell, self._height)
+        self._count_cut(ext[0], clip, hidden)
+        edges = np.concatenate([[0], np.cumsum(counts)])
+        lines = [clip[a:b] for a, b in zip(edges[:-1], edges[1:])]
+        whole = np.array([bool(hidden[a:b].all()) for a, b in zip(edges[:-1], edges[1:])])
+        return lines, whole
+
+    def end(self, camera_eye, camera_forward) -> None:
+        """Read the finished frame's depth from the bound framebuffer for the next frame (unless the
+        last lines cut too little: then none for ``backoff`` frames)."""
+        fbo = self.ctx.fbo
+        size = tuple(fbo.size)
+        if self._skip > 0:
+            self._skip -= 1
+            self._last = None
+            return
+        if self._table is not None and self.cut_px < self.min_gain * size[0] * size[1]:
+            self._skip = self.backoff
+            self._last = None
+            return
+        src = fbo
+        if fbo.samples:
+            if self._copy is None or self._copy[1].size != size:
+                self._release_copy()
+                # moderngl blits colour with depth, so the copy has colour attachments like the source's
+                depth = self.ctx.depth_renderbuffer(size)
+                colors = [self.ctx.renderbuffer(size, 4) for _ in fbo.color_attachments]
+                self._copy = (self.ctx.framebuffer(colors, depth), depth, *colors)
+            self.ctx.copy_framebuffer(self._copy[0], fbo)
+            src = self._copy[0]
+        try:
+            raw = src.read(viewport=(0, 0, *size), components=1, attachment=-1, dtype="f4")
+        except moderngl.Error:
+            self._last = None      # a framebuffer without depth: nothing to clip by
+            return
+        finally:
+            if src is not fbo:
+                fbo.use()
+        depth = np.frombuffer(raw, np.float32).reshape(size[1], size[0])
+        self._last = (depth_cells(depth, self.fine), self._proj @ self._view, self._proj,
+                      np.asarray(camera_eye, np.float64), np.asarray(camera_forward, np.float64), size)
+
+    def forget(self) -> None:
+        """Drop the last frame's depth and this frame's cells (and any backoff): nothing is clipped
+        until a frame is read again."""
+        self._last = self._table = None
+        self._skip = 0
+
+    def _release_copy(self) -> None:
+        if self._copy is not None:
+            for obj in self._copy:
+                obj.release()
+            self._copy = None
+
+    def release(self) -> None:
+        """Release the single-sample copy."""
+        self._release_copy()
+        self._last = None
