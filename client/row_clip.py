@@ -38,6 +38,7 @@ class RowClipper:
         self.min_gain, self.backoff = float(min_gain), int(backoff)
         self.cut_px = 0.0        # rectangle pixels this frame's lines and hidden objects left out
         self._skip = 0
+        self._unreadable = False
         self.fine, self.pool, self.margin_px = int(fine), int(pool), float(margin_px)
         self.cell = self.fine * self.pool
         self.max_move, self.min_cos = float(max_move), float(np.cos(np.radians(max_turn_deg)))
@@ -138,20 +139,29 @@ class RowClipper:
             self._skip = self.backoff
             self._last = None
             return
+        if self._unreadable:
+            return
+        if fbo.glo != 0 and fbo.depth_attachment is None:
+            # a target without a depth buffer (GL reads it as zeros: everything would look hidden);
+            # a window's default framebuffer has one (glfw's default 24 bits)
+            self._last, self._unreadable = None, True
+            return
         src = fbo
-        if fbo.samples:
-            if self._copy is None or self._copy[1].size != size:
-                self._release_copy()
-                # moderngl blits colour with depth, so the copy has colour attachments like the source's
-                depth = self.ctx.depth_renderbuffer(size)
-                colors = [self.ctx.renderbuffer(size, 4) for _ in fbo.color_attachments]
-                self._copy = (self.ctx.framebuffer(colors, depth), depth, *colors)
-            self.ctx.copy_framebuffer(self._copy[0], fbo)
-            src = self._copy[0]
         try:
+            if fbo.samples:
+                if self._copy is None or self._copy[1].size != size:
+                    self._release_copy()
+                    # moderngl blits colour with depth, so the copy has colour attachments like the
+                    # source's (a window's default framebuffer lists none: it has one)
+                    depth = self.ctx.depth_renderbuffer(size)
+                    colors = [self.ctx.renderbuffer(size, 4) for _ in (fbo.color_attachments or [None])]
+                    self._copy = (self.ctx.framebuffer(colors, depth), depth, *colors)
+                self.ctx.copy_framebuffer(self._copy[0], fbo)
+                src = self._copy[0]
             raw = src.read(viewport=(0, 0, *size), components=1, attachment=-1, dtype="f4")
         except moderngl.Error:
-            self._last = None      # a framebuffer without depth: nothing to clip by
+            # a framebuffer without a depth buffer to read (or copy): draw everything whole from now on
+            self._last, self._unreadable = None, True
             return
         finally:
             if src is not fbo:
@@ -161,10 +171,11 @@ class RowClipper:
                       np.asarray(camera_eye, np.float64), np.asarray(camera_forward, np.float64), size)
 
     def forget(self) -> None:
-        """Drop the last frame's depth and this frame's cells (and any backoff): nothing is clipped
-        until a frame is read again."""
+        """Drop the last frame's depth and this frame's cells (and any backoff, or a target found
+        unreadable): nothing is clipped until a frame is read again."""
         self._last = self._table = None
         self._skip = 0
+        self._unreadable = False
 
     def _release_copy(self) -> None:
         if self._copy is not None:

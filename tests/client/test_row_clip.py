@@ -157,3 +157,20 @@ def test_a_cloud_drawn_whole_is_cut_card_by_card(gl_ctx, hazel_clouds):
     one[0] = 1.0  # the first billboard wholly cut
     assert 0 < (render(one) > 0).sum() < (whole > 0).sum()
     bp.release_all()
+
+
+def test_a_target_without_depth_draws_everything_whole(gl_ctx, renderer):
+    f = frame(1)
+    color = gl_ctx.renderbuffer(SIZE, 4)
+    fbo = gl_ctx.framebuffer([color])
+    opt = RenderOptions(clip_hidden=True, **OPT)
+    try:
+        for _ in range(2):
+            fbo.use()
+            fbo.clear(0, 0, 0, 1)
+            st = renderer.draw(f, CAM, Light(), 1.0, opt)
+        assert not renderer.row_clip.active and st.clipped == {"plants": 0, "horizon": 0}
+    finally:
+        renderer.row_clip.forget()
+        fbo.release()
+        color.release()
