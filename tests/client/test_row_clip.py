@@ -11,29 +11,14 @@ from server.bake.cloud_baker import build_cloud
 from shared.cloud.params import CHAIN_OVERRIDES
 from shared.gl.target import OffscreenTarget
 from shared.plant.generator import generate
-from shared.plant.model import BARK, Material, PlantModel
 from shared.render.camera import Camera
 from shared.render.lighting import Light
 from shared.render.passes.billboards import BillboardPass
-from shared.render.passes.view import view_uniforms
+from tests.client.test_crossfade import ellipsoid as boulder  # an opaque wall that hides the plants' lower parts
 
 SIZE = (192, 192)
 CAM = Camera(position=(0.0, 1.5, 10.0), target=(0.0, 1.5, 0.0), fov=40, near=0.1, far=100)
 OPT = dict(terrain=False, far=False, horizon=False, fog_density=0.0, shadows=False, occlusion=False)
-
-
-def boulder() -> PlantModel:
-    """An opaque ellipsoid: the wall that hides the plants' lower parts."""
-    import trimesh
-    s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
-    s.apply_scale([1.0, 0.85, 0.7])
-    s.apply_translation([0, 1.5, 0])
-    tex = np.full((8, 8, 4), 255, np.uint8)
-    tex[..., :3] = (120, 110, 100)
-    n = len(s.faces)
-    return PlantModel(positions=s.vertices, normals=s.vertex_normals, uvs=np.zeros((len(s.vertices), 2)),
-                      triangles=s.faces, material=np.zeros(n), branch=np.zeros(n), parent=[-1], level=[0],
-                      base=[[0, 0, 0]], axis=[[0, 1, 0]], materials=(Material("bark", BARK, tex),))
 
 
 @pytest.fixture(scope="module")
