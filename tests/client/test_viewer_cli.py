@@ -181,11 +181,12 @@ def test_the_servers_reason_is_its_error_line_or_its_exception(tmp_path):
     assert log_reason(log) is None and log_reason(tmp_path / "missing.log") is None
 
 
-@pytest.mark.parametrize("flags, shadows, surfaces", [([], True, False), (["--no-shadows"], False, False),
-                                                       (["--surfaces"], True, True)])
-def test_no_shadows_and_surfaces_flags(flags, shadows, surfaces, monkeypatch):
+@pytest.mark.parametrize("flags, shadows, surfaces, clip", [([], True, False, True), (["--no-shadows"], False, False, True),
+                                                             (["--surfaces"], True, True, True),
+                                                             (["--no-clip"], True, False, False)])
+def test_no_shadows_and_surfaces_flags(flags, shadows, surfaces, clip, monkeypatch):
     seen = {}
     monkeypatch.setattr(cli, "wait_for_server", lambda url, wait: None)
     monkeypatch.setattr(cli, "run", lambda args, url, out, beat: 0 if seen.setdefault("opt", cli.render_options(args)) else 1)
     assert cli.main(["--server", "127.0.0.1:9", "--headless", *flags]) == 0
-    assert seen["opt"].shadows is shadows and seen["opt"].surfaces is surfaces
+    assert seen["opt"].shadows is shadows and seen["opt"].surfaces is surfaces and seen["opt"].clip_hidden is clip
