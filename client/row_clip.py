@@ -45,7 +45,7 @@ class RowClipper:
         self._last = None        # (cells, view_proj, proj, eye, forward, size) of the last frame read
         self._table = None       # this frame's column_max_table, or None: clip nothing
         self._view = self._proj = None
-        self._copy = None        # (framebuffer, depth renderbuffer) single-sample, for multisampled targets
+        self._copy = None        # (framebuffer, depth renderbuffer, colour renderbuffers): single-sample, for multisampled targets
 
     def begin(self, view: np.ndarray, proj: np.ndarray, eye, forward, size) -> bool:
         """Make this frame's cells from the last frame's; False when there are none to use."""
