@@ -92,7 +92,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
             m = c.projection(aspect) @ c.view()
             frame, py_ms = timed_py(lambda: client.scene.frame(c.position, m, focal, hidden, boxes))
             target.use(clear=(0, 0, 0, 1))
-            return client.renderer.draw(frame, cam if c is cam else c, light, aspect, o), py_ms
+            return client.renderer.draw(frame, c, light, aspect, o), py_ms
 
         # --motion: the frame before each timed one is drawn ``motion`` metres back along the view, as
         # in flight; what the renderer keeps from its last frame (occlusion queries, depth for clip

@@ -32,10 +32,26 @@ _FACES = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5,
                    [3, 6, 2], [3, 7, 6], [0, 4, 7], [0, 7, 3], [1, 2, 6], [1, 6, 5]], "u4")
 
 
+# What the renderer keeps from the last frame (these queries, the depth for clip lines in
+# client/row_clip.py) is used only while the camera stays this near where it was.
+MAX_MOVE = 2.0        # metres
+MAX_TURN_DEG = 4.0
+
+
+def camera_stayed(then, position, forward, max_move: float = MAX_MOVE, min_cos: float | None = None) -> bool:
+    """Whether a camera at ``position`` looking along ``forward`` is within ``max_move`` metres and
+    an angle of cosine ``min_cos`` (default: MAX_TURN_DEG) of ``then``, a (position, forward) pair or None."""
+    if then is None:
+        return False
+    min_cos = float(np.cos(np.radians(MAX_TURN_DEG))) if min_cos is None else min_cos
+    return bool(np.linalg.norm(np.asarray(position, np.float64) - then[0]) <= max_move
+                and float(np.dot(forward, then[1])) >= min_cos)
+
+
 class OcclusionCuller:
     """Box queries for tiles; owns its program, cube and queries (released by :meth:`release`)."""
 
-    def __init__(self, ctx: moderngl.Context, max_move: float = 2.0, max_turn_deg: float = 4.0):
+    def __init__(self, ctx: moderngl.Context, max_move: float = MAX_MOVE, max_turn_deg: float = MAX_TURN_DEG):
         self.ctx = ctx
         self.prog = load_program(ctx, "occlusion.vert", "occlusion.frag")
         self.vbo = ctx.buffer(_CUBE.tobytes())
@@ -99,9 +115,7 @@ class OcclusionCuller:
         """Instance tiles the previous frame's queries found hidden, if the camera stayed put."""
         pending, self._pending = self._pending, []
         hidden = set()
-        still = self._camera is not None and (
-            np.linalg.norm(np.asarray(position) - self._camera[0]) <= self.max_move
-            and float(np.dot(forward, self._camera[1])) >= self.min_cos)
+        still = camera_stayed(self._camera, position, forward, self.max_move, self.min_cos)
         for ref, q in pending:
             if still and q.samples == 0:
                 hidden.add(ref)

@@ -16,8 +16,10 @@ import moderngl
 import numpy as np
 
 from shared.render.hidden_rows import (NO_CLIP, column_max_table, depth_cells, hidden_below, instance_bounds,
-                                       pool_cells, reproject_cells)
+                                       reproject_cells)
 from shared.render.passes.instances import CARD_CLIPS
+
+from .occlusion import MAX_MOVE, MAX_TURN_DEG, camera_stayed
 
 
 _IDENTITY = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 0.0]])   # an instance row that leaves a cloud where it is
@@ -27,7 +29,7 @@ class RowClipper:
     """Depth cells of the last frame; owns the single-sample copy it reads multisampled targets through."""
 
     def __init__(self, ctx: moderngl.Context, fine: int = 4, pool: int = 2, margin_px: float = 2.0,
-                 max_move: float = 2.0, max_turn_deg: float = 4.0, min_px: float = 48.0,
+                 max_move: float = MAX_MOVE, max_turn_deg: float = MAX_TURN_DEG, min_px: float = 48.0,
                  min_gain: float = 1.0, backoff: int = 8):
         self.ctx = ctx
         # plants whose reach on screen is under this many pixels are drawn unclipped: working out
@@ -42,27 +44,27 @@ class RowClipper:
         self.fine, self.pool, self.margin_px = int(fine), int(pool), float(margin_px)
         self.cell = self.fine * self.pool
         self.max_move, self.min_cos = float(max_move), float(np.cos(np.radians(max_turn_deg)))
-        self._last = None        # (cells, view_proj, proj, eye, forward, size) of the last frame read
+        self._last = None        # (cells, view_proj, proj, (eye, forward), size) of the last frame read
         self._table = None       # this frame's column_max_table, or None: clip nothing
-        self._view = self._proj = None
+        self._view = self._proj = self._vp = None
         self._copy = None        # (framebuffer, depth renderbuffer, colour renderbuffers): single-sample, for multisampled targets
 
     def begin(self, view: np.ndarray, proj: np.ndarray, eye, forward, size) -> bool:
         """Make this frame's cells from the last frame's; False when there are none to use."""
         self._view, self._proj = np.asarray(view, np.float64), np.asarray(proj, np.float64)
+        vp = self._vp = self._proj @ self._view
         self._table = None
         self.cut_px = 0.0
         if self._last is None:
             return False
-        cells, vp0, proj0, eye0, fwd0, size0 = self._last
-        eye, forward = np.asarray(eye, np.float64), np.asarray(forward, np.float64)
+        cells, vp0, proj0, then, size0 = self._last
+        eye = np.asarray(eye, np.float64)
         if (tuple(size) != size0 or not np.allclose(proj0, self._proj, rtol=1e-6, atol=1e-9)
-                or np.linalg.norm(eye - eye0) > self.max_move or float(forward @ fwd0) < self.min_cos):
+                or not camera_stayed(then, eye, forward, self.max_move, self.min_cos)):
             return False
-        vp = self._vp = self._proj @ self._view
         if not np.allclose(vp, vp0, rtol=1e-7, atol=1e-9):
             cells = reproject_cells(cells, vp0, vp)
-        self._table = column_max_table(pool_cells(cells, self.pool))
+        self._table = column_max_table(depth_cells(cells, self.pool))
         self._height, self._size = size0[1], size0
         self._eye = eye
         self._focal = abs(self._proj[1, 1]) * size0[1] / 2   # pixels per metre at 1 m (perspective)
@@ -77,7 +79,9 @@ class RowClipper:
         """(N, 7) instance rows of cloud ``gpu`` -> (M, 24): the wholly hidden left out, each with its
         clip line, or for a cloud of at most 16 billboards each billboard's."""
         rows = np.asarray(rows, np.float32)
-        if self._table is None or gpu.hull is None or len(rows) == 0:
+        cards = gpu.card_corners
+        by_card = cards is not None and len(cards) <= CARD_CLIPS   # as billboard.vert's card_clips
+        if self._table is None or len(rows) == 0 or (not by_card and gpu.hull is None):
             return rows
         reach = float(np.abs(gpu.bounds).max(axis=0) @ np.abs(gpu.bounds).max(axis=0)) ** 0.5
         dist = np.linalg.norm(rows[:, :3] - self._eye, axis=1)
@@ -86,8 +90,7 @@ class RowClipper:
         keep = np.ones(len(rows), bool)
         if len(big):
             sub = rows[big]
-            cards = gpu.card_corners
-            if cards is not None and 1 < len(cards) <= CARD_CLIPS:
+            if by_card:
                 # each billboard by its rectangle, all in one call; a plant is hidden when all are
                 k = len(cards)
                 ext, near = instance_bounds(cards.reshape(-1, 3), sub, self._vp, group=4)
@@ -167,8 +170,8 @@ class RowClipper:
             if src is not fbo:
                 fbo.use()
         depth = np.frombuffer(raw, np.float32).reshape(size[1], size[0])
-        self._last = (depth_cells(depth, self.fine), self._proj @ self._view, self._proj,
-                      np.asarray(camera_eye, np.float64), np.asarray(camera_forward, np.float64), size)
+        self._last = (depth_cells(depth, self.fine), self._vp, self._proj,
+                      (np.asarray(camera_eye, np.float64), np.asarray(camera_forward, np.float64)), size)
 
     def forget(self) -> None:
         """Drop the last frame's depth and this frame's cells (and any backoff, or a target found

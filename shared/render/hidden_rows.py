@@ -57,11 +57,6 @@ def depth_cells(depth: np.ndarray, cell: int) -> np.ndarray:
     return depth.reshape(nr, cell, w if w == nc * cell else nc * cell).max(axis=1).reshape(nr, nc, cell).max(axis=2)
 
 
-def pool_cells(cells: np.ndarray, k: int) -> np.ndarray:
-    """(nr, nc) -> (ceil(nr / k), ceil(nc / k)): the farthest of each k x k block (edges pad far)."""
-    return depth_cells(cells, k) if k > 1 else np.asarray(cells, np.float32)
-
-
 def reproject_cells(cells: np.ndarray, before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """Cells of one view's depth as another view sees them: (nr, nc) -> (nr, nc).
 
@@ -157,9 +152,6 @@ def hidden_below(table: np.ndarray, extent: np.ndarray, nearest: np.ndarray,
     return clip, hidden
 
 
-CORNERS = np.array(list(np.ndindex(2, 2, 2)))   # (8, 3) picks of lo / hi per axis
-
-
 def _rect_and_depth(clip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(..., J, 4) clip coordinates of J points -> ((..., 4) NDC x0, x1, y0, y1 of their
     rectangle, (...) window depth of the nearest), NaN where a point is not in front of the eye."""
@@ -221,12 +213,3 @@ def instance_bounds(points: np.ndarray, rows: np.ndarray, view_proj: np.ndarray,
     clip = s * (cos * a[None] + sin * b[None] + c[None]) + base[:, None, :]
     extent, nearest = _rect_and_depth(clip.reshape(n, -1, g, 4))
     return (extent[:, 0], nearest[:, 0]) if group is None else (extent, nearest)
-
-
-def box_bounds(boxes: np.ndarray, view_proj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Screen rectangles and nearest depths of world-space boxes: (N, 2, 3) -> ((N, 4), (N,)),
-    each box by its 8 corners (as :func:`instance_bounds`)."""
-    boxes = np.asarray(boxes, np.float64).reshape(-1, 2, 3)
-    corners = boxes[:, CORNERS, [0, 1, 2]]                                       # (N, 8, 3)
-    m = np.asarray(view_proj, np.float64)
-    return _rect_and_depth(transform(corners, m))

@@ -32,7 +32,7 @@ class GpuCloud:
     ``vaos``: one vertex array per lighting mode's program, made when first drawn.
     """
 
-    buffers: list
+    buffers: list                     # vertex buffer, index buffer, each vertex's billboard index
     textures: list
     n_indices: int
     materials: dict
@@ -40,7 +40,7 @@ class GpuCloud:
     instances: InstanceBuffer | None = None
     vaos: dict = field(default_factory=dict)
     bounds: np.ndarray | None = None  # (2, 3) box of the quads, in the cloud's frame
-    hull: np.ndarray | None = None    # (V, 3) the cards' corners, in the cloud's frame (its nearest point is one)
+    hull: np.ndarray | None = None    # (V, 3) the cards' corners, in the cloud's frame (instanced, > 16 billboards)
     card_corners: np.ndarray | None = None  # (N, 4, 3) each billboard's rectangle, in the cloud's frame
     two_sided: bool = False           # a back colour atlas (texture 3) for quads seen from behind
     has_visibility: bool = False      # a baked visibility atlas (texture 4)
@@ -164,7 +164,10 @@ class BillboardPass:
         box = np.stack([c.min(0), c.max(0)]).astype(np.float64) if len(c) else np.zeros((2, 3))
         gpu = GpuCloud(buffers, texs, tris.size, cloud.meta.get("materials", {}), cloud.n_billboards, inst,
                        bounds=box, two_sided=cloud.two_sided, has_visibility=cloud.has_visibility,
-                       hull=np.unique(verts[:, :3].astype(np.float64), axis=0),
+                       # a plant's clip line needs its nearest point: one of these, where its billboards
+                       # are too many to have a line each (client/row_clip.py)
+                       hull=np.unique(verts[:, :3].astype(np.float64), axis=0)
+                       if self.instanced and cloud.n_billboards > CARD_CLIPS else None,
                        card_corners=cloud.corners.astype(np.float64))
         if relit:
             # whole rectangles, not the tight cards: the atlas's mip levels average texels outside a card
@@ -299,10 +302,8 @@ class BillboardPass:
     def _vao(self, gpu: GpuCloud, mode: str) -> moderngl.VertexArray:
         vao = gpu.vaos.get(mode)
         if vao is None:
-            vbo, ibo = gpu.buffers[:2]
-            bindings = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0")]
-            if len(gpu.buffers) > 2:
-                bindings.append((gpu.buffers[2], "1f", "in_card"))
+            vbo, ibo, card = gpu.buffers
+            bindings = [(vbo, "3f 3f 2f", "in_position", "in_normal", "in_texcoord_0"), (card, "1f", "in_card")]
             if gpu.instances is not None:
                 bindings.append((gpu.instances.buffer, CLIPPED_INSTANCE_LAYOUT, *CLIPPED_INSTANCE_NAMES))
             vao = gpu.vaos[mode] = self.ctx.vertex_array(self.programs[mode], bindings, ibo, skip_errors=True)
