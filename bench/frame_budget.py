@@ -87,16 +87,18 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         vp = cam.projection(aspect) @ cam.view()
 
         def lod(o=opt, c=cam):
-            hidden = client.renderer.hidden_tiles(c, o)  # last frame's occlusion queries
             boxes = client.renderer.surface_boxes() if o.surfaces else None
             m = c.projection(aspect) @ c.view()
-            frame, py_ms = timed_py(lambda: client.scene.frame(c.position, m, focal, hidden, boxes))
+
+            def split():  # the occlusion test of the middle ring's tiles is the scene's Python
+                return client.scene.frame(c.position, m, focal, client.renderer.occluded(c, aspect, o), boxes)
+            frame, py_ms = timed_py(split)
             target.use(clear=(0, 0, 0, 1))
             return client.renderer.draw(frame, c, light, aspect, o), py_ms
 
         # --motion: the frame before each timed one is drawn ``motion`` metres back along the view, as
-        # in flight; what the renderer keeps from its last frame (occlusion queries, depth for clip
-        # lines) then comes from another camera, as it would
+        # in flight; what the renderer keeps from its last frame (depth for clip
+        # lines and occlusion) then comes from another camera, as it would
         back = (Camera(cam.position - motion * cam.forward, cam.target - motion * cam.forward, cam.up, cam.fov,
                        cam.near, cam.far) if motion > 0 else None)
 
@@ -108,7 +110,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         if shadows:  # the same frame without shadows, side by side: the receivers' share of the frame
             lod(unshadowed)
             _, plain_wall, plain_cpu = timed(ctx, lambda: lod(unshadowed))
-        lod()  # warm: first uploads of instance buffers, and occlusion queries for the next frame
+        lod()  # warm: first uploads of instance buffers, and depth for the next frame
         # the median of ``repeat`` timings: on a shared 2-core machine one timing of a frame
         # varied by 1.3x from run to run (7.0 to 8.8 fps on the same code)
         times = [step() for _ in range(repeat)]
@@ -119,14 +121,14 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
             lod(c=back)
         client.renderer.shadow_map.invalidate()  # the profiled frame pays for a fresh shadow map
         target.use(clear=(0, 0, 0, 1))
-        client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.hidden_tiles(cam, opt),
+        client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.occluded(cam, aspect, opt),
                                                 client.renderer.surface_boxes() if opt.surfaces else None),
                              cam, light, aspect, opt, profiler=prof)
         passes.append({k: vars(v).copy() for k, v in prof.passes.items()})
         # per screen pixel: the shadow map's fragments are its own texels', not the screen's
         screen = {k: v for k, v in prof.passes.items() if k not in ("shadow", "relight")}
         frags = sum(max(v.fragments, 0) for v in screen.values())
-        passed = sum(max(v.passed, 0) for v in screen.values())  # passes with box queries count none
+        passed = sum(max(v.passed, 0) for v in screen.values())
         quads = sum(v.triangles for k, v in screen.items() if k not in ("geometry", "terrain", "sky")) // 2
         row = {"world": name, "size": f"{w}x{h}", "frame": i, "wall_ms": wall, "cpu_ms": cpu, "python_ms": py_ms,
                "draw_calls": st.draw_calls, "quads": quads, "triangles": st.triangles,

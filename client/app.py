@@ -193,8 +193,8 @@ class ForestClient:
 
     def render(self, camera: Camera, light: Light, aspect: float, options: RenderOptions, focal_px: float):
         """Draw the current scene into the bound framebuffer; returns the renderer's FrameStats."""
-        hidden = self.renderer.hidden_tiles(camera, options)
-        frame = self.scene.frame(camera.position, camera.projection(aspect) @ camera.view(), focal_px, hidden,
+        occluded = self.renderer.occluded(camera, aspect, options)
+        frame = self.scene.frame(camera.position, camera.projection(aspect) @ camera.view(), focal_px, occluded,
                                  self.renderer.surface_boxes() if options.surfaces else None)
         stats = self.renderer.draw(frame, camera, light, aspect, options)
         stats.plants = frame.plants

@@ -61,26 +61,20 @@ class PassProfiler:
         self.passes = {}
 
     @contextmanager
-    def section(self, name: str, count_passed: bool = True):
-        """Measure the GL work issued inside the block; yields the pass's :class:`PassCost`.
-
-        ``count_passed=False`` for a pass that runs occlusion queries of its own (GL allows
-        one at a time); its ``passed`` is then -1.
-        """
+    def section(self, name: str):
+        """Measure the GL work issued inside the block; yields the pass's :class:`PassCost`."""
         cost = self.passes.setdefault(name, PassCost())
         self.ctx.finish()
         w0, c0 = time.perf_counter(), time.process_time()
         lib, q = self._lib, self._queries
         if lib is not None:
             lib.glBeginQuery(GL_FRAGMENT_SHADER_INVOCATIONS, q[0])
-            if count_passed:
-                lib.glBeginQuery(GL_SAMPLES_PASSED, q[1])
+            lib.glBeginQuery(GL_SAMPLES_PASSED, q[1])
         try:
             yield cost
         finally:
             if lib is not None:
-                if count_passed:
-                    lib.glEndQuery(GL_SAMPLES_PASSED)
+                lib.glEndQuery(GL_SAMPLES_PASSED)
                 lib.glEndQuery(GL_FRAGMENT_SHADER_INVOCATIONS)
             self.ctx.finish()
             cost.wall_ms += (time.perf_counter() - w0) * 1e3
@@ -89,11 +83,8 @@ class PassProfiler:
                 r = ctypes.c_uint64()
                 lib.glGetQueryObjectui64v(q[0], GL_QUERY_RESULT, ctypes.byref(r))
                 cost.fragments += int(r.value)
-                if count_passed:
-                    lib.glGetQueryObjectui64v(q[1], GL_QUERY_RESULT, ctypes.byref(r))
-                    cost.passed += int(r.value)
-                else:
-                    cost.passed = -1
+                lib.glGetQueryObjectui64v(q[1], GL_QUERY_RESULT, ctypes.byref(r))
+                cost.passed += int(r.value)
             else:
                 cost.fragments = cost.passed = -1
 
@@ -108,6 +99,6 @@ class NoProfiler:
     """The default: sections cost nothing and record into a throwaway PassCost."""
 
     @contextmanager
-    def section(self, name: str, count_passed: bool = True):
+    def section(self, name: str):
         """A no-op section yielding a throwaway PassCost."""
         yield PassCost()

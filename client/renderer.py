@@ -11,7 +11,7 @@ calls are about far + horizon + terrain tiles + 4 x species + 1.
 """
 from __future__ import annotations
 
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import moderngl
@@ -33,7 +33,6 @@ from shared.render.passes.surfaces import SurfacePass
 from shared.render.passes.terrain import TerrainPass
 from shared.render.passes.view import NO_DEBUG, view_uniforms
 
-from .occlusion import OcclusionCuller
 from .row_clip import RowClipper
 from .profiler import NoProfiler
 
@@ -73,7 +72,7 @@ class RenderOptions:
     terrain: bool = True
     lighting: str = "normal"      # normal | prelit | color
     debug_lod: bool = False
-    occlusion: bool = True        # skip far, horizon and middle-ring tiles the depth buffer hides
+    occlusion: bool = True        # skip far and middle-ring tiles the last frame's depth hides (client/row_clip.py)
     # cut off the part of each cloud plant and horizon tile below the rows the last frame's depth
     # hides there (client/row_clip.py): seen across a canopy, every crown's lower part
     clip_hidden: bool = True
@@ -96,7 +95,7 @@ class FrameStats:
     plants: dict = field(default_factory=lambda: {"near": 0, "band": 0, "middle": 0})
     tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "surface": 0, "terrain": 0})
     # cloud plants and horizon tiles left out as wholly hidden by the last frame's depth (client/row_clip.py)
-    clipped: dict = field(default_factory=lambda: {"plants": 0, "horizon": 0})
+    clipped: dict = field(default_factory=lambda: {"plants": 0, "horizon": 0, "far": 0, "middle": 0})
 
 
 class _Counter:
@@ -131,8 +130,8 @@ class ForestRenderer:
         self.surface_pass = SurfacePass(ctx)
         self.far_pass: FarTilePass | None = None
         self.surface_source: FarTilePass | None = None   # the species clouds canopy surfaces bake from
-        self.culler = OcclusionCuller(ctx)
         self.row_clip = RowClipper(ctx)
+        self._depth_key = None   # the camera this frame's depth cells were made for
         self.shadow_map = ShadowMap(ctx)
         self.sky_prog = load_program(ctx, "sky.vert", "sky.frag")
         self.sky_vao = ctx.vertex_array(self.sky_prog, [])
@@ -263,11 +262,9 @@ class ForestRenderer:
         ctx.depth_func = "<="
         ctx.disable(moderngl.CULL_FACE)
         mode = opt.lighting if opt.lighting in LIGHTING_MODES else "normal"
-        view, proj = camera.view(), camera.projection(aspect)
-        if opt.clip_hidden:  # this frame's lines, from the last frame's depth (none when there is none to use)
-            self.row_clip.begin(view, proj, camera.position, camera.forward, ctx.fbo.size)
-        else:
-            self.row_clip.forget()
+        self._begin_depth(camera, aspect, opt)
+        st.clipped["middle"] = getattr(frame, "occluded", 0)
+        clip = opt.clip_hidden and self.row_clip.active
         with prof.section("shadow") as cost:
             common.update(self._shadows(frame, camera, light, opt, _Counter(st, cost)))
         with prof.section("geometry") as cost:
@@ -288,45 +285,40 @@ class ForestRenderer:
                     if g is not None:
                         count.add(self.surface_pass.draw(g, share, camera.position), g.n_indices // 3)
                         st.tiles["surface"] += 1
-        occlude = opt.occlusion
-        if occlude:
-            self.culler.begin(common)
-        eye = np.asarray(camera.position, np.float64)
-        with prof.section("far", count_passed=not occlude) as cost:
+        with prof.section("far") as cost:
             count = _Counter(st, cost)
             if opt.far and self.far_pass is not None and frame.far:
                 self.far_pass.begin(camera, light, aspect, mode=mode, fog=fog, debug_color=dbg("far"))
-                for key, threshold in frame.far:
-                    g = self.far.get(key)
-                    if g is not None:
-                        q = self.culler.box_query(g.bounds, eye) if occlude else None
-                        with q.crender if q is not None else nullcontext():
-                            count.add(self.far_pass.draw(g, threshold), g.n_indices // 3)
-                        self.culler.recycle(q)
+                drawn = [(threshold, g) for key, threshold in frame.far if (g := self.far.get(key)) is not None]
+                hidden = (self.row_clip.boxes(*np.array([g.bounds for _, g in drawn]).transpose(1, 0, 2))
+                          if opt.occlusion and drawn else np.zeros(len(drawn), bool))
+                st.clipped["far"] += int(hidden.sum())
+                for (threshold, g), h in zip(drawn, hidden):
+                    if not h:
+                        count.add(self.far_pass.draw(g, threshold), g.n_indices // 3)
                         st.tiles["far"] += 1
         with prof.section("relight"):
             if opt.horizon and mode == "normal":
                 todo = self.stale_lighting(frame, light, opt.relight_per_frame)
                 for g in todo:
                     self.horizon_pass.relight(g, light)
-        with prof.section("horizon", count_passed=not occlude) as cost:
+        with prof.section("horizon") as cost:
             count = _Counter(st, cost)
             if opt.horizon:
                 drawn = [(key, threshold, g) for key, threshold in frame.horizon
                          if (g := self.horizon.get(key)) is not None]
-                clips, hidden = self.row_clip.tiles([g for _, _, g in drawn])
+                clips, hidden = (self.row_clip.tiles([g for _, _, g in drawn]) if clip
+                                 else ([None] * len(drawn), np.zeros(len(drawn), bool)))
                 st.clipped["horizon"] += int(hidden.sum())
                 for (key, threshold, g), lines, h in zip(drawn, clips, hidden):
                     if not h:
-                        q = self.culler.box_query(g.bounds, eye) if occlude else None
-                        with q.crender if q is not None else nullcontext(), clip_distance(ctx, lines):
+                        with clip_distance(ctx, lines):
                             count.add(self.horizon_pass.draw(g, camera, light, aspect, alpha_cutoff=threshold,
                                                              mode="color" if mode == "prelit" else mode,
                                                              fog=fog, debug_color=dbg("horizon"),
                                                              slice_ramp=frame.slice_ramp if key in frame.sliced else None,
                                                              clip_cards=lines),
                                       g.n_indices // 3)
-                        self.culler.recycle(q)
                         st.tiles["horizon"] += 1
         with prof.section("terrain") as cost:
             count = _Counter(st, cost)
@@ -346,12 +338,10 @@ class ForestRenderer:
                                          "zenith_color": opt.zenith_color, "sun_dir": tuple(light.sun_dir)})
             self.sky_vao.render(moderngl.TRIANGLES, vertices=3)
             _Counter(st, cost).add(1, 1)
-        if occlude:
-            with prof.section("occlusion", count_passed=False):  # the view was set before the far tiles
-                self.culler.query_tiles(frame.middle, camera.position, camera.forward)
-        if opt.clip_hidden:
+        if opt.clip_hidden or opt.occlusion:
             with prof.section("depth readback"):
                 self.row_clip.end(camera.position, camera.forward)
+        self._depth_key = None   # the next frame's cells come from this frame's depth
         ctx.depth_func = "<"
         return st
 
@@ -375,11 +365,26 @@ class ForestRenderer:
         count.add(*self.shadow_map.draw(fit, casters.key, clouds))
         return self.shadow_map.uniforms()
 
-    def hidden_tiles(self, camera: Camera, opt: RenderOptions) -> set:
-        """Middle-ring tiles the last frame's occlusion queries found hidden (empty when off)."""
-        if not opt.occlusion:
-            return set()
-        return self.culler.hidden_tiles(camera.position, camera.forward)
+    def occluded(self, camera: Camera, aspect: float, opt: RenderOptions):
+        """This frame's test of boxes against the last frame's depth, for :meth:`Scene.frame`:
+        (N, 3) lo, hi -> (N,) bool wholly hidden; None when occlusion is off or there is no depth
+        to use (the camera moved too far, or none was read)."""
+        self._begin_depth(camera, aspect, opt)
+        return self.row_clip.boxes if opt.occlusion and self.row_clip.active else None
+
+    def _begin_depth(self, camera: Camera, aspect: float, opt: RenderOptions) -> None:
+        """Make this frame's depth cells from the last frame's, once per camera (the scene asks
+        for tiles hidden before the renderer draws)."""
+        key = (np.asarray(camera.position, np.float64).tobytes(), np.asarray(camera.forward, np.float64).tobytes(), float(aspect), tuple(self.ctx.fbo.size),
+               opt.clip_hidden or opt.occlusion)
+        if key == self._depth_key:
+            return
+        self._depth_key = key
+        if opt.clip_hidden or opt.occlusion:
+            self.row_clip.begin(camera.view(), camera.projection(aspect), camera.position, camera.forward,
+                                self.ctx.fbo.size)
+        else:
+            self.row_clip.forget()
 
     def _draw_billboards(self, rows, clouds, common, opt, mode, dbg, count):
         for g, inst in zip(clouds, rows):
@@ -392,7 +397,7 @@ class ForestRenderer:
             if not opt.middle:
                 keep &= band
             inst = inst[keep]
-            if self.row_clip.active:
+            if opt.clip_hidden and self.row_clip.active:
                 n = len(inst)
                 inst = self.row_clip.instances(g, inst)
                 count.stats.clipped["plants"] += n - len(inst)
@@ -429,7 +434,6 @@ class ForestRenderer:
         self.terrain_pass.release_all()
         self._release_surfaces()
         self.sky_vao.release()
-        self.culler.release()
         self.row_clip.release()
         self.shadow_map.release()
         release_programs(self.ctx)

@@ -1,4 +1,4 @@
-"""Clip lines from the last frame's depth: the part of each plant and slice tile below them is hidden.
+"""The last frame's depth: clip lines below which each plant and slice tile is hidden, and tiles hidden whole.
 
 After a frame the renderer reads the bound framebuffer's depth (through a single-sample copy
 when it is multisampled) and keeps the farthest depth of each cell of ``fine`` x ``fine``
@@ -7,8 +7,14 @@ has not moved, reprojected when it moved or turned a little (each cell's farthes
 into the new view; what the move uncovers hides nothing), and not at all (nothing clipped) past
 ``max_move`` metres or ``max_turn_deg`` degrees, or when the size or the lens changed: then
 the frame is drawn whole and its depth serves the next. Pooled into cells of ``fine * pool``
-pixels, they give each cloud instance and horizon tile its clip line
-(:mod:`shared.render.hidden_rows`).
+pixels, they give each cloud instance and horizon tile its clip line, and say which far
+and middle-ring tiles are hidden whole (:mod:`shared.render.hidden_rows`).
+
+This is the renderer's only occlusion test, and it costs no fragments. GL occlusion queries
+on tile boxes did the same job before, and cost more than they saved on every built-in path:
+conditional rendering waits on each query, so llvmpipe finished the frame so far before every
+far and horizon tile, and the boxes rasterised 5 to 6 fragments a pixel (docs/results.md,
+"One occlusion test").
 """
 from __future__ import annotations
 
@@ -19,9 +25,24 @@ from shared.render.hidden_rows import (NO_CLIP, column_max_table, depth_cells, h
                                        reproject_cells)
 from shared.render.passes.instances import CARD_CLIPS
 
-from .occlusion import MAX_MOVE, MAX_TURN_DEG, camera_stayed
+# What the renderer keeps from the last frame is used only while the camera stays this near
+# where it was (past it, a reprojection uncovers too much to hide anything)
+MAX_MOVE = 2.0        # metres
+MAX_TURN_DEG = 4.0
 
 
+def camera_stayed(then, position, forward, max_move: float = MAX_MOVE, min_cos: float | None = None) -> bool:
+    """Whether a camera at ``position`` looking along ``forward`` is within ``max_move`` metres and
+    an angle of cosine ``min_cos`` (default: MAX_TURN_DEG) of ``then``, a (position, forward) pair or None."""
+    if then is None:
+        return False
+    min_cos = float(np.cos(np.radians(MAX_TURN_DEG))) if min_cos is None else min_cos
+    return bool(np.linalg.norm(np.asarray(position, np.float64) - then[0]) <= max_move
+                and float(np.dot(forward, then[1])) >= min_cos)
+
+
+# the 8 corners of a box as (lo, hi) choices per axis
+_CORNERS = np.array([[(b >> a) & 1 for a in range(3)] for b in range(8)], bool)
 _IDENTITY = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 0.0]])   # an instance row that leaves a cloud where it is
 
 
@@ -111,7 +132,24 @@ class RowClipper:
         x0, x1, y0, y1 = (np.clip(v, -1.0, 1.0) for v in extent.T)
         top = np.where(hidden, y1, np.clip(clip, -1.0, 1.0))
         w, h = self._size
-        self.cut_px += float(np.sum(np.maximum(x1 - x0, 0) * np.maximum(top - y0, 0))) * w * h / 4
+        # fmax: an object through the eye's plane has NaN corners and cut nothing
+        self.cut_px += float(np.sum(np.fmax(x1 - x0, 0) * np.fmax(top - y0, 0))) * w * h / 4
+
+    def boxes(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(N, 3) low and high corners of world boxes -> (N,) bool: wholly hidden behind the last
+        frame's depth (all False when this frame has none to use). A box through the eye's plane
+        or off the screen is not hidden."""
+        lo, hi = np.asarray(lo, np.float32).reshape(-1, 3), np.asarray(hi, np.float32).reshape(-1, 3)
+        if lo.shape != hi.shape:
+            raise ValueError(f"box corners lo {lo.shape} and hi {hi.shape} must match")
+        n = len(lo)
+        if self._table is None or n == 0:
+            return np.zeros(n, bool)
+        corners = np.where(_CORNERS[None], hi[:, None], lo[:, None])
+        ext, near = instance_bounds(corners.reshape(-1, 3), _IDENTITY, self._vp, group=8)
+        _, hidden = hidden_below(self._table, ext[0], near[0], self.margin_px, self.cell, self._height)
+        self._count_cut(ext[0], np.full(n, NO_CLIP), hidden)
+        return hidden
 
     def tiles(self, gpus: list) -> tuple[list, np.ndarray]:
         """Clouds drawn in world space (horizon tiles): ([(K,) clip line of each billboard], wholly

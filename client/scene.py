@@ -53,7 +53,7 @@ class Frame:
 
     geometry: list        # per species (N, 7) float32 or None
     billboards: list      # per species, per cloud chain level (finest first): (M, 7) float32 or None
-    middle: list = field(default_factory=list)  # (TileRef, (2, 3) bounds) of middle-ring tiles in view
+    occluded: int = 0     # middle-ring instance tiles left out as hidden by the last frame's depth
     far: list = field(default_factory=list)
     horizon: list = field(default_factory=list)
     surfaces: list = field(default_factory=list)
@@ -178,12 +178,14 @@ class Scene:
                                  fade(far, eye[1] - boxes[:, 1, 1], focal_px, self.world.tile_size)) >= 1.0
         return draw, alone
 
-    def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, hidden=frozenset(),
+    def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, occluded=None,
               surfaces=None, slices: bool = True) -> Frame:
         """Split the tiles in view into per-species instance rows and tile lists.
 
         camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m;
-        ``hidden``: instance tiles an occlusion test found hidden (left out); ``surfaces``:
+        ``occluded``: None, or a test of boxes, (N, 3) lo and hi -> (N,) bool wholly hidden (the
+        renderer's :meth:`~client.renderer.ForestRenderer.occluded`): the middle ring's tiles it
+        hides are left out (the near ring's never are: it is what hides the rest); ``surfaces``:
         {TileRef: ((2, 3) box, crown top y)} of the canopy surfaces on hand (the renderer's), which replace
         their tile's plants or far tile where :meth:`surface_tiles` says. ``slices`` False: the plants
         of tiles the slice band meets are drawn whole and those tiles' slices not at all (the
@@ -206,16 +208,18 @@ class Scene:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
             drawn, alone = self.surface_tiles([k for k, _ in inst], cam, focal_px, surfaces)
-            for (k, lod), v, d, a in zip(inst, boxes_visible(planes, lo, hi), drawn, alone):
+            hidden = (occluded(lo, hi) & np.array([lod != NEAR for _, lod in inst]) if occluded is not None
+                      else np.zeros(len(inst), bool))
+            for (k, lod), v, d, a, h in zip(inst, boxes_visible(planes, lo, hi), drawn, alone, hidden):
                 if not v or not len(self.tiles[k].payload["pos"]):
                     continue
                 if d:
                     out.surfaces.append((k, 1.0))
                 if d and a and self._all_in_surface(self.tiles[k]):
                     continue  # the surface alone (its small plants, if any, still go through below)
-                if lod != NEAR:  # the near ring is never culled: it is what hides the rest
-                    out.middle.append((k, self.tiles[k].bounds))
-                if k not in hidden:
+                if h:
+                    out.occluded += 1
+                else:
                     tiles.append(self.tiles[k].payload)
                     per_tile.append((len(self.tiles[k].payload["pos"]), bool(d), slices_of.get(k) in sliced))
         if tiles:

@@ -1,63 +1,125 @@
-"""Occlusion culling: a tile hidden behind a wall is skipped, a visible one is drawn."""
+"""Occlusion from the last frame's depth, in real pixels: a far tile behind a wall is not drawn,
+one in view is, the picture is the same; the scene leaves out middle-ring tiles the test hides."""
 import numpy as np
+import pytest
 
-from client.occlusion import OcclusionCuller
+from client.profiler import PassProfiler
+from client.renderer import ForestRenderer, RenderOptions
+from client.row_clip import MAX_MOVE, RowClipper
+from client.scene import Frame, Scene, Tile
+from server.bake.cloud_baker import build_cloud
+from shared.cloud.params import CHAIN_OVERRIDES
 from shared.gl.target import OffscreenTarget
+from shared.plant.generator import generate
 from shared.render.camera import Camera
 from shared.render.lighting import Light
-from shared.render.passes.view import view_uniforms
+from shared.wire.messages import TileRef
+from shared.world.far_tile import merge_far_tile
+from shared.world.spec import load_world
+from shared.world.tiles import MIDDLE, NEAR, LodConfig
+from tests.client.test_crossfade import ellipsoid as boulder
+
+SIZE = (160, 160)
+CAM = Camera(position=(0.0, 1.5, 10.0), target=(0.0, 1.5, 0.0), fov=40, near=0.1, far=200)
+# the boulder scaled 6 at z = 5: its top at 2.2 m, 5 m from the eye; over it the eye sees 4.3 m high 20 m away
+WALL = np.array([[0.0, -11.9, 5.0, 6.0, 1.0, 0.0, 1.0]], np.float32)
+BEHIND, IN_VIEW = TileRef(0, 0, 0, "far"), TileRef(0, 1, 0, "far")
+OPT = dict(terrain=False, horizon=False, fog_density=0.0, shadows=False, clip_hidden=False)
 
 
-def wall(ctx, cam):
-    """Draw an opaque quad filling the view at z = 10 (depth written)."""
-    prog = ctx.program(vertex_shader="#version 330\nin vec3 p; uniform mat4 m_proj; uniform mat4 m_view;"
-                                     "void main(){gl_Position = m_proj * m_view * vec4(p, 1);}",
-                       fragment_shader="#version 330\nout vec4 c; void main(){c = vec4(1);}")
-    from shared.gl.upload import set_uniforms
-    set_uniforms(prog, {"m_proj": cam.projection(1.0), "m_view": cam.view()})
-    quad = np.array([[-50, -50, 10], [50, -50, 10], [50, 50, 10], [-50, -50, 10], [50, 50, 10], [-50, 50, 10]], "f4")
-    vbo = ctx.buffer(quad.tobytes())
-    vao = ctx.vertex_array(prog, [(vbo, "3f", "p")])
-    vao.render()
-    vao.release(), vbo.release(), prog.release()
+@pytest.fixture(scope="module")
+def setup(gl_ctx):
+    m = generate("hazel", detail=0.5)
+    cloud = build_cloud(m, ctx=gl_ctx, n_billboards=12, atlas_size=256, **CHAIN_OVERRIDES)
+    r = ForestRenderer(gl_ctx)
+    r.set_species([m, boulder()], [[cloud], [cloud]], [cloud, cloud])   # 0 the hazel, 1 the wall
+    rng = np.random.default_rng(1)
+    for ref, y in ((BEHIND, 0.0), (IN_VIEW, 5.5)):  # a grove 20 m away, on the ground and (seen) above the wall
+        pos = np.column_stack([rng.uniform(-2, 2, 6), np.full(6, y), rng.uniform(-12, -8, 6)])
+        tile = merge_far_tile([cloud, cloud], pos, rng.uniform(0, 6.28, 6), np.full(6, 0.5), np.zeros(6, int))
+        assert tile.bounds[1, 1] < (4.0 if y == 0 else 99) and tile.bounds[0, 1] > (-1 if y == 0 else 4.4)
+        r.upload("far", ref, tile)
+    yield r
+    r.close()
 
 
-def test_boxes_behind_the_wall_are_hidden_and_in_front_visible(gl_ctx):
-    cam = Camera(position=(0.0, 0.0, 0.0), target=(0.0, 0.0, 1.0), fov=60.0, near=0.1, far=500.0)
-    culler = OcclusionCuller(gl_ctx)
-    behind = np.array([[-2.0, -2.0, 20.0], [2.0, 2.0, 24.0]])
-    front = np.array([[-2.0, -2.0, 4.0], [2.0, 2.0, 6.0]])
-    beside = np.array([[-2.0, -2.0, 20.0], [2.0, 2.0, 24.0]]) + [200.0, 0.0, 0.0]  # out of the wall's reach? no: out of view
-    with OffscreenTarget(gl_ctx, (64, 64), samples=0) as t:
-        t.use(clear=(0, 0, 0, 1))
-        gl_ctx.enable(__import__("moderngl").DEPTH_TEST)
-        wall(gl_ctx, cam)
-        culler.begin(view_uniforms(cam, Light(), 1.0))
-        qs = {name: culler.box_query(b, np.zeros(3)) for name, b in
-              (("behind", behind), ("front", front), ("beside", beside))}
-        assert qs["behind"].samples == 0
-        assert qs["front"].samples > 0
-        assert qs["beside"].samples == 0  # outside the view: no sample either
-        # the eye inside a box: never tested, always drawn
-        assert culler.box_query(np.array([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]]), np.zeros(3)) is None
-        # one frame late for the middle ring: hidden only while the camera stays put
-        culler.query_tiles([("behind", behind), ("front", front)], cam.position, cam.forward)
-        assert culler.hidden_tiles(cam.position, cam.forward) == {"behind"}
-        culler.query_tiles([("behind", behind)], cam.position, cam.forward)
-        assert culler.hidden_tiles(cam.position + [5.0, 0, 0], cam.forward) == set(), "moved: draw everything"
-    culler.release()
+def draw(gl_ctx, renderer, occlusion, cams=(CAM, CAM)):
+    """Draw the wall and both far tiles from each camera in turn; the last frame's picture, far
+    pass fragments and stats."""
+    f = Frame([None, WALL], [[None], [None]], far=[(BEHIND, 0.5), (IN_VIEW, 0.5)])
+    prof = PassProfiler(gl_ctx)
+    opt = RenderOptions(occlusion=occlusion, **OPT)
+    with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
+        for cam in cams:
+            prof.reset()
+            t.use(clear=(0, 0, 0, 1))
+            st = renderer.draw(f, cam, Light(), 1.0, opt, profiler=prof)
+        img = t.read()[..., :3].astype(int)
+    frags = prof.passes["far"].fragments
+    prof.release()
+    return img, frags, st
 
 
-def test_box_queries_write_neither_colour_nor_depth(gl_ctx):
-    cam = Camera(position=(0.0, 0.0, 0.0), target=(0.0, 0.0, 1.0), fov=60.0, near=0.1, far=500.0)
-    culler = OcclusionCuller(gl_ctx)
-    with OffscreenTarget(gl_ctx, (32, 32), samples=0) as t:
-        t.use(clear=(0, 0, 0, 1))
-        gl_ctx.enable(__import__("moderngl").DEPTH_TEST)
-        culler.begin(view_uniforms(cam, Light(), 1.0))
-        near_box = np.array([[-3.0, -3.0, 3.0], [3.0, 3.0, 5.0]])
-        assert culler.box_query(near_box, np.zeros(3)).samples > 0
-        assert t.read()[..., :3].max() == 0, "a box query drew colour"
-        far_box = np.array([[-2.0, -2.0, 20.0], [2.0, 2.0, 24.0]])  # behind the first box
-        assert culler.box_query(far_box, np.zeros(3)).samples > 0, "a box query wrote depth"
-    culler.release()
+def test_a_far_tile_behind_the_wall_is_not_drawn_and_the_picture_is_the_same(gl_ctx, setup):
+    whole, frags_whole, st_whole = draw(gl_ctx, setup, occlusion=False)
+    cut, frags_cut, st = draw(gl_ctx, setup, occlusion=True)
+    print(f"far fragments {frags_whole} -> {frags_cut}; clipped {st.clipped}")
+    assert st_whole.tiles["far"] == 2 and st_whole.clipped["far"] == 0
+    assert st.tiles["far"] == 1 and st.clipped["far"] == 1, "the tile behind the wall is left out, the other drawn"
+    assert 0 < frags_cut < 0.75 * frags_whole
+    assert np.array_equal(cut, whole), "what was left out was hidden"
+    assert (np.abs(whole - draw(gl_ctx, setup, occlusion=False, cams=(CAM,))[0]).max(2) > 8).sum() == 0
+    grove = draw(gl_ctx, setup, occlusion=False)[0]
+    assert (np.abs(grove[:SIZE[1] // 2] - np.array([0, 0, 0])).max(2) > 8).sum() > 20, "the grove above the wall shows"
+
+
+def test_the_first_frame_and_one_after_a_long_move_draw_every_tile(gl_ctx, setup):
+    setup.row_clip.forget()
+    _, _, first = draw(gl_ctx, setup, occlusion=True, cams=(CAM,))
+    assert first.tiles["far"] == 2, "no depth from a last frame: nothing is hidden"
+    moved = Camera(position=(0.0, 1.5, 10.0 + 1.5 * MAX_MOVE), target=(0.0, 1.5, 0.0), fov=40, near=0.1, far=200)
+    _, _, st = draw(gl_ctx, setup, occlusion=True, cams=(CAM, moved))
+    assert st.tiles["far"] == 2 and st.clipped["far"] == 0
+
+
+def test_boxes_against_the_last_depth(gl_ctx, setup):
+    rc = setup.row_clip
+    rc.forget()   # no backoff left from the frames before
+    draw(gl_ctx, setup, occlusion=True, cams=(CAM,))    # leaves the wall's depth
+    assert rc.begin(CAM.view(), CAM.projection(1.0), CAM.position, CAM.forward, SIZE)
+    lo = np.array([[-1.0, 0.0, -11.0], [-1.0, 0.0, 6.0], [-1.0, 5.0, -11.0], [-1.0, 0.0, 9.0], [80.0, 0.0, -11.0]])
+    size = np.array([2.0, 2.0, 2.0])
+    hidden = rc.boxes(lo, lo + size)
+    # behind the wall; in front of it; above its line; through the eye's plane; off the screen
+    assert hidden.tolist() == [True, False, False, False, False]
+    with pytest.raises(ValueError, match="lo"):
+        rc.boxes(lo, lo[:2])
+    assert not RowClipper(gl_ctx).boxes(lo, lo + size).any(), "no last frame: nothing hidden"
+
+
+def test_the_scene_leaves_out_middle_ring_tiles_the_test_hides_never_the_near_ring():
+    scene = Scene(load_world("forest-1000"), LodConfig())
+    rows = []
+    for x, lod in ((0, NEAR), (1, MIDDLE)):
+        pos = np.array([[x * 30.0, 0.0, 40.0]], np.float32)
+        payload = {"pos": pos, "scale": np.ones(1, np.float32), "cos": np.ones(1, np.float32),
+                   "sin": np.zeros(1, np.float32), "species": np.zeros(1, np.int64)}
+        ref = TileRef(0, x, 1, "instances")
+        scene.tiles[ref] = Tile(ref, lod, payload, 0, np.array([pos[0] - 5, pos[0] + 15]))
+        rows.append([0, x, 1, "instances", lod, 40.0])
+    scene.set_tileset(rows)
+    cam = Camera(position=(15.0, 10.0, 0.0), target=(15.0, 8.0, 40.0), fov=60.0, far=3000.0)
+    vp = cam.projection(1.0) @ cam.view()
+    asked = []
+
+    def everything_hidden(lo, hi):
+        asked.append(len(lo))
+        return np.ones(len(lo), bool)
+
+    def count(frame):
+        return sum(len(r) for rows in (frame.geometry, *frame.billboards) for r in rows if r is not None)
+
+    seen = scene.frame(cam.position, vp, 665.0)
+    hidden = scene.frame(cam.position, vp, 665.0, everything_hidden)
+    assert asked == [2] and seen.occluded == 0 and count(seen) == 2
+    assert hidden.occluded == 1 and count(hidden) == 1, "the near tile's plant stays, the middle one's goes"

@@ -96,7 +96,7 @@ def test_a_camera_that_moved_far_clips_nothing(gl_ctx, renderer):
     moved = Camera(position=(3.0, 1.5, 10.0), target=(3.0, 1.5, 0.0), fov=40, near=0.1, far=100)
     _, frags_moved, st = draw(gl_ctx, renderer, f, clip=True, cam=moved, times=1)
     _, frags_whole, _ = draw(gl_ctx, renderer, f, clip=False, cam=moved, times=1)
-    assert frags_moved == frags_whole and st.clipped == {"plants": 0, "horizon": 0}
+    assert frags_moved == frags_whole and st.clipped["plants"] == st.clipped["horizon"] == 0
     # a small move is reprojected: still clipped, still the same picture (forward, so that no
     # new edge of the screen, whose depth the last frame does not know, crosses the plants)
     near = Camera(position=(0.0, 1.55, 9.5), target=(0.0, 1.55, 0.0), fov=40, near=0.1, far=100)
@@ -154,7 +154,7 @@ def test_a_target_without_depth_draws_everything_whole(gl_ctx, renderer):
             fbo.use()
             fbo.clear(0, 0, 0, 1)
             st = renderer.draw(f, CAM, Light(), 1.0, opt)
-        assert not renderer.row_clip.active and st.clipped == {"plants": 0, "horizon": 0}
+        assert not renderer.row_clip.active and st.clipped["plants"] == st.clipped["horizon"] == 0
     finally:
         renderer.row_clip.forget()
         fbo.release()
