@@ -24,7 +24,7 @@ warm-up frame drew; the profiled frame draws it afresh, and its "shadow" pass is
 what a frame pays when the map is redrawn (printed as "shadow redraw" too; its
 fragments per pixel are per screen pixel, but left out of the frame's own count).
 
-The renderer cuts off what the last frame's depth hides (clip lines, client/row_clip.py):
+The renderer leaves out and cuts off what the last frame's depth hides (client/row_clip.py):
 by default the frame before each timed one is the same camera's, as when the viewer
 stands still; ``--motion M`` draws it from M metres back along the view, as in flight
 (reprojected, or nothing cut past 2 m); ``--no-clip`` draws everything whole.
@@ -75,7 +75,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
     w, h = size
     aspect, px = w / h, w * h
     target = OffscreenTarget(ctx, size, samples=0)
-    light, opt = Light(), RenderOptions(shadows=shadows, surfaces=surfaces, clip_hidden=clip_hidden)
+    light, opt = Light(), RenderOptions(shadows=shadows, surfaces=surfaces, clip_hidden=clip_hidden, occlusion=clip_hidden)
     unshadowed = replace(opt, shadows=False)
     prof = PassProfiler(ctx)
     rows, passes, prev = [], [], {}
@@ -146,9 +146,9 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
                 target.use(clear=(0, 0, 0, 1))
                 f = geometry_frame(client, with_ring(client.scene.frame(cam.position, vp, focal, slices=False),
                                                      near_ring))
-                # drawn whole: clip lines from the LOD frame's depth would be another picture's
+                # drawn whole: clip lines and occlusion from the LOD frame's depth would be another picture's
                 return client.renderer.draw(ring_reference(client, f, cam.position) if ring else f,
-                                            cam, light, aspect, replace(opt, clip_hidden=False))
+                                            cam, light, aspect, replace(opt, clip_hidden=False, occlusion=False))
             # timed as the speed-up's reference: plants to GEOMETRY_REACH as geometry, the rest as drawn
             _, gwall, gcpu = timed(ctx, geo)
             mid = target.read()[..., :3].astype(np.float32) / 255
@@ -266,7 +266,7 @@ def main():
     ap.add_argument("--motion", type=float, default=0.0,
                     help="metres the camera moved since the frame before each timed one (flight; default 0)")
     ap.add_argument("--no-clip", action="store_true",
-                    help="draw every plant and slice whole (no clip lines from the last frame's depth)")
+                    help="draw every tile, plant and slice whole (no occlusion or clip lines from the last frame's depth)")
     args = ap.parse_args()
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     pictures = Path(args.pictures) if args.pictures else None

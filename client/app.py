@@ -19,6 +19,7 @@ from shared.world.tiles import LodConfig
 from .assets import AssetClient
 from .decode import TileDecoder
 from .renderer import ForestRenderer, RenderOptions
+from .retry import RetryPolicy
 from .scene import Scene
 from .stream import StreamClient
 
@@ -52,6 +53,8 @@ class ForestClient:
         self.camera_seq = 0
         self._last_cam = None
         self.decoder = TileDecoder()
+        self.retry = RetryPolicy()
+        self._decode_errors_seen = 0
         self._backlog: list[tuple[TileRef, int, bytes]] = []  # tiles that came before the species
         self._decoder_world = None
         # last: the stream thread's first hello reads self.scene (through _have)
@@ -103,6 +106,8 @@ class ForestClient:
             self._last_cam = view
             self.camera_seq = self.stream.set_camera(view)
         self._drain()
+        if self._last_cam is not None and self.retry.due():  # tiles went missing: the same camera again
+            self.camera_seq = self.stream.set_camera(self._last_cam)
         self._upload()
 
     def _drain(self, block: float = 0.0) -> None:
@@ -127,12 +132,20 @@ class ForestClient:
                 self._backlog.append((TileRef(*m["key"], m["kind"]), m["lod"], m["data"]))
             elif t == "error":
                 self.errors.append(m)
+                if m.get("code") == "busy":   # skipped, not refused: it will bake if asked again
+                    self.retry.ask_later()
         if self.scene is not None and self._decoder_world == self.scene.world.id:
             for ref, lod, data in self._backlog:
                 self.decoder.submit(ref, lod, data)
             self._backlog.clear()
             for d in self.decoder.take():
                 self.scene.put(d.ref, d.lod, d.payload, d.nbytes, d.bounds, d.canopy, d.surface)
+                self.retry.arrived()
+            failed = [ref for ref, _ in self.decoder.errors[self._decode_errors_seen:]]
+            self._decode_errors_seen = len(self.decoder.errors)
+            again = [ref for ref in failed if self.retry.decode_failed(ref)]
+            if again:  # the server counts them as held until told otherwise
+                self.stream.release(again)
         if self.scene is not None:
             evicted = self.scene.evict()
             for ref in evicted:
@@ -181,11 +194,16 @@ class ForestClient:
         return due
 
     def complete(self) -> bool:
-        """Every tile of the current tile set (for the latest camera) is on hand and uploaded."""
+        """Every tile of the current tile set (for the latest camera) is on hand and uploaded
+        (but those given up as undecodable, :class:`client.retry.RetryPolicy`)."""
         if self.scene is None or self.tileset_seq < self.camera_seq:
             return False
         for ref, _, _ in self.scene.wanted:
-            if ref not in self.scene.tiles or not self.renderer.has("terrain", ref.key):
+            if not self.renderer.has("terrain", ref.key):
+                return False
+            if ref in self.retry.given_up:
+                continue
+            if ref not in self.scene.tiles:
                 return False
             if ref.kind in ("far", "horizon") and not self.renderer.has(ref.kind, ref):
                 return False

@@ -65,8 +65,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-shadows", action="store_true",
                     help="no sun shadow map (plants on plants and on the ground); the picture of before")
     ap.add_argument("--no-clip", action="store_true",
-                    help="draw every plant and slice whole, not cut off below what the last frame's depth hides "
-                         "(the same picture, more fragments: for comparing)")
+                    help="draw every tile, plant and slice whole: none left out or cut off below what the last "
+                         "frame's depth hides (the same picture, more fragments: for comparing)")
     ap.add_argument("--samples", type=int, default=None,
                     help="MSAA samples (default 4 on a GPU, 0 on llvmpipe, where 4x costs about 8x)")
     ap.add_argument("--far", type=float, default=None, help="view distance in metres (default: the path's)")
@@ -105,7 +105,8 @@ def render_options(args):
     """The renderer's options the command line asks for."""
     from .renderer import RenderOptions
     return RenderOptions(lighting=args.lighting, debug_lod=args.debug_lod, shadows=not args.no_shadows,
-                         surfaces=args.surfaces, clip_hidden=not args.no_clip)
+                         surfaces=args.surfaces, clip_hidden=not args.no_clip,
+                         occlusion=not args.no_clip)
 
 
 def run(args, url: str, out: Path, beat: Heartbeat) -> int:

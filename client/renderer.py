@@ -28,7 +28,7 @@ from shared.render.passes.billboards import BillboardPass, GpuCloud
 from shared.render.passes.far_tiles import FarTilePass
 from shared.render.passes.geometry import GeometryPass, GpuPlant
 from shared.render.passes.instances import INSTANCE_FLOATS
-from shared.render.passes.shadow_map import ShadowMap
+from shared.render.passes.shadow_map import ShadowMap, in_ring
 from shared.render.passes.surfaces import SurfacePass
 from shared.render.passes.terrain import TerrainPass
 from shared.render.passes.view import NO_DEBUG, view_uniforms
@@ -325,12 +325,13 @@ class ForestRenderer:
             if opt.terrain:
                 self.terrain_pass.begin({**common, "debug_color": dbg("terrain")})
                 canopy = opt.shadows and not opt.debug_lod
-                for key in frame.terrain:
-                    g = self.terrain.get(key)
-                    if g is not None:
-                        c = (self.canopy.get(("far", key)) or self.canopy.get(("horizon", key))) if canopy else None
-                        count.add(self.terrain_pass.draw(g, c), g.n_indices // 3)
-                        st.tiles["terrain"] += 1
+                drawn = [(key, g) for key in frame.terrain if (g := self.terrain.get(key)) is not None]
+                ring = float(common["shadow_params"][3]) if common.get("shadow_on") else 0.0
+                near = in_ring(camera.position, np.array([g.bounds for _, g in drawn]).reshape(-1, 2, 3), ring)
+                for (key, g), shadowed in zip(drawn, near):
+                    c = (self.canopy.get(("far", key)) or self.canopy.get(("horizon", key))) if canopy else None
+                    count.add(self.terrain_pass.draw(g, c, shadowed=bool(shadowed)), g.n_indices // 3)
+                    st.tiles["terrain"] += 1
         with prof.section("sky") as cost:
             # at the far plane, behind everything drawn
             vp = camera.projection(aspect) @ camera.view()

@@ -2,6 +2,16 @@
 // middle rings seen from the sun; shared/render/passes/shadow_map.py). The
 // result goes into shade()'s shadow argument. Programs drawn without a shadow
 // map (the baker, the evaluator, --no-shadows) leave shadow_on false: factor 1.
+// SHADOW_MAP 0, CANOPY_MAP 0: programs for what never meets the map or a canopy grid (the horizon's
+// slices; terrain tiles beyond the map's ring, or under no far tile), whose factors are 1 at
+// compile time. llvmpipe runs both sides of a branch: the run-time tests below returned 1.0 for
+// such fragments after paying for the lookups anyway (a fifth of the horizon pass's CPU).
+#ifndef SHADOW_MAP
+#define SHADOW_MAP 1
+#endif
+#ifndef CANOPY_MAP
+#define CANOPY_MAP 1
+#endif
 uniform bool shadow_on;
 uniform sampler2DShadow shadow_map;   // depth from the sun, compared in hardware (bilinear PCF)
 uniform mat4 m_shadow;                // world -> shadow-map uvw in [0, 1]
@@ -13,6 +23,9 @@ uniform vec4 shadow_params;
 // world: the shaded point; n: its normal (either side; turned toward the sun here);
 // self_depth: metres toward the sun within which casters are ignored.
 float shadow_factor(vec3 world, vec3 n, float self_depth) {
+#if SHADOW_MAP == 0
+    return 1.0;
+#else
     if (!shadow_on) return 1.0;
     float d = length(world.xz - fog_origin.xz);
     if (d >= shadow_params.w) return 1.0;
@@ -24,6 +37,7 @@ float shadow_factor(vec3 world, vec3 n, float self_depth) {
     float lit = 0.25 * (texture(shadow_map, uvw + vec3(-o, -o, 0.0)) + texture(shadow_map, uvw + vec3(o, -o, 0.0))
                       + texture(shadow_map, uvw + vec3(-o, o, 0.0)) + texture(shadow_map, uvw + vec3(o, o, 0.0)));
     return mix(lit, 1.0, smoothstep(shadow_params.z, shadow_params.w, d));
+#endif
 }
 
 // leaves and bark: shadowed by other plants
@@ -40,9 +54,13 @@ uniform vec4 canopy_box;          // x0, z0, 1 / size x, 1 / size z
 uniform vec2 canopy_params;       // mean leaf height above the ground (m), extinction K
 
 float canopy_factor(vec3 world) {
+#if CANOPY_MAP == 0
+    return 1.0;
+#else
     if (!canopy_on) return 1.0;
     float sy = max(sun_dir.y, 0.1);
     vec2 q = world.xz + sun_dir.xz / sy * canopy_params.x;
     float lai = texture(canopy_map, (q - canopy_box.xy) * canopy_box.zw).r;
     return exp(-canopy_params.y * lai / sy);
+#endif
 }

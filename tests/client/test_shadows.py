@@ -8,7 +8,7 @@ from shared.gl.target import OffscreenTarget
 from shared.plant.generator import generate
 from shared.render.camera import Camera
 from shared.render.lighting import Light, sun_direction
-from shared.render.passes.shadow_map import fit_shadow_map
+from shared.render.passes.shadow_map import fit_shadow_map, in_ring
 from shared.world.spec import load_world
 from shared.world.terrain import height
 from client.renderer import ForestRenderer, RenderOptions
@@ -182,3 +182,53 @@ def test_a_sun_that_moves_less_than_its_step_keeps_the_fit():
     a = fit_shadow_map((0, 0, 0), sun_direction(30.0, 40.0), 150.0, 1024, 32)
     assert fit_shadow_map((0, 0, 0), sun_direction(30.0 + 0.3 * SUN_STEP_DEG, 40.0), 150.0, 1024, 32).key == a.key
     assert fit_shadow_map((0, 0, 0), sun_direction(30.0, 40.0 + 1.2 * SUN_STEP_DEG), 150.0, 1024, 32).key != a.key
+
+
+def test_in_ring_measures_across_the_ground_as_the_shader_does():
+    boxes = np.array([[[-5.0, -50.0, -5.0], [5.0, 50.0, 5.0]],       # around the eye
+                      [[38.0, 0.0, -1.0], [45.0, 9.0, 1.0]],         # its near side 38 m away
+                      [[30.0, 0.0, 30.0], [40.0, 9.0, 40.0]],        # its nearest corner 42.4 m away
+                      [[-60.0, 0.0, 0.0], [-45.0, 9.0, 1.0]]])
+    eye = (0.0, 30.0, 0.0)   # height does not count
+    assert in_ring(eye, boxes, 40.0, slack=0.0).tolist() == [True, True, False, False]
+    assert in_ring(eye, boxes, 40.0, slack=3.0).tolist() == [True, True, True, False]
+    assert not in_ring(eye, boxes, 0.0).any(), "no map: nothing in its ring"
+
+
+def test_terrain_beyond_the_ring_is_drawn_without_the_lookup_and_looks_the_same(gl_ctx, scene):
+    """The ground under the tree's shadow, seen from afar: the ring's edge is 5 m off, so the program
+    without the lookup must give the picture the shadowed one gives there (nothing)."""
+    r, world, keys = scene
+    cam = top_view(world, 0.0, 0.0)
+    tree = [plant(world, 0.0, 0.0, 3.0)]
+    tp = r.terrain_pass
+    near = render(gl_ctx, r, cam, [], casters_rows=tree)
+    assert (False, True, False) in tp.programs, "within the ring: the shadowed program"
+    r.shadow_map.invalidate()
+    rows = np.array(tree, np.float32)
+    frame = Frame([None], [[None]], terrain=keys, casters=Casters(rows, radius=1.0))
+    far_cam = Camera(position=(0.0, 60.0, 90.0), target=(0.0, 0.0, 0.0), fov=41.1, near=1.0, far=400.0)
+    pictures = []
+    tp.programs.clear()   # (compiled programs stay cached by the loader)
+    for program in (tp.program, lambda wet, shadowed, canopy: type(tp).program(tp, wet, True, canopy)):
+        tp.program = program
+        with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
+            t.use(clear=(0, 0, 0, 1))
+            r.draw(frame, far_cam, Light(sun_dir=SUN), SIZE[0] / SIZE[1],
+                   RenderOptions(far=False, horizon=False, fog_density=0.0))
+            pictures.append(t.read()[..., :3].astype(int))
+        if len(pictures) == 1:
+            assert {shadowed for _, shadowed, _ in tp.programs} == {False}, "beyond the ring: no lookup"
+    del tp.program
+    assert (pictures[0].sum(-1) > 0).mean() > 0.3 and np.array_equal(pictures[0], pictures[1])
+    assert near.std() > 0
+
+
+def test_horizon_slices_are_drawn_by_programs_without_the_shadow_lookup(gl_ctx):
+    """They lie beyond the map and are never given it: the lookup is compiled out, not skipped
+    at run time (llvmpipe paid for it anyway)."""
+    from shared.render.passes.billboards import BillboardPass
+    horizon, clouds = BillboardPass(gl_ctx, slice_sets=True, relight=True), BillboardPass(gl_ctx, instanced=True)
+    assert "m_shadow" in clouds.programs["normal"]
+    assert not any("m_shadow" in p for p in horizon.programs.values())
+    horizon.release_all(), clouds.release_all()

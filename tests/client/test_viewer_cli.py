@@ -190,3 +190,4 @@ def test_no_shadows_and_surfaces_flags(flags, shadows, surfaces, clip, monkeypat
     monkeypatch.setattr(cli, "run", lambda args, url, out, beat: 0 if seen.setdefault("opt", cli.render_options(args)) else 1)
     assert cli.main(["--server", "127.0.0.1:9", "--headless", *flags]) == 0
     assert seen["opt"].shadows is shadows and seen["opt"].surfaces is surfaces and seen["opt"].clip_hidden is clip
+    assert seen["opt"].occlusion is clip

@@ -125,6 +125,9 @@ class BillboardPass:
         base = {"INSTANCED": 1} if instanced else {"MAX_CLIPPED_CARDS": MAX_CLIPPED_CARDS}
         if slice_sets:
             base["SLICE_SETS"] = SLICE_SET_POWER
+            # horizon slices lie beyond the sun's shadow map and are drawn without it: its lookups
+            # compiled out (llvmpipe paid for them with the map off: 20 % of the pass)
+            base["SHADOW_MAP"] = 0
         self.programs = {m: load_program(ctx, "billboard.vert", "billboard.frag", {**base, "LIGHTING": i})
                          for i, m in enumerate(LIGHTING_MODES)}
         if relight:

@@ -105,6 +105,21 @@ def light_matrix(fit: ShadowFit, depth_range: tuple[float, float]) -> np.ndarray
     return m
 
 
+def in_ring(eye, boxes: np.ndarray, radius: float, slack: float = 1.0) -> np.ndarray:
+    """Whether each box reaches within the map's ring: eye (3,), boxes (N, 2, 3) -> (N,) bool.
+
+    Measured across the ground (x, z) from the eye, as ``shadow_factor`` in
+    shaders/shadowmap.glsl does, with ``slack`` metres to spare; a radius of 0 (no map) meets nothing.
+    """
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 2, 3)
+    if radius <= 0 or len(boxes) == 0:
+        return np.zeros(len(boxes), bool)
+    e = np.asarray(eye, np.float64)[[0, 2]]
+    lo, hi = boxes[:, 0, [0, 2]], boxes[:, 1, [0, 2]]
+    gap = np.maximum(np.maximum(lo - e, e - hi), 0.0)
+    return np.hypot(gap[:, 0], gap[:, 1]) < radius + slack
+
+
 def caster_depth_range(fit: ShadowFit, positions: np.ndarray, reach: np.ndarray) -> tuple[float, float]:
     """(lo, hi) along the sun that holds every caster: positions (N, 3), reach (N,) metres around each."""
     if len(positions) == 0:

@@ -3,7 +3,9 @@
 Where a world has a water level, ground below it is drawn as the lake's flat
 surface (the vertex shader lifts it; the fragment shader shades water). Tiles
 that lie wholly above it are drawn by a program without the water (``WATER``
-undefined): llvmpipe would shade both the water and the ground of every fragment.
+undefined): llvmpipe would shade both the water and the ground of every fragment. For the
+same reason a tile beyond the sun's shadow map, or under no far tile's canopy grid, is drawn by
+a program without that lookup (``SHADOW_MAP`` / ``CANOPY_MAP`` 0, shaders/shadowmap.glsl).
 """
 from __future__ import annotations
 
@@ -23,11 +25,12 @@ from shared.world.terrain import terrain_tile_mesh
 class GpuTerrainTile:
     """GL resources of one terrain tile, owned by the :class:`TerrainPass`."""
 
-    vao: moderngl.VertexArray
     vbo: moderngl.Buffer
     ibo: moderngl.Buffer
     n_indices: int
     wet: bool = False   # some of its ground lies below the water level: drawn by the water program
+    bounds: np.ndarray = None   # (2, 3) box of its mesh
+    vaos: dict = None           # program key -> vertex array, made on first use
 
     @property
     def nbytes(self) -> int:
@@ -47,8 +50,9 @@ class TerrainPass:
 
     def __init__(self, ctx: moderngl.Context):
         self.ctx = ctx
-        self.programs = {False: load_program(ctx, "terrain.vert", "terrain.frag"),
-                         True: load_program(ctx, "terrain.vert", "terrain.frag", {"WATER": 1})}
+        self.programs: dict[tuple, moderngl.Program] = {}   # (wet, shadowed, canopy) -> program
+        self._frame: dict = {}
+        self._fresh: set = set()       # programs given this frame's uniforms
         self._uploaded: list[GpuTerrainTile] = []
         self.water_level: float | None = None  # of the world last uploaded from
 
@@ -59,27 +63,42 @@ class TerrainPass:
         wet = self.water_level is not None and len(pos) > 0 and float(pos[:, 1].min()) < self.water_level
         vbo = self.ctx.buffer(np.hstack([pos, nrm]).astype("f4").tobytes())
         ibo = self.ctx.buffer(tris.astype("u4").tobytes())
-        vao = self.ctx.vertex_array(self.programs[wet], [(vbo, "3f 3f", "in_position", "in_normal")], ibo)
-        gpu = GpuTerrainTile(vao, vbo, ibo, tris.size, wet)
+        bounds = np.stack([pos.min(0), pos.max(0)]) if len(pos) else np.zeros((2, 3))
+        gpu = GpuTerrainTile(vbo, ibo, tris.size, wet, bounds, {})
         self._uploaded.append(gpu)
         return gpu
+
+    def program(self, wet: bool, shadowed: bool, canopy: bool) -> moderngl.Program:
+        """The terrain program with the water, the shadow map's lookup and the canopy grid's, each in or out."""
+        key = (bool(wet), bool(shadowed), bool(canopy))
+        prog = self.programs.get(key)
+        if prog is None:
+            defines = {"SHADOW_MAP": int(shadowed), "CANOPY_MAP": int(canopy), **({"WATER": 1} if wet else {})}
+            prog = self.programs[key] = load_program(self.ctx, "terrain.vert", "terrain.frag", defines)
+        return prog
 
     def begin(self, frame_uniforms: dict) -> None:
         """Set the view uniforms (:func:`shared.render.passes.view.view_uniforms`) for the tiles that follow."""
         # below the water level the ground is drawn as the lake's surface
-        for prog in self.programs.values():
-            set_uniforms(prog, {**frame_uniforms,
-                                "water_level": -1e9 if self.water_level is None else float(self.water_level)})
+        self._frame = {**frame_uniforms, "water_level": -1e9 if self.water_level is None else float(self.water_level)}
+        self._fresh = set()
 
-    def draw(self, gpu: GpuTerrainTile, canopy: GpuCanopy | None = None) -> int:
-        """One draw call for the tile; ``canopy`` darkens the ground under a far or horizon tile."""
-        prog = self.programs[gpu.wet]
-        if canopy is None:
-            set_uniforms(prog, {"canopy_on": False})
-        else:
+    def draw(self, gpu: GpuTerrainTile, canopy: GpuCanopy | None = None, shadowed: bool = True) -> int:
+        """One draw call for the tile; ``canopy`` darkens the ground under a far or horizon tile;
+        ``shadowed`` False: the tile lies beyond the shadow map's ring (its lookup is left out)."""
+        key = (gpu.wet, bool(shadowed), canopy is not None)
+        prog = self.program(*key)
+        if key not in self._fresh:
+            set_uniforms(prog, self._frame)
+            self._fresh.add(key)
+        if canopy is not None:
             canopy.texture.use(CANOPY_UNIT)
             set_uniforms(prog, canopy.uniforms)
-        gpu.vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        vao = gpu.vaos.get(key)
+        if vao is None:
+            vao = gpu.vaos[key] = self.ctx.vertex_array(prog, [(gpu.vbo, "3f 3f", "in_position", "in_normal")],
+                                                        gpu.ibo, skip_errors=True)
+        vao.render(moderngl.TRIANGLES, vertices=gpu.n_indices)
         return 1
 
     def upload_canopy(self, lai: np.ndarray, lo, size, height: float) -> GpuCanopy:
@@ -97,8 +116,9 @@ class TerrainPass:
 
     def release(self, gpu: GpuTerrainTile) -> None:
         """Release one tile's GL objects."""
-        for obj in (gpu.vao, gpu.vbo, gpu.ibo):
+        for obj in (*gpu.vaos.values(), gpu.vbo, gpu.ibo):
             obj.release()
+        gpu.vaos = {}
         if gpu in self._uploaded:
             self._uploaded.remove(gpu)
 

@@ -99,7 +99,6 @@ def test_dry_tiles_are_drawn_without_the_water_and_look_the_same(gl_ctx):
                 return t.read()[..., :3].astype(int)
         dry = picture()
         far.wet = True  # the same tile through the water program
-        far.vao = gl_ctx.vertex_array(tp.programs[True], [(far.vbo, "3f 3f", "in_position", "in_normal")], far.ibo)
         wet = picture()
         assert (dry.sum(-1) > 0).mean() > 0.5
         assert np.abs(dry - wet).max() <= 1
