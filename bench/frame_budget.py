@@ -92,8 +92,8 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
 
             def split():  # the occlusion test of the middle ring's tiles is the scene's Python
                 return client.scene.frame(c.position, m, focal, client.renderer.occluded(c, aspect, o), boxes)
+            target.use(clear=(0, 0, 0, 1))   # first: the test reads the bound target's size
             frame, py_ms = timed_py(split)
-            target.use(clear=(0, 0, 0, 1))
             return client.renderer.draw(frame, c, light, aspect, o), py_ms
 
         # --motion: the frame before each timed one is drawn ``motion`` metres back along the view, as

@@ -105,6 +105,7 @@ class ForestClient:
         if not view.same_as(self._last_cam):
             self._last_cam = view
             self.camera_seq = self.stream.set_camera(view)
+            self.retry.camera_moved()
         self._drain()
         if self._last_cam is not None and self.retry.due():  # tiles went missing: the same camera again
             self.camera_seq = self.stream.set_camera(self._last_cam)
@@ -125,6 +126,7 @@ class ForestClient:
                 if (self.scene is None or self.scene.world.id != world.id or self.scene.lod != lod
                         or self.scene.levels != levels):
                     self.scene = Scene(world, lod, self.memory_bytes, levels=levels)
+                    self.retry = RetryPolicy()   # tiles of another world
             elif t == "tileset" and self.scene is not None:
                 self.scene.set_tileset(m["tiles"])
                 self.tileset_seq = m["seq"]
@@ -140,7 +142,7 @@ class ForestClient:
             self._backlog.clear()
             for d in self.decoder.take():
                 self.scene.put(d.ref, d.lod, d.payload, d.nbytes, d.bounds, d.canopy, d.surface)
-                self.retry.arrived()
+                self.retry.arrived(d.ref)
             failed = [ref for ref, _ in self.decoder.errors[self._decode_errors_seen:]]
             self._decode_errors_seen = len(self.decoder.errors)
             again = [ref for ref in failed if self.retry.decode_failed(ref)]

@@ -94,7 +94,8 @@ class FrameStats:
     triangles: int = 0
     plants: dict = field(default_factory=lambda: {"near": 0, "band": 0, "middle": 0})
     tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "surface": 0, "terrain": 0})
-    # cloud plants and horizon tiles left out as wholly hidden by the last frame's depth (client/row_clip.py)
+    # cloud plants, horizon, far and middle-ring tiles left out as wholly hidden by the last frame's
+    # depth (client/row_clip.py)
     clipped: dict = field(default_factory=lambda: {"plants": 0, "horizon": 0, "far": 0, "middle": 0})
 
 
@@ -376,8 +377,8 @@ class ForestRenderer:
     def _begin_depth(self, camera: Camera, aspect: float, opt: RenderOptions) -> None:
         """Make this frame's depth cells from the last frame's, once per camera (the scene asks
         for tiles hidden before the renderer draws)."""
-        key = (np.asarray(camera.position, np.float64).tobytes(), np.asarray(camera.forward, np.float64).tobytes(), float(aspect), tuple(self.ctx.fbo.size),
-               opt.clip_hidden or opt.occlusion)
+        view_proj = camera.projection(aspect) @ camera.view()
+        key = (view_proj.tobytes(), tuple(self.ctx.fbo.size), opt.clip_hidden or opt.occlusion)
         if key == self._depth_key:
             return
         self._depth_key = key

@@ -208,8 +208,10 @@ class Scene:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
             drawn, alone = self.surface_tiles([k for k, _ in inst], cam, focal_px, surfaces)
-            hidden = (occluded(lo, hi) & np.array([lod != NEAR for _, lod in inst]) if occluded is not None
-                      else np.zeros(len(inst), bool))
+            hidden = np.zeros(len(inst), bool)
+            middle = np.flatnonzero([lod != NEAR for _, lod in inst])
+            if occluded is not None and len(middle):
+                hidden[middle] = occluded(lo[middle], hi[middle])
             for (k, lod), v, d, a, h in zip(inst, boxes_visible(planes, lo, hi), drawn, alone, hidden):
                 if not v or not len(self.tiles[k].payload["pos"]):
                     continue

@@ -121,5 +121,21 @@ def test_the_scene_leaves_out_middle_ring_tiles_the_test_hides_never_the_near_ri
 
     seen = scene.frame(cam.position, vp, 665.0)
     hidden = scene.frame(cam.position, vp, 665.0, everything_hidden)
-    assert asked == [2] and seen.occluded == 0 and count(seen) == 2
+    assert asked == [1] and seen.occluded == 0 and count(seen) == 2, "only the middle ring's tile is tested"
     assert hidden.occluded == 1 and count(hidden) == 1, "the near tile's plant stays, the middle one's goes"
+
+
+def test_the_renderer_offers_the_scene_the_test_of_the_last_frame(gl_ctx, setup):
+    """ForestRenderer.occluded, as the app calls it before Scene.frame: the wall's depth hides a box
+    behind it, not one above its line; with occlusion off, or no depth read yet, there is no test."""
+    opt = RenderOptions(occlusion=True, **OPT)
+    setup.row_clip.forget()
+    with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
+        t.use(clear=(0, 0, 0, 1))
+        assert setup.occluded(CAM, 1.0, opt) is None, "no last frame"
+        setup.draw(Frame([None, WALL], [[None], [None]]), CAM, Light(), 1.0, opt)
+        t.use(clear=(0, 0, 0, 1))
+        test = setup.occluded(CAM, 1.0, opt)
+        lo = np.array([[-1.0, 0.0, -11.0], [-1.0, 5.0, -11.0]])
+        assert test(lo, lo + 2.0).tolist() == [True, False]
+        assert setup.occluded(CAM, 1.0, RenderOptions(occlusion=False, **OPT)) is None, "off: no test"

@@ -193,6 +193,8 @@ def test_in_ring_measures_across_the_ground_as_the_shader_does():
     assert in_ring(eye, boxes, 40.0, slack=0.0).tolist() == [True, True, False, False]
     assert in_ring(eye, boxes, 40.0, slack=3.0).tolist() == [True, True, True, False]
     assert not in_ring(eye, boxes, 0.0).any(), "no map: nothing in its ring"
+    with pytest.raises(ValueError, match="boxes"):
+        in_ring(eye, boxes.reshape(-1, 3), 40.0)
 
 
 def test_terrain_beyond_the_ring_is_drawn_without_the_lookup_and_looks_the_same(gl_ctx, scene):
@@ -212,6 +214,10 @@ def test_terrain_beyond_the_ring_is_drawn_without_the_lookup_and_looks_the_same(
     tp.programs.clear()   # (compiled programs stay cached by the loader)
     for program in (tp.program, lambda wet, shadowed, canopy: type(tp).program(tp, wet, True, canopy)):
         tp.program = program
+        for g in r.terrain.values():   # each tile's vertex arrays belong to the programs they were made for
+            for vao in g.vaos.values():
+                vao.release()
+            g.vaos.clear()
         with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
             t.use(clear=(0, 0, 0, 1))
             r.draw(frame, far_cam, Light(sun_dir=SUN), SIZE[0] / SIZE[1],

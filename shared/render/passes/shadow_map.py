@@ -111,7 +111,11 @@ def in_ring(eye, boxes: np.ndarray, radius: float, slack: float = 1.0) -> np.nda
     Measured across the ground (x, z) from the eye, as ``shadow_factor`` in
     shaders/shadowmap.glsl does, with ``slack`` metres to spare; a radius of 0 (no map) meets nothing.
     """
-    boxes = np.asarray(boxes, np.float64).reshape(-1, 2, 3)
+    boxes = np.asarray(boxes, np.float64)
+    if boxes.ndim != 3 or boxes.shape[1:] != (2, 3):
+        raise ValueError(f"boxes must be (N, 2, 3) low and high corners, got shape {boxes.shape}")
+    if np.shape(eye) != (3,):
+        raise ValueError(f"eye must be a (3,) point, got shape {np.shape(eye)}")
     if radius <= 0 or len(boxes) == 0:
         return np.zeros(len(boxes), bool)
     e = np.asarray(eye, np.float64)[[0, 2]]

@@ -9,7 +9,7 @@ a program without that lookup (``SHADOW_MAP`` / ``CANOPY_MAP`` 0, shaders/shadow
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import moderngl
 import numpy as np
@@ -28,9 +28,9 @@ class GpuTerrainTile:
     vbo: moderngl.Buffer
     ibo: moderngl.Buffer
     n_indices: int
-    wet: bool = False   # some of its ground lies below the water level: drawn by the water program
-    bounds: np.ndarray = None   # (2, 3) box of its mesh
-    vaos: dict = None           # program key -> vertex array, made on first use
+    wet: bool                  # some of its ground lies below the water level: drawn by the water program
+    bounds: np.ndarray         # (2, 3) box of its mesh
+    vaos: dict = field(default_factory=dict)   # program key -> vertex array, made on first use
 
     @property
     def nbytes(self) -> int:
@@ -64,7 +64,7 @@ class TerrainPass:
         vbo = self.ctx.buffer(np.hstack([pos, nrm]).astype("f4").tobytes())
         ibo = self.ctx.buffer(tris.astype("u4").tobytes())
         bounds = np.stack([pos.min(0), pos.max(0)]) if len(pos) else np.zeros((2, 3))
-        gpu = GpuTerrainTile(vbo, ibo, tris.size, wet, bounds, {})
+        gpu = GpuTerrainTile(vbo, ibo, tris.size, wet, bounds)
         self._uploaded.append(gpu)
         return gpu
 
