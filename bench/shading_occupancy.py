@@ -2,7 +2,7 @@
 
 llvmpipe shades fragments in SIMD blocks: a block with one covered fragment runs the whole
 lighting for all its lanes. This draws one full-screen quad whose texture covers the same share of
-the screen three ways, contiguous columns, scattered texels and scattered 8 x 8 blocks, with a
+the screen five ways, contiguous columns, scattered texels and scattered blocks of 2, 4 and 8 pixels a side, with a
 fragment shader that fetches coverage, discards, then runs a fixed amount of arithmetic, and
 prints the process CPU time per covered pixel of each (docs/results.md, frame budget).
 
@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from shared.gl.context import create_context  # noqa: E402
 from shared.gl.shaders import load_program  # noqa: E402
 
-PATTERNS = ("contiguous", "scattered texels", "scattered 8x8 blocks")
+PATTERNS = ("contiguous", "scattered texels", "scattered 2x2 blocks", "scattered 4x4 blocks", "scattered 8x8 blocks")
 
 
 def masks(n: int, share: float, rng: np.random.Generator) -> dict:
@@ -31,8 +31,8 @@ def masks(n: int, share: float, rng: np.random.Generator) -> dict:
     contiguous = np.zeros((n, n))
     contiguous[:, :int(round(n * share))] = 1.0
     scattered = (rng.random((n, n)) < share).astype(float)
-    blocks = np.kron(rng.random((n // 8, n // 8)) < share, np.ones((8, 8)))
-    return dict(zip(PATTERNS, (contiguous, scattered, blocks)))
+    blocks = [np.kron(rng.random((n // b, n // b)) < share, np.ones((b, b))) for b in (2, 4, 8)]
+    return dict(zip(PATTERNS, (contiguous, scattered, *blocks)))
 
 
 def main(argv=None) -> int:
