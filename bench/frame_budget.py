@@ -86,7 +86,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         focal = h / (2 * np.tan(np.radians(cam.fov) / 2))
         vp = cam.projection(aspect) @ cam.view()
 
-        def lod(o=opt, c=cam):
+        def lod(o=opt, c=cam, profiler=None):
             boxes = client.renderer.surface_boxes() if o.surfaces else None
             m = c.projection(aspect) @ c.view()
 
@@ -94,7 +94,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
                 return client.scene.frame(c.position, m, focal, client.renderer.occluded(c, aspect, o), boxes)
             target.use(clear=(0, 0, 0, 1))   # first: the test reads the bound target's size
             frame, py_ms = timed_py(split)
-            return client.renderer.draw(frame, c, light, aspect, o), py_ms
+            return client.renderer.draw(frame, c, light, aspect, o, profiler=profiler), py_ms
 
         # --motion: the frame before each timed one is drawn ``motion`` metres back along the view, as
         # in flight; what the renderer keeps from its last frame (depth for clip
@@ -120,10 +120,7 @@ def fly(ctx, client, name, size, frames, reference, far, pictures=None, shadows=
         if back is not None:
             lod(c=back)
         client.renderer.shadow_map.invalidate()  # the profiled frame pays for a fresh shadow map
-        target.use(clear=(0, 0, 0, 1))
-        client.renderer.draw(client.scene.frame(cam.position, vp, focal, client.renderer.occluded(cam, aspect, opt),
-                                                client.renderer.surface_boxes() if opt.surfaces else None),
-                             cam, light, aspect, opt, profiler=prof)
+        lod(profiler=prof)
         passes.append({k: vars(v).copy() for k, v in prof.passes.items()})
         # per screen pixel: the shadow map's fragments are its own texels', not the screen's
         screen = {k: v for k, v in prof.passes.items() if k not in ("shadow", "relight")}

@@ -264,7 +264,7 @@ class ForestRenderer:
         ctx.disable(moderngl.CULL_FACE)
         mode = opt.lighting if opt.lighting in LIGHTING_MODES else "normal"
         self._begin_depth(camera, aspect, opt)
-        st.clipped["middle"] = getattr(frame, "occluded", 0)
+        st.clipped["middle"] = frame.occluded
         clip = opt.clip_hidden and self.row_clip.active
         with prof.section("shadow") as cost:
             common.update(self._shadows(frame, camera, light, opt, _Counter(st, cost)))
@@ -327,7 +327,8 @@ class ForestRenderer:
                 self.terrain_pass.begin({**common, "debug_color": dbg("terrain")})
                 canopy = opt.shadows and not opt.debug_lod
                 drawn = [(key, g) for key in frame.terrain if (g := self.terrain.get(key)) is not None]
-                ring = float(common["shadow_params"][3]) if common.get("shadow_on") else 0.0
+                fit = self.shadow_map.fit if common.get("shadow_on") else None
+                ring = fit.radius if fit is not None else 0.0
                 near = in_ring(camera.position, np.array([g.bounds for _, g in drawn]).reshape(-1, 2, 3), ring)
                 for (key, g), shadowed in zip(drawn, near):
                     c = (self.canopy.get(("far", key)) or self.canopy.get(("horizon", key))) if canopy else None
@@ -377,14 +378,13 @@ class ForestRenderer:
     def _begin_depth(self, camera: Camera, aspect: float, opt: RenderOptions) -> None:
         """Make this frame's depth cells from the last frame's, once per camera (the scene asks
         for tiles hidden before the renderer draws)."""
-        view_proj = camera.projection(aspect) @ camera.view()
-        key = (view_proj.tobytes(), tuple(self.ctx.fbo.size), opt.clip_hidden or opt.occlusion)
+        view, proj = camera.view(), camera.projection(aspect)
+        key = ((proj @ view).tobytes(), tuple(self.ctx.fbo.size), opt.clip_hidden or opt.occlusion)
         if key == self._depth_key:
             return
         self._depth_key = key
         if opt.clip_hidden or opt.occlusion:
-            self.row_clip.begin(camera.view(), camera.projection(aspect), camera.position, camera.forward,
-                                self.ctx.fbo.size)
+            self.row_clip.begin(view, proj, camera.position, camera.forward, self.ctx.fbo.size)
         else:
             self.row_clip.forget()
 

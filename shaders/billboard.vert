@@ -62,9 +62,8 @@ void main() {
         vec4 q = k < 4 ? in_card_clip0 : (k < 8 ? in_card_clip1 : (k < 12 ? in_card_clip2 : in_card_clip3));
         clip_y = q[k & 3];
     }
-    gl_ClipDistance[0] = gl_Position.y - clip_y * gl_Position.w;
 #else
     float clip_y = in_card < float(MAX_CLIPPED_CARDS) ? clip_cards[int(in_card)] : -2.0;
-    gl_ClipDistance[0] = gl_Position.y - clip_y * gl_Position.w;
 #endif
+    gl_ClipDistance[0] = gl_Position.y - clip_y * gl_Position.w;
 }
