@@ -8,15 +8,14 @@
 #define LIGHTING 0
 #endif
 
-uniform sampler2D texture0;   // albedo (sRGB texture) + dithered coverage
+uniform sampler2D texture0;   // albedo (sRGB texture) + dithered coverage; with has_back the front's | the back's
 uniform sampler2D texture1;   // object-space normal, alpha = leaf
 uniform sampler2D texture2;   // pre-lit colour
-uniform sampler2D texture3;   // albedo seen from behind the quad (sRGB), when has_back
 uniform sampler2D texture4;   // baked visibility (shared/render/visibility.py), when has_visibility
 #ifdef RELIT
 uniform sampler2D texture5;   // the slices' lighting atlas (relight.frag)
 #endif
-uniform bool has_back;
+uniform bool has_back;        // leaves whose two sides differ: texture0 is twice as wide
 uniform bool has_visibility;
 uniform float alpha_cutoff;   // 0.5 shows all coverage; 1.0 shows nothing (crossfade)
 uniform vec3 camera_pos;
@@ -64,7 +63,9 @@ void main() {
     float ca = pow(abs(dot(eye_h, qn)), float(SLICE_SETS));
     float cb = pow(abs(dot(eye_h, vec2(-qn.y, qn.x))), float(SLICE_SETS));
     float w = (ca + 1e-12) / (ca + cb + 2e-12);
-    vec2 texel = v_uv * vec2(textureSize(texture0, 0));
+    vec2 size0 = vec2(textureSize(texture0, 0));
+    if (has_back) size0.x *= 0.5;   // the front's half
+    vec2 texel = v_uv * size0;
     float mip = floor(max(0.0, log2(max(length(dFdx(texel)), length(dFdy(texel))))));
     uvec2 cell = uvec2(floor(texel / exp2(mip)));
     uint h = cell.x * 1664525u + cell.y * 1013904223u + uint(mip) * 374761393u;
@@ -75,8 +76,12 @@ void main() {
         w *= clamp((length(camera_pos - v_world) - slice_ramp.x) / max(slice_ramp.y, 1e-6), 0.0, 1.0);
     if (float(h) * (1.0 / 4294967296.0) >= w) discard;
 #endif
-    // Coverage first: everything below is wasted on a fragment the alpha test drops.
-    vec4 albedo = texture(texture0, v_uv);   // an sRGB texture: the sampler returns linear colour
+    // Coverage first: everything below is wasted on a fragment the alpha test drops. With
+    // has_back it comes from the half of the atlas for the side the eye sees, with that side's
+    // colour (from behind, the side that faces the viewer; the coverage is the front's in both).
+    bool facing = dot(v_normal, ortho ? -view_forward : camera_pos - v_world) >= 0.0;
+    vec2 uv0 = has_back ? vec2(0.5 * v_uv.x + (facing ? 0.0 : 0.5), v_uv.y) : v_uv;
+    vec4 albedo = texture(texture0, uv0);   // an sRGB texture: the sampler returns linear colour
 #ifdef INSTANCED
     float cutoff = max(alpha_cutoff, v_threshold);
 #else
@@ -93,7 +98,6 @@ void main() {
     vec3 to_eye = ortho ? -view_forward : camera_pos - v_world;
     bool front = dot(v_normal, to_eye) >= 0.0;
     vec4 lit = texture(texture5, vec2(0.5 * v_uv.x + (front ? 0.0 : 0.5), v_uv.y));
-    if (has_back && !front) albedo.rgb = texture(texture3, v_uv).rgb;
     float sun = plant_shadow(v_world, normalize(v_normal));
     float forward = max(dot(-normalize(to_eye), sun_dir), 0.0);
     forward *= forward;
@@ -108,8 +112,6 @@ void main() {
     vec3 view_dir = ortho ? -view_forward : normalize(camera_pos - v_world);
     vec3 quad_n = normalize(v_normal);
     vec3 n = quad_n;
-    // Leaves whose two sides differ: from behind, the side that faces the viewer (coverage stays the front's)
-    if (has_back && dot(quad_n, view_dir) < 0.0) albedo.rgb = texture(texture3, v_uv).rgb;
 #if LIGHTING == 0
 #ifdef INSTANCED
     vec3 o = nt.xyz * 2.0 - 1.0;

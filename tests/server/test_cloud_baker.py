@@ -239,6 +239,78 @@ def test_two_sided_colour_shows_the_side_that_faces_the_viewer(gl_ctx):
     assert np.array_equal(cloud.back[..., 3], cloud.color[..., 3]), "one coverage for both sides"
 
 
+def two_sided_f(gl_ctx) -> BillboardCloud:
+    """A one-billboard cloud of an F-shaped leaf, red on its upper (+z) side and blue below."""
+    model = two_sided_card()
+    for m in model.materials:
+        m.texture[..., 3] = f_shape()[::8, ::8]
+    return build_cloud(model, ctx=gl_ctx, method="kmeans", n_billboards=1, atlas_size=64)
+
+
+def test_the_side_the_eye_sees_is_drawn_from_one_packed_atlas(gl_ctx):
+    from shared.render.passes.view import view_uniforms
+
+    cloud = two_sided_f(gl_ctx)
+    assert cloud.two_sided
+    single, inst = BillboardPass(gl_ctx), BillboardPass(gl_ctx, instanced=True)
+    try:
+        g1, g2 = single.upload(cloud), inst.upload(cloud)
+        h, w = cloud.color.shape[:2]
+        assert g1.textures[0].size == (2 * w, h) and g1.textures[3].size == (1, 1)  # front | back, no third
+        for z in (4.0, -4.0):
+            cam = Camera(position=(0, 0, z), target=(0, 0, 0), fov=50)
+            pics = []
+            for bp, g in ((single, g1), (inst, g2)):
+                with OffscreenTarget(gl_ctx, (96, 96), samples=0) as t:
+                    t.use()
+                    if bp.instanced:
+                        rows = np.array([[0, 0, 0, 1, 1, 0, 0.5]], np.float32)
+                        bp.draw_instances(g, rows, view_uniforms(cam, Light(), 1.0, None), mode="color")
+                    else:
+                        bp.draw(g, cam, Light(), 1.0, mode="color")
+                    pics.append(t.read())
+            for img in pics:
+                cov = img[..., 3] > 127
+                rgb = img[..., :3][cov].astype(float).mean(0)
+                assert 0.03 < cov.mean() < 0.6, "the F's coverage"
+                if z > 0:
+                    assert rgb[0] > 2 * rgb[2], f"from above, the red upper side, got {rgb}"
+                else:
+                    assert rgb[2] > 2 * rgb[0], f"from below, the blue lower side, got {rgb}"
+            # the coverage is the same from either side, mirrored (the F seen from behind)
+            a, b = (p[..., 3] > 127 for p in pics)
+            assert (a ^ b).mean() < 0.01, "instanced and whole draws agree"
+    finally:
+        single.release_all()
+        inst.release_all()
+
+
+def test_a_two_sided_cloud_casts_its_front_coverage(gl_ctx):
+    from shared.render.passes.shadow_map import ShadowMap
+
+    cloud = two_sided_f(gl_ctx)
+    one = BillboardCloud(cloud.corners, cloud.normals, cloud.clusters, cloud.rects, cloud.color, cloud.normal,
+                         cloud.prelit, np.zeros((1, 1, 4), np.uint8), cloud.visibility, dict(cloud.meta))
+    assert not one.two_sided
+    bp, sm = BillboardPass(gl_ctx, instanced=True), ShadowMap(gl_ctx, size=128, snap_texels=8)
+    try:
+        maps = []
+        for c in (cloud, one):
+            g = bp.upload(c)
+            fit = sm.fit_for((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 3.0)  # the sun straight along +z
+            sm.invalidate()
+            with OffscreenTarget(gl_ctx, (8, 8), samples=0) as t:  # what the map's draw binds back
+                t.use()
+                sm.draw(fit, ("card", id(g)), lambda f, g=g: [(g, np.array([[0, 0, 0, 1, 1, 0, 0.5]], np.float32))])
+            maps.append(np.frombuffer(sm.depth.read(), np.float32).reshape(128, 128).copy())
+        lit = maps[1] < 1.0
+        assert 0.02 < lit.mean() < 0.5, "the F casts a shadow"
+        assert np.array_equal(maps[0], maps[1]), "the packed atlas casts the front's coverage"
+    finally:
+        bp.release_all()
+        sm.release()
+
+
 def test_atlas_size_follows_the_budget(gl_ctx):
     m = generate("hazel", seed=1, detail=0.5)
     small = build_cloud(m, ctx=gl_ctx, n_billboards=2, atlas_size=1024, min_atlas_size=16, texels_across=128)

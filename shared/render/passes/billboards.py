@@ -42,7 +42,7 @@ class GpuCloud:
     bounds: np.ndarray | None = None  # (2, 3) box of the quads, in the cloud's frame
     hull: np.ndarray | None = None    # (V, 3) the cards' corners, in the cloud's frame (instanced, > 16 billboards)
     card_corners: np.ndarray | None = None  # (N, 4, 3) each billboard's rectangle, in the cloud's frame
-    two_sided: bool = False           # a back colour atlas (texture 3) for quads seen from behind
+    two_sided: bool = False           # texture 0 holds the front's colour | the back's, side by side
     has_visibility: bool = False      # a baked visibility atlas (texture 4)
     lit: moderngl.Texture | None = None   # the lighting atlas (relight passes only; texture 5)
     lit_sun: tuple | None = None          # the snapped sun it was worked out for
@@ -151,12 +151,20 @@ class BillboardPass:
         # a relit cloud is lit from its lighting atlas from the start: its normal and visibility
         # atlases only pass through the GPU to make it (relight)
         relit = self.relights and cloud.n_billboards > 0
+        # The colour seen from behind in the right half of the colour atlas, beside the front's
+        # (both share one coverage mask), so that one fetch gives a fragment its side's colour
+        # and its coverage (billboard.frag). llvmpipe runs both sides of a branch, so a back
+        # colour atlas of its own was fetched for every fragment, whether it looked at a back or
+        # the cloud had none: 3 to 8 of the horizon pass's 34 to 46 ms of CPU at 640 x 480
+        # (mixed-300), 10 to 18 % of the clouds' on forest-1000.
+        packed = cloud.two_sided
+        color = np.hstack([cloud.color, cloud.back]) if packed else cloud.color
         # alpha_max 254: the dithered coverage never reaches 255, so threshold 1.0 shows nothing
-        texs = [upload_texture(self.ctx, cloud.color, repeat=False, alpha_cutoff=0.5, alpha_max=254, srgb=True),
+        texs = [upload_texture(self.ctx, color, repeat=False, alpha_cutoff=0.5, alpha_max=254, srgb=True),
                 _placeholder(self.ctx) if relit else upload_texture(self.ctx, cloud.normal, repeat=False),
                 upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254),
-                # the colour seen from behind each quad (leaves whose sides differ); 1x1 when one-sided
-                upload_texture(self.ctx, cloud.back, repeat=False, srgb=True, mipmaps=cloud.two_sided),
+                _placeholder(self.ctx),  # unit 3: the back's colour is in texture 0's right half
+
                 # what each texel sees of the sky and the sun; 1x1 when the cloud has none
                 _placeholder(self.ctx) if relit else
                 upload_texture(self.ctx, cloud.visibility, repeat=False, mipmaps=cloud.has_visibility,

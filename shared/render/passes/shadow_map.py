@@ -186,6 +186,7 @@ class ShadowMap:
             vao, inst = self._vao(g)
             n = inst.fill(rows)
             g.textures[0].use(0)
+            self.prog["uv_x"].value = 0.5 if g.two_sided else 1.0  # the front's half of a two-sided atlas
             vao.render(moderngl.TRIANGLES, vertices=g.n_indices, instances=n)
             calls += 1
             tris += g.n_indices // 3 * n
