@@ -8,7 +8,7 @@ default build keeps (``server.bake.cloud_baker.plan_cloud``):
 
 1. every leaf turned, where it is, to face the nearest of the 7 slab directions
    (``shared.cloud.slabs.FAMILIES["axes_diagonals"]``): what the orientations alone cost;
-2. every leaf turned to face the plane it is baked on, where it is (``bake_vertices``);
+2. every leaf turned to face the plane it is baked on, where it is (``moved_geometry``);
 3. and grown by the default ``leaf_grow``;
 4. and the leaves moved along their plane's normal onto it;
 5. and the bark moved onto its planes: all of the moved geometry, what the plan's choice judges;
@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from server.bake.cloud_baker import bake_vertices, build_cloud, plan_cloud
+from server.bake.cloud_baker import build_cloud, plan_cloud
+from server.bake.select import moved_geometry
 from server.metric import AlbedoMetric, compare_coverage
 from server.quality_report import MODELS_DIR, _models
 from shared.cloud.params import build_params
@@ -62,24 +63,6 @@ def nearest_direction(model) -> tuple[np.ndarray, list]:
     return verts.astype("f4"), [idx[model.material == mi] for mi in range(len(model.materials))]
 
 
-def toward_cloud(model, plans, grow: float, move_leaves: bool, move_bark: bool) -> tuple[np.ndarray, list]:
-    """The plan's triangles as the bake turns (and grows) them, the leaves and/or the bark
-    moved along their plane's normal onto it: ((V, 8) vertices, one index array per material)."""
-    verts, draws, _ = bake_vertices(model, plans, True, grow)
-    pos = verts[:, :3].astype(np.float64)
-    for plan, mi, first, count in draws:
-        if (move_leaves if model.materials[mi].is_leaf else move_bark):
-            n = plans[plan].normal / np.linalg.norm(plans[plan].normal)
-            seg = pos[first:first + count]
-            seg -= ((seg - plans[plan].corners.mean(0)) @ n)[:, None] * n[None]
-    verts[:, :3] = pos
-    per_material = []
-    for mi in range(len(model.materials)):
-        idx = [np.arange(f, f + c) for _, m, f, c in draws if m == mi]
-        per_material.append(np.concatenate(idx).reshape(-1, 3) if idx else np.zeros((0, 3), np.int64))
-    return verts, per_material
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", default="birch,aspen_medium,oak,hazel", help="names, or all")
@@ -99,10 +82,10 @@ def main() -> int:
         plans, info, _ = plan_cloud(model, p, ctx)
         g = p["leaf_grow"]
         row = [_iou(metric, model, *nearest_direction(model)),
-               _iou(metric, model, *toward_cloud(model, plans, 1.0, False, False)),
-               _iou(metric, model, *toward_cloud(model, plans, g, False, False)),
-               _iou(metric, model, *toward_cloud(model, plans, g, True, False)),
-               _iou(metric, model, *toward_cloud(model, plans, g, True, True)),
+               _iou(metric, model, *moved_geometry(model, plans, True, 1.0, onto_planes=False)),
+               _iou(metric, model, *moved_geometry(model, plans, True, g, onto_planes=False)),
+               _iou(metric, model, *moved_geometry(model, plans, True, g, onto_planes=("leaf",))),
+               _iou(metric, model, *moved_geometry(model, plans, True, g, onto_planes=True)),
                metric.score(build_cloud(model, ctx=ctx, n_billboards=args.billboards))["iou"]]
         rows.append(row)
         print(f"| {name} | {info.get('selected', 'planner')} | {metric.floor['iou']:.3f} | "

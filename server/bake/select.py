@@ -42,17 +42,23 @@ def selection_views(n_triangles: int) -> int:
     return int(np.clip(SELECT_TRIANGLE_VIEWS // max(int(n_triangles), 1), lo, hi))
 
 
-def moved_geometry(model: PlantModel, plans, turn_leaves: bool, grow: float, onto_planes: bool = True):
+def moved_geometry(model: PlantModel, plans, turn_leaves: bool, grow: float, onto_planes=True):
     """What the bake sees of ``plans``, as geometry: ((V, 8) float32 vertices, one (k, 3) index
     array per material). With ``turn_leaves`` leaves are turned to face their plane and grown
     by ``grow`` (:func:`server.bake.cloud_baker.bake_vertices`); with ``onto_planes`` every
-    vertex is then moved along its plane's normal onto it."""
+    vertex is then moved along its plane's normal onto it (True: all; or the kinds of
+    material moved, of "leaf" and "bark": bench/cloud_losses.py moves them one at a time)."""
     from .cloud_baker import bake_vertices
 
+    kinds = {"leaf", "bark"} if onto_planes is True else set(onto_planes or ())
+    if kinds - {"leaf", "bark"}:
+        raise ValueError(f"onto_planes {onto_planes!r} must be a bool or kinds of 'leaf' and 'bark'")
     verts, draws, _ = bake_vertices(model, plans, turn_leaves, grow)
-    if onto_planes:
+    if kinds:
         pos = verts[:, :3].astype(np.float64)
-        for plan, _, first, count in draws:
+        for plan, mi, first, count in draws:
+            if ("leaf" if model.materials[mi].is_leaf else "bark") not in kinds:
+                continue
             pl = plans[plan]
             n = pl.normal / np.linalg.norm(pl.normal)
             seg = pos[first:first + count]

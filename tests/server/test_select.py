@@ -41,6 +41,14 @@ def test_moved_geometry_lies_on_its_planes():
     assert sum(len(t) for t in per_material) == m.n_triangles
     kept, _ = moved_geometry(m, plans, False, 1.0, onto_planes=False)
     assert np.ptp(kept[:, 1]) > 0.5  # left where they are
+    # one kind of material at a time: the leaves onto the plane, the bark where it is
+    leaves, per = moved_geometry(m, plans, False, 1.0, onto_planes=("leaf",))
+    leaf_mats = [i for i, mat in enumerate(m.materials) if mat.is_leaf]
+    on = np.concatenate([per[i].ravel() for i in leaf_mats])
+    off = np.concatenate([per[i].ravel() for i in range(len(per)) if i not in leaf_mats])
+    assert np.allclose(leaves[on, 1], plans[0].corners[0, 1], atol=1e-5) and np.ptp(leaves[off, 1]) > 0.5
+    with pytest.raises(ValueError, match="onto_planes"):
+        moved_geometry(m, plans, False, 1.0, onto_planes=("twig",))
 
 
 def test_coverage_iou_is_the_metrics_iou():
