@@ -96,8 +96,7 @@ void main() {
     // half and the back's in its right; per fragment only what depends on the eye (the side it
     // sees, the glow through leaves toward the sun) and the shadow map
     vec3 to_eye = ortho ? -view_forward : camera_pos - v_world;
-    bool front = dot(v_normal, to_eye) >= 0.0;
-    vec4 lit = texture(texture5, vec2(0.5 * v_uv.x + (front ? 0.0 : 0.5), v_uv.y));
+    vec4 lit = texture(texture5, vec2(0.5 * v_uv.x + (facing ? 0.0 : 0.5), v_uv.y));
     float sun = plant_shadow(v_world, normalize(v_normal));
     float forward = max(dot(-normalize(to_eye), sun_dir), 0.0);
     forward *= forward;

@@ -164,7 +164,6 @@ class BillboardPass:
                 _placeholder(self.ctx) if relit else upload_texture(self.ctx, cloud.normal, repeat=False),
                 upload_texture(self.ctx, cloud.prelit, repeat=False, alpha_cutoff=0.5, alpha_max=254),
                 _placeholder(self.ctx),  # unit 3: the back's colour is in texture 0's right half
-
                 # what each texel sees of the sky and the sun; 1x1 when the cloud has none
                 _placeholder(self.ctx) if relit else
                 upload_texture(self.ctx, cloud.visibility, repeat=False, mipmaps=cloud.has_visibility,
