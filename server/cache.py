@@ -4,7 +4,8 @@ are baked, once, however many requests wait for the same asset (single-flight).
 Each bake is a task of the cache's own, not of the request that started it:
 waiters await it shielded, so a waiter that is cancelled (a websocket camera
 that moved, a client that hung up) leaves the bake to the others. The bake is
-abandoned only when no waiter remains, and its result is stored whoever asked.
+abandoned only when no waiter has remained for a short grace (a re-ask finds it still
+going), and its result is stored whoever asked.
 
 Several server processes may share one cache folder (``serve --processes N``):
 a bake holds an exclusive ``flock`` on ``<id>.lock`` next to its file, so the
@@ -28,6 +29,13 @@ __all__ = ["AssetCache", "Busy", "InvalidAssetId", "check_id"]
 log = logging.getLogger("cloudforest.cache")
 
 LOCK_POLL_S = 0.05  # how often a bake waiting on another process's lock looks again (bakes take 0.1-2 s)
+# How long a bake that its last waiter left is kept for a new one. A websocket camera update
+# cancels the session's producer and with it the one bake it awaited; the next producer, for a
+# camera that barely moved or a client's re-ask (client/retry.py), asks for the same tile
+# within milliseconds, and a bake cancelled at once was baked again from the start: a worker
+# finishes a bake it has begun either way (server/bakery.py throws the result away). Past the
+# grace the bake is stopped, so a queued one for a view left behind does not hold a worker.
+ABANDON_GRACE_S = 1.5
 
 
 class Busy(RuntimeError):
@@ -35,23 +43,29 @@ class Busy(RuntimeError):
 
 
 class _Flight:
-    """One bake in flight: its task and how many requests await it."""
+    """One bake in flight: its task, how many requests await it, and since when none has."""
 
-    __slots__ = ("task", "waiters")
+    __slots__ = ("task", "waiters", "idle_since")
 
     def __init__(self, task: asyncio.Task):
-        self.task, self.waiters = task, 0
+        self.task, self.waiters, self.idle_since = task, 0, None
 
 
 class AssetCache(BlobStore):
     """The disk store of baked assets by content id, bounded to ``max_bytes``, that bakes its misses once.
 
-    At most ``max_pending`` bakes are in flight at once; a miss beyond that raises :class:`Busy`."""
+    At most ``max_pending`` bakes are in flight at once; a miss beyond that raises :class:`Busy`.
+    A bake no request awaits any more is stopped ``abandon_grace`` seconds later unless one
+    comes back for it (:data:`ABANDON_GRACE_S`)."""
 
-    def __init__(self, root: str | Path | None = None, max_bytes: int = 2 << 30, max_pending: int = 64):
+    def __init__(self, root: str | Path | None = None, max_bytes: int = 2 << 30, max_pending: int = 64,
+                 abandon_grace: float = ABANDON_GRACE_S):
         super().__init__(root, max_bytes)
+        if not abandon_grace >= 0:
+            raise ValueError(f"abandon_grace {abandon_grace!r} must be >= 0 seconds")
         self.bakes = 0  # bakes this process ran through get_or_bake, for tests and stats
         self.max_pending = max_pending
+        self.abandon_grace = float(abandon_grace)
         self._inflight: dict[str, _Flight] = {}
 
     @property
@@ -71,14 +85,28 @@ class AssetCache(BlobStore):
             flight = self._inflight[asset_id] = _Flight(asyncio.create_task(self._bake(asset_id, bake)))
             flight.task.add_done_callback(lambda t, f=flight: self._landed(asset_id, f))
         flight.waiters += 1
+        flight.idle_since = None
         try:
             return await asyncio.shield(flight.task)
         finally:
             flight.waiters -= 1
             if flight.waiters == 0 and not flight.task.done():
-                # Nobody wants it any more: stop it, and let a later request start afresh.
-                self._inflight.pop(asset_id, None)
-                flight.task.cancel()
+                loop = asyncio.get_running_loop()
+                flight.idle_since = loop.time()
+                if self.abandon_grace > 0:
+                    loop.call_later(self.abandon_grace, self._abandon, asset_id, flight)
+                else:
+                    self._abandon(asset_id, flight)
+
+    def _abandon(self, asset_id: str, flight: _Flight) -> None:
+        """Stop ``flight`` if nobody has wanted it for the grace, and let a later request start afresh."""
+        if flight.waiters or flight.task.done() or flight.idle_since is None:
+            return
+        if asyncio.get_running_loop().time() - flight.idle_since < self.abandon_grace - 1e-3:
+            return  # left again since: that leaving's own timer decides
+        if self._inflight.get(asset_id) is flight:
+            del self._inflight[asset_id]
+        flight.task.cancel()
 
     async def _bake(self, asset_id: str, bake: Callable[[], Awaitable[bytes]]) -> bytes:
         async with self._locked(asset_id):

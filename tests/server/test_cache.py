@@ -121,7 +121,7 @@ def test_two_caches_on_one_folder_bake_an_asset_once(tmp_path):
 
 
 def test_a_cancelled_bake_waiting_on_the_lock_leaves_it_to_its_holder(tmp_path):
-    a, b = AssetCache(tmp_path), AssetCache(tmp_path)
+    a, b = AssetCache(tmp_path), AssetCache(tmp_path, abandon_grace=0.0)
 
     async def slow():
         await asyncio.sleep(0.4)
@@ -139,3 +139,61 @@ def test_a_cancelled_bake_waiting_on_the_lock_leaves_it_to_its_holder(tmp_path):
 
     assert asyncio.run(main()) == b"slow"
     assert b.get(AID) == b"slow" and not list(tmp_path.rglob("*.lock"))
+
+
+def test_a_request_back_within_the_grace_gets_the_bake_its_cancelled_one_started(tmp_path):
+    """A websocket camera update cancels the one bake its producer awaited; the next producer
+    (the camera barely moved, or the client asked again) finds that bake still going."""
+    c = AssetCache(tmp_path, abandon_grace=0.5)
+    calls = 0
+
+    async def bake():
+        nonlocal calls
+        calls += 1
+        await asyncio.sleep(0.3)
+        return b"baked once"
+
+    async def main():
+        first = asyncio.create_task(c.get_or_bake(AID, bake))
+        await asyncio.sleep(0.05)
+        first.cancel()
+        await asyncio.gather(first, return_exceptions=True)
+        assert c.pending == 1  # nobody waits, but it is kept for the grace
+        await asyncio.sleep(0.05)
+        return await c.get_or_bake(AID, bake)
+
+    assert asyncio.run(main()) == b"baked once"
+    assert calls == 1 and c.bakes == 1 and c.get(AID) == b"baked once"
+
+
+def test_a_bake_nobody_comes_back_for_is_stopped_after_the_grace(tmp_path):
+    c = AssetCache(tmp_path, abandon_grace=0.2)
+    finished = []
+
+    async def slow():
+        await asyncio.sleep(1.0)
+        finished.append(True)
+        return b"late"
+
+    async def main():
+        w = asyncio.create_task(c.get_or_bake(AID, slow))
+        await asyncio.sleep(0.05)
+        w.cancel()
+        await asyncio.gather(w, return_exceptions=True)
+        await asyncio.sleep(0.1)
+        assert c.pending == 1  # within the grace
+        # a waiter that comes and goes again restarts the grace from its own leaving
+        again = asyncio.create_task(c.get_or_bake(AID, slow))
+        await asyncio.sleep(0.05)
+        again.cancel()
+        await asyncio.gather(again, return_exceptions=True)
+        await asyncio.sleep(0.1)   # the first leaving's grace is over, the second's is not
+        assert c.pending == 1
+        await asyncio.sleep(0.2)
+        assert c.pending == 0      # stopped
+        await asyncio.sleep(1.0)   # past when it would have finished
+
+    asyncio.run(main())
+    assert not finished and c.get(AID) is None
+    with pytest.raises(ValueError, match="abandon_grace"):
+        AssetCache(tmp_path, abandon_grace=-1)
