@@ -100,7 +100,7 @@ class AssetCache(BlobStore):
 
     def _abandon(self, asset_id: str, flight: _Flight) -> None:
         """Stop ``flight`` if nobody has wanted it for the grace, and let a later request start afresh."""
-        if flight.waiters or flight.task.done() or flight.idle_since is None:
+        if flight.waiters or flight.task.done():
             return
         if asyncio.get_running_loop().time() - flight.idle_since < self.abandon_grace - 1e-3:
             return  # left again since: that leaving's own timer decides

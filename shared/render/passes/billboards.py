@@ -328,7 +328,7 @@ class BillboardPass:
             gpu.lit.use(5)
         prog = self.programs["relit" if mode == "relit" else _check_mode(mode)]
         set_uniforms(prog, {**uniforms, **cloud_material_uniforms(gpu.materials),
-                            "texture0": 0, "texture1": 1, "texture2": 2, "texture3": 3, "texture4": 4,
+                            "texture0": 0, "texture1": 1, "texture2": 2, "texture4": 4,
                             "texture5": 5, "has_back": gpu.two_sided, "has_visibility": gpu.has_visibility})
         return prog
 
