@@ -6,6 +6,9 @@
 #include "lighting.glsl"
 out vec3 v_fog;
 out vec3 v_air;
+uniform vec3 camera_pos;
+uniform vec3 view_forward;
+uniform bool ortho;
 #endif
 in vec3 in_position;
 in vec3 in_normal;
@@ -66,4 +69,16 @@ void main() {
     float clip_y = in_card < float(MAX_CLIPPED_CARDS) ? clip_cards[int(in_card)] : -2.0;
 #endif
     gl_ClipDistance[0] = gl_Position.y - clip_y * gl_Position.w;
+#ifdef SLICE_CUT
+    // Where its set's share w (billboard.frag) is under SLICE_CUT_SHARE, a slice is cut before it
+    // is rasterised. Across the slice the eye's offset d along its normal is the same at every
+    // point, along it the offset s is affine, and w < share is |d| < SLICE_CUT |s|: two lines,
+    // exact as clip distances (GL_CLIP_DISTANCE1 and 2, on for the horizon pass).
+    vec2 eye_h = (ortho ? -view_forward : camera_pos - v_world).xz;
+    vec2 qn = normalize(v_normal.xz);
+    float d = abs(dot(eye_h, qn));
+    float s = dot(eye_h, vec2(-qn.y, qn.x));
+    gl_ClipDistance[1] = d - SLICE_CUT * s;
+    gl_ClipDistance[2] = d + SLICE_CUT * s;
+#endif
 }

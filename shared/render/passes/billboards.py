@@ -85,8 +85,24 @@ def _check_mode(mode: str) -> str:
 # each a whole picture of the tile. Drawn both at once, every plant shows twice and a set seen
 # edge-on streaks; so each fragment of a slice shows by how squarely its set faces the eye,
 # w = a^p / (a^p + b^p) with a, b the |cosines| of the two sets' normals with the horizontal
-# view direction (w = 0.9 at 30 degrees off a set's normal, 0.5 at 45).
-SLICE_SET_POWER = 4
+# view direction: w = 0.9 at 41 degrees off a set's normal, 0.5 at 45, 0.1 at 49. Both sets are
+# rasterised only where both show: where its share is under SLICE_CUT_SHARE (35 degrees or more
+# off its normal) a slice is cut before it is rasterised (clip distances, billboard.vert). Against
+# p = 4 (w = 0.9 at 30 degrees, so a cut only within 14 degrees of edge-on), the horizon pass
+# rasterised 13 to 39 % fewer fragments and took 7 to 34 % less CPU on bench/frame_budget.py's
+# cameras, SSIM against the geometry +0.002 to +0.004 (docs/results.md).
+SLICE_SET_POWER = 16
+SLICE_CUT_SHARE = 1.0 / 256.0
+GL_CLIP_DISTANCE1, GL_CLIP_DISTANCE2 = 0x3001, 0x3002
+
+
+def slice_cut_ratio(power: float = SLICE_SET_POWER, share: float = SLICE_CUT_SHARE) -> float:
+    """r such that a set's share a^p / (a^p + b^p) is under ``share`` exactly where a < r b."""
+    if not 0.0 < share < 0.5:
+        raise ValueError(f"slice cut share {share!r} must lie in (0, 0.5)")
+    return (share / (1.0 - share)) ** (1.0 / power)
+
+
 # The slices' lighting atlas (BillboardPass.relight) has this many times fewer texels a side than
 # their normal atlas, each the mean of the lighting of those it covers.
 LIGHTING_SHRINK = 2
@@ -125,6 +141,7 @@ class BillboardPass:
         base = {"INSTANCED": 1} if instanced else {"MAX_CLIPPED_CARDS": MAX_CLIPPED_CARDS}
         if slice_sets:
             base["SLICE_SETS"] = SLICE_SET_POWER
+            base["SLICE_CUT"] = f"{slice_cut_ratio():.6f}"
             # horizon slices lie beyond the sun's shadow map and are drawn without it: its lookups
             # compiled out (llvmpipe paid for them with the map off: 20 % of the pass)
             base["SHADOW_MAP"] = 0
@@ -288,7 +305,15 @@ class BillboardPass:
             prog["clip_cards"].write(lines.tobytes())
         if "m_model_normal" in prog:
             prog["m_model_normal"].write(np.ascontiguousarray(rot.T, dtype="f4").tobytes())
-        self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        if self.slice_sets:  # slices are cut where their set's share is nil (billboard.vert)
+            self.ctx.enable_direct(GL_CLIP_DISTANCE1)
+            self.ctx.enable_direct(GL_CLIP_DISTANCE2)
+        try:
+            self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+        finally:
+            if self.slice_sets:
+                self.ctx.disable_direct(GL_CLIP_DISTANCE1)
+                self.ctx.disable_direct(GL_CLIP_DISTANCE2)
         return 1
 
     def draw_instances(self, gpu: GpuCloud, instances: np.ndarray, frame_uniforms: dict, mode: str = "normal",

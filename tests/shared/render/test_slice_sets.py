@@ -6,7 +6,8 @@ from shared.cloud.asset import BillboardCloud
 from shared.gl.target import OffscreenTarget
 from shared.render.camera import Camera
 from shared.render.lighting import Light
-from shared.render.passes.billboards import BillboardPass
+from client.profiler import PassProfiler
+from shared.render.passes.billboards import BillboardPass, slice_cut_ratio
 
 SIZE = (192, 128)
 
@@ -65,6 +66,50 @@ def test_at_45_degrees_each_set_shows_about_half(gl_ctx, slice_sets):
         print(f"45 degrees: alone {alone:.3f}, crossfaded {faded:.3f}")
         assert alone > 0.05
         assert 0.35 * alone < faded < 0.65 * alone
+
+
+def rasterised(ctx, cloud, cam, sets: bool) -> int:
+    """Fragment-shader invocations of drawing ``cloud`` (every fragment rasterised, kept or not)."""
+    bp = BillboardPass(ctx, slice_sets=sets)
+    prof = PassProfiler(ctx)
+    if prof._lib is None:
+        pytest.skip("no GL library with pipeline statistics queries")
+    try:
+        gpu = bp.upload(cloud)   # outside the count: llvmpipe makes mip levels with fragments
+        with OffscreenTarget(ctx, SIZE, samples=0) as t:
+            t.use()
+            with prof.section("slices"):
+                bp.draw(gpu, cam, Light(), SIZE[0] / SIZE[1])
+    finally:
+        prof.release()
+        bp.release_all()
+    return prof.passes["slices"].fragments
+
+
+def test_a_set_whose_share_is_nil_is_cut_before_it_is_rasterised(gl_ctx, slice_sets):
+    """Seen along z the x slabs keep no texel (SLICE_CUT_SHARE): their fragments are never made,
+    while the z slabs, and both sets seen from 45 degrees (within 6 over the whole tile), are
+    rasterised whole."""
+    _, across_x, across_z = slice_sets
+    along_z = Camera(position=(25, 20, -60), target=(25, 8, 25), fov=50, near=5, far=1000)
+    diagonal = Camera(position=(-200, 40, -200), target=(25, 8, 25), fov=16, near=5, far=1000)
+    edge_on, plain_edge_on = rasterised(gl_ctx, across_x, along_z, True), rasterised(gl_ctx, across_x, along_z, False)
+    facing, plain_facing = rasterised(gl_ctx, across_z, along_z, True), rasterised(gl_ctx, across_z, along_z, False)
+    print(f"along z: edge-on set {edge_on} of {plain_edge_on} fragments, facing set {facing} of {plain_facing}")
+    assert plain_edge_on > 500 and plain_facing > 500
+    assert edge_on < 0.02 * plain_edge_on
+    assert facing > 0.98 * plain_facing
+    for part in (across_x, across_z):
+        cut, plain = rasterised(gl_ctx, part, diagonal, True), rasterised(gl_ctx, part, diagonal, False)
+        assert cut > 0.98 * plain > 500
+
+
+def test_the_cut_ratio_is_where_a_set_keeps_the_cut_share():
+    for power in (4, 8, 16):
+        r = slice_cut_ratio(power, 1 / 256)
+        assert r ** power / (r ** power + 1) == pytest.approx(1 / 256)
+    with pytest.raises(ValueError, match="0.7"):
+        slice_cut_ratio(4, 0.7)
 
 
 def test_the_distance_ramp_hides_slices_nearer_than_its_start(gl_ctx, slice_sets):
