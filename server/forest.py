@@ -14,6 +14,7 @@ import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
+from shared.cloud.params import HORIZON_LEVEL
 from shared.wire.instances import MAX_ABS_COORD, encode_instances
 from shared.wire.protocol import MAX_BAKE_LEVEL, MAX_TILE_INDEX, body_payload, tile_body
 from shared.world.placement import plants_in_tile
@@ -167,7 +168,7 @@ class Forest:
         return entry
 
     def _tile_recipe(self, world: WorldSpec, key: tuple, kind: str) -> dict:
-        coarse = [s.coarse for s in self.species(world)]
+        coarse = [s.coarse if kind == "far" else s.chain[HORIZON_LEVEL] for s in self.species(world)]
         make = recipes.far_recipe if kind == "far" else recipes.horizon_recipe
         return make(world.to_dict(), tuple(key), coarse, wire=self.wire)
 

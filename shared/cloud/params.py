@@ -23,6 +23,13 @@ COARSE_ATLAS = 256          # texels per side of the coarse cloud's atlas
 CLOUD_CHAIN = ((BILLBOARD_BUDGET, 1024, False), (16, 512, False), (COARSE_BUDGET, COARSE_ATLAS, False),
                (2, 128, False))
 COARSE_LEVEL = 2
+# The chain level a horizon tile's slices are drawn from when it is baked (its plants' 16-billboard
+# clouds, not the coarse 6 that far tiles merge): slices are used from 52 m at 1024 x 768, where the
+# coarse clouds' missing trunks and loose cards showed along every forest edge. On
+# bench/frame_budget.py's cameras SSIM against the geometry +0.002 to +0.004 a frame, colour error
+# 5.9 -> 5.6 (mixed-300); the bake takes 0.42 to 0.44 s a tile instead of 0.25 to 0.30, the tile's
+# bytes 1 to 5 % more (docs/results.md). The client draws the same slices either way.
+HORIZON_LEVEL = 1
 # What the chain's levels keep of the earlier defaults: the frame budget and the wire were
 # measured with them (bench/frame_budget.py, bench/bench_wire.py), and unrefined clouds in
 # 1024 and smaller atlases fill the gaps of their deeper layers with the larger growth.

@@ -22,6 +22,7 @@ from shared.cloud.asset import BillboardCloud
 from shared.world.far_tile import decode_far_plants
 from shared.world.tiles import TileKey
 from shared.plant.model import PlantModel
+from shared.cloud.params import HORIZON_LEVEL
 from shared.world.spec import load_world
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -31,7 +32,7 @@ TILE = (0, -1, -1)
 
 def expected_assets(world) -> dict[str, str]:
     """asset id -> kind, computed from the recipes (not from prebake's own plan)."""
-    out, coarse = {}, []
+    out, coarse, sliced = {}, [], []
     for rule in world.species:
         out[recipes.asset_id(recipes.model_recipe(rule.species))] = "model"
         for params in recipes.CHAIN_PARAMS:  # every level of the cloud LOD chain
@@ -39,8 +40,10 @@ def expected_assets(world) -> dict[str, str]:
         cid = recipes.asset_id(recipes.cloud_recipe(rule.species, recipes.COARSE_PARAMS))
         out[cid] = "coarse"
         coarse.append(cid)
+        # a horizon tile's slices are drawn from another level of the chain than far tiles merge
+        sliced.append(recipes.asset_id(recipes.cloud_recipe(rule.species, recipes.CHAIN_PARAMS[HORIZON_LEVEL])))
     out[recipes.asset_id(recipes.far_recipe(world.to_dict(), TILE, coarse))] = "far"
-    out[recipes.asset_id(recipes.horizon_recipe(world.to_dict(), TILE, coarse))] = "horizon"
+    out[recipes.asset_id(recipes.horizon_recipe(world.to_dict(), TILE, sliced))] = "horizon"
     return out
 
 
