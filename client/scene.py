@@ -8,6 +8,7 @@ middle ring, with an alpha threshold), after the paper's crossfade.
 """
 from __future__ import annotations
 
+import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -15,7 +16,7 @@ import numpy as np
 
 from shared.wire.messages import TileRef
 from shared.world.tiles import NEAR, LodConfig
-from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction
+from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction, timed_cloud_levels
 from shared.plant.species import get_species
 from shared.world.far_tile import far_species_mask
 
@@ -178,8 +179,25 @@ class Scene:
                                  fade(far, eye[1] - boxes[:, 1, 1], focal_px, self.world.tile_size)) >= 1.0
         return draw, alone
 
+    def _cloud_levels(self, payloads: list, size_px: np.ndarray, now: float) -> tuple[np.ndarray, np.ndarray]:
+        """Each plant's chain level and crossfade (:func:`cloud_levels` by size, or with
+        ``cloud_fade_s`` in time: :func:`timed_cloud_levels`, its state kept in each tile's payload)."""
+        switches, lod = self.lod.cloud_switch_px[:self.levels - 1], self.lod
+        if lod.cloud_fade_s <= 0:
+            return cloud_levels(size_px, switches, lod.cloud_fade)
+        for p in payloads:
+            if "cloud_state" not in p:  # (level, previous level, when the change began); -1: not seen
+                n = len(p["pos"])
+                p["cloud_state"] = (np.full(n, -1, np.int64), np.full(n, -1, np.int64), np.full(n, -np.inf))
+        state = [np.concatenate([p["cloud_state"][i] for p in payloads]) for i in range(3)]
+        lo, fade, new = timed_cloud_levels(size_px, switches, lod.cloud_fade, lod.cloud_fade_s, now, *state)
+        cuts = np.cumsum([len(p["pos"]) for p in payloads])[:-1]
+        for p, *parts in zip(payloads, *(np.split(a, cuts) for a in new)):
+            p["cloud_state"] = tuple(parts)
+        return lo, fade
+
     def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, occluded=None,
-              surfaces=None, slices: bool = True) -> Frame:
+              surfaces=None, slices: bool = True, now: float | None = None) -> Frame:
         """Split the tiles in view into per-species instance rows and tile lists.
 
         camera_pos (3,), view_proj (4, 4) row-major, focal_px pixels per metre at 1 m;
@@ -189,7 +207,8 @@ class Scene:
         {TileRef: ((2, 3) box, crown top y)} of the canopy surfaces on hand (the renderer's), which replace
         their tile's plants or far tile where :meth:`surface_tiles` says. ``slices`` False: the plants
         of tiles the slice band meets are drawn whole and those tiles' slices not at all (the
-        benchmarks' geometry references).
+        benchmarks' geometry references). ``now``: the clock (seconds; default
+        ``time.monotonic()``) that times the cloud levels' crossfades (``LodConfig.cloud_fade_s``).
         All plants of the visible instance tiles go through one vectorised pass.
         """
         surfaces = surfaces or {}
@@ -255,7 +274,7 @@ class Scene:
             counts["band"] = int(np.count_nonzero(geo & (state > 0)))
             counts["middle"] = int(np.count_nonzero(bb & (state == 5)))
             base = np.maximum(alpha_threshold(state), floor)
-            level, fade = cloud_levels(size_px, self.lod.cloud_switch_px[:n_levels - 1], self.lod.cloud_fade)
+            level, fade = self._cloud_levels(tiles, size_px, time.monotonic() if now is None else float(now))
             both = bb & (fade > 0)  # crossfading between two chain levels
             i_geo, i_bb, i_next = np.flatnonzero(geo), np.flatnonzero(bb), np.flatnonzero(both)
             idx = np.concatenate([i_geo, i_bb, i_next])

@@ -80,3 +80,49 @@ def cloud_levels(height_px, switch_px, fade: float = 0.2) -> tuple[np.ndarray, n
         else np.zeros(len(h))
     level = np.minimum(np.floor(c + 1e-12), s.size).astype(np.int64)
     return level, np.where(level < s.size, c - level, 0.0)
+
+
+def timed_cloud_levels(height_px, switch_px, hysteresis: float, duration: float, now: float,
+                       level, prev, since) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """Chain levels that change with the plant's projected height and crossfade over time.
+
+    A crossfade by size draws every plant within its band twice, each at a dithered share,
+    however still the camera; on a CPU rasteriser both pay nearly full price (forest-1000: 56 % of
+    the 16-billboard plants of a frame). Here a plant keeps its level until its height leaves that
+    level's range by the factor ``hysteresis`` (level L spans ``switch_px[L]`` to
+    ``switch_px[L - 1]``), then fades to the new one over ``duration`` seconds, drawn with both at
+    complementary thresholds as :func:`cloud_levels` draws them; a still camera draws each plant once.
+
+    height_px (N,); ``level``, ``prev`` (N,) int (-1: not seen yet, which takes its level at once),
+    ``since`` (N,) float, when the last change began (seconds, the clock of ``now``). A change
+    back before a fade ends continues from where it was; a jump of more than one level (the
+    camera moved far between frames) is made at once. Returns (lo (N,) int, f (N,) float in
+    [0, 1): drawn with level lo at threshold 0.5 + f / 2 and lo + 1 at 1 - f / 2, and the new
+    (level, prev, since)).
+    """
+    h = np.asarray(height_px, np.float64)
+    s = np.asarray(switch_px, np.float64).reshape(-1)
+    if s.size and (np.any(s <= 0) or np.any(np.diff(s) >= 0)):
+        raise ValueError(f"switch_px {switch_px!r} must be positive and decreasing")
+    if not hysteresis >= 0:
+        raise ValueError(f"hysteresis {hysteresis!r} must be >= 0")
+    if not duration > 0:
+        raise ValueError(f"duration {duration!r} must be > 0 (seconds)")
+    cur, prev, since = (np.asarray(level, np.int64), np.asarray(prev, np.int64), np.asarray(since, np.float64))
+    k = s.size
+    target = (h[:, None] < s[None, :]).sum(axis=1) if k else np.zeros(len(h), np.int64)
+    edges = np.concatenate([[np.inf], s, [0.0]])       # level L spans edges[L + 1] .. edges[L]
+    c = np.clip(cur, 0, k)
+    keep = (cur >= 0) & (h <= edges[c] * (1 + hysteresis)) & (h >= edges[c + 1] / (1 + hysteresis))
+    new = np.where(keep, cur, target)
+    changed = new != cur
+    t_cur = np.clip((now - since) / duration, 0.0, 1.0)
+    step = changed & (cur >= 0) & (np.abs(new - cur) == 1)
+    back = step & (new == prev) & (t_cur < 1.0)         # turned round mid-fade: continue from there
+    since = np.where(step, np.where(back, now - (1.0 - t_cur) * duration, now), np.where(changed, -np.inf, since))
+    prev = np.where(changed, np.where(step, cur, new), prev)
+    t = np.clip((now - since) / duration, 0.0, 1.0)
+    fading = (t < 1.0) & (prev != new)
+    lo = np.where(fading, np.minimum(prev, new), new)
+    f = np.where(fading, np.where(new > prev, t, 1.0 - t), 0.0)
+    return lo, f, (new, prev, since)

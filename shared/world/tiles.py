@@ -128,10 +128,17 @@ class LodConfig:
     # pixels, crossfading over a factor (1 + cloud_fade) either side; no plant is drawn below
     # ``min_pixels``. On llvmpipe a 63-quad cloud rasterises 11-12 fragments per covered pixel,
     # a 15-quad one about 6, a 6-quad one about 4 (bench/frame_budget.py; docs/results.md).
+    # With ``cloud_fade_s`` > 0 the crossfade is in time, not in size: a plant keeps its level
+    # until its height leaves it by the factor (1 + cloud_fade), then fades to the next over
+    # ``cloud_fade_s`` seconds (shared.render.crossfade.timed_cloud_levels), so a still camera
+    # draws every plant once. By size, 56 % of forest-1000's 16-billboard plants in a frame were
+    # drawn twice, each at a dithered share that costs nearly a whole one: with every level
+    # switch settled its frames ran 1.17 to 1.29x faster (docs/results.md). 0: by size.
     plant_near: float = 12.0
     plant_band_ratio: float = 0.5
     cloud_switch_px: tuple[float, ...] = (400.0, 200.0, 60.0)
     cloud_fade: float = 0.12
+    cloud_fade_s: float = 0.4
     min_pixels: float = 10.0
     # Slices (HORIZON) replace merged far tiles where a level-0 slice texel, tile_size /
     # horizon_texels metres, covers no more than ``slice_texel_px`` pixels: the FAR|HORIZON
@@ -183,6 +190,8 @@ class LodConfig:
             as_positive(name, getattr(self, name))
         if not 0 < self.cloud_fade < 1:
             raise ValueError(f"cloud_fade {self.cloud_fade!r} must be in (0, 1)")
+        if not (math.isfinite(self.cloud_fade_s) and 0 <= self.cloud_fade_s <= 10):
+            raise ValueError(f"cloud_fade_s {self.cloud_fade_s!r} must be in [0, 10] seconds")
         object.__setattr__(self, "cloud_switch_px", tuple(float(h) for h in self.cloud_switch_px))
         s = self.cloud_switch_px
         if any(not (math.isfinite(v) and v > 0) for v in s) or any(a * (1 + self.cloud_fade) >= b / (1 + self.cloud_fade)

@@ -161,7 +161,7 @@ def test_scene_puts_each_plant_in_its_chain_level_with_complementary_thresholds(
     from shared.world.tiles import LodConfig
 
     world = load_world("forest-1000")
-    lod = LodConfig()
+    lod = LodConfig(cloud_fade_s=0.0)   # the crossfade by size
     scene = Scene(world, lod, levels=4)
     s = 0
     h = get_species(world.species[s].species).height
@@ -188,6 +188,80 @@ def test_scene_puts_each_plant_in_its_chain_level_with_complementary_thresholds(
     for p in (400.0, 60.0):  # on a switch: both levels, thresholds summing to 1.5 (half each)
         (la, ta), (lb, tb) = sorted(by_px[p])
         assert lb == la + 1 and ta + tb == pytest.approx(1.5) and ta == pytest.approx(0.75, abs=0.03)
+
+
+def one_species_row(scene, world, s, d):
+    """A tile of species ``s`` plants straight ahead of an eye at z = -1, at distances ``d``."""
+    from client.scene import Tile
+    from shared.wire.messages import TileRef
+    pos = np.column_stack([np.zeros(len(d)), np.zeros(len(d)), np.asarray(d) - 1.0]).astype(np.float32)
+    payload = {"pos": pos, "scale": np.ones(len(d), np.float32), "cos": np.ones(len(d), np.float32),
+               "sin": np.zeros(len(d), np.float32), "species": np.full(len(d), s)}
+    ref = TileRef(0, 0, 0, "instances")
+    scene.tiles[ref] = Tile(ref, 1, payload, 0, np.array([[-5.0, -5.0, 0.0], [5.0, 50.0, max(d) + 5]]))
+    scene.set_tileset([[0, 0, 0, "instances", 1, 0.0]])
+    return payload
+
+
+def drawn_levels(scene, eye_z, focal, now, s=0):
+    """{plant index: [(level, threshold)]} of one frame, the eye at (0, 0, eye_z) looking down +z."""
+    view = Camera(position=(0.0, 0.0, eye_z), target=(0.0, 0.0, eye_z + 10.0), fov=60.0, far=5000.0)
+    frame = scene.frame(view.position, view.projection(1.0) @ view.view(), focal, now=now)
+    out = {}
+    for lv, r in enumerate(frame.billboards[s]):
+        for z, thr in zip([] if r is None else r[:, 2], [] if r is None else r[:, 6]):
+            out.setdefault(round(float(z), 2), []).append((lv, round(float(thr), 4)))
+    return out
+
+
+def test_chain_levels_crossfade_in_time_with_hysteresis_and_a_still_camera_draws_each_plant_once():
+    """With cloud_fade_s a plant on a switch is drawn once; moved across it, it fades to the next
+    level over cloud_fade_s with complementary thresholds; back and forth within the hysteresis
+    it keeps its level; turned back mid-fade it continues from where it was."""
+    from client.scene import Scene
+    from shared.plant.species import get_species
+    from shared.world.spec import load_world
+    from shared.world.tiles import LodConfig
+
+    world = load_world("forest-1000")
+    lod = LodConfig(cloud_fade_s=0.5)
+    scene = Scene(world, lod, levels=4)
+    h, focal = get_species(world.species[0].species).height, 600.0
+    d = h * focal / np.array([400.0, 60.0])   # on two switches
+    payload = one_species_row(scene, world, 0, d)
+    z = [round(float(v), 2) for v in payload["pos"][:, 2]]
+    first = drawn_levels(scene, -1.0, focal, now=10.0)
+    assert [len(first[k]) for k in z] == [1, 1], first   # no fade when a plant is first seen
+    assert all(t == 0.5 for k in z for _, t in first[k])
+    # the eye steps back 5 %: the 400 px plant is 381 px, within the hysteresis (400 / 1.12 = 357)
+    still = drawn_levels(scene, -1.0 - 0.05 * d[0], focal, now=10.1)
+    assert [lv for lv, _ in still[z[0]]] == [first[z[0]][0][0]]
+    # 20 % back: it leaves its level's range and fades to the next over 0.5 s
+    back = -1.0 - 0.2 * d[0]
+    start = drawn_levels(scene, back, focal, now=11.0)[z[0]]
+    assert len(start) == 1 and start[0][1] == 0.5   # the change begins: the old level still whole
+    mid = sorted(drawn_levels(scene, back, focal, now=11.25)[z[0]])
+    (la, ta), (lb, tb) = mid
+    assert lb == la + 1 and ta == pytest.approx(0.75, abs=1e-3) and tb == pytest.approx(0.75, abs=1e-3)
+    done = drawn_levels(scene, back, focal, now=11.6)[z[0]]
+    assert done == [(lb, 0.5)]
+    # turned back mid-fade: the mix continues from where it was, no jump
+    drawn_levels(scene, -1.0 + 0.2 * d[0], focal, now=12.0)          # starts back toward the finer level
+    q = sorted(drawn_levels(scene, -1.0 + 0.2 * d[0], focal, now=12.1)[z[0]])
+    assert q[0][0] == la and q[0][1] == pytest.approx(0.5 + 0.5 * 0.8, abs=1e-3)
+    drawn_levels(scene, back, focal, now=12.1)                         # and away again at once
+    r = sorted(drawn_levels(scene, back, focal, now=12.1)[z[0]])
+    assert r[0][1] == pytest.approx(q[0][1], abs=1e-3) and r[1][1] == pytest.approx(q[1][1], abs=1e-3)
+
+
+def test_timed_levels_jump_at_once_across_more_than_one_level():
+    from shared.render.crossfade import timed_cloud_levels
+    switch = (400.0, 200.0, 60.0)
+    state = (np.array([0]), np.array([0]), np.array([-np.inf]))
+    lo, f, new = timed_cloud_levels(np.array([30.0]), switch, 0.12, 0.4, 5.0, *state)
+    assert lo[0] == 3 and f[0] == 0.0 and new[0][0] == 3
+    with pytest.raises(ValueError, match="duration"):
+        timed_cloud_levels(np.array([30.0]), switch, 0.12, 0.0, 5.0, *state)
 
 
 def test_plants_of_a_tile_the_slice_band_meets_fade_into_its_slices():
