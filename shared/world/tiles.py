@@ -132,8 +132,9 @@ class LodConfig:
     # until its height leaves it by the factor (1 + cloud_fade), then fades to the next over
     # ``cloud_fade_s`` seconds (shared.render.crossfade.timed_cloud_levels), so a still camera
     # draws every plant once. By size, 56 % of forest-1000's 16-billboard plants in a frame were
-    # drawn twice, each at a dithered share that costs nearly a whole one: with every level
-    # switch settled its frames ran 1.17 to 1.29x faster (docs/results.md). 0: by size.
+    # drawn twice, each at a dithered share that costs nearly a whole one: on a still camera its
+    # frames ran 1.04 to 1.29x faster in time than by size (small-forest-300 1.07 to 1.31x; in
+    # flight at 1 m a frame 0.95 to 1.21x; docs/results.md). 0: by size.
     plant_near: float = 12.0
     plant_band_ratio: float = 0.5
     cloud_switch_px: tuple[float, ...] = (400.0, 200.0, 60.0)
