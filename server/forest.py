@@ -40,13 +40,19 @@ class BadRequest(ValueError):
 
 @dataclass(frozen=True)
 class SpeciesAssets:
-    """The asset ids of one species of a world: its model, full cloud and coarse cloud (for far tiles)."""
+    """The asset ids of one species of a world: its model, full cloud, coarse cloud (for far tiles)
+    and its cloud LOD chain (a level of which horizon tiles are sliced from)."""
 
     name: str
     model: str
     cloud: str    # the chain's finest cloud
     coarse: str   # the chain level far tiles merge
     chain: tuple = ()  # every cloud of the LOD chain, finest first
+
+    @property
+    def sliced(self) -> str:
+        """The chain level a horizon tile's slices are drawn from (``HORIZON_LEVEL``)."""
+        return self.chain[HORIZON_LEVEL]
 
 
 class Forest:
@@ -168,7 +174,7 @@ class Forest:
         return entry
 
     def _tile_recipe(self, world: WorldSpec, key: tuple, kind: str) -> dict:
-        coarse = [s.coarse if kind == "far" else s.chain[HORIZON_LEVEL] for s in self.species(world)]
+        coarse = [s.coarse if kind == "far" else s.sliced for s in self.species(world)]
         make = recipes.far_recipe if kind == "far" else recipes.horizon_recipe
         return make(world.to_dict(), tuple(key), coarse, wire=self.wire)
 

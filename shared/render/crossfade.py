@@ -57,6 +57,14 @@ def alpha_threshold(state: np.ndarray) -> np.ndarray:
     return np.asarray(THRESHOLDS)[np.asarray(state)]
 
 
+def _switches(switch_px) -> np.ndarray:
+    """(K,) float64 switch heights, checked positive and decreasing."""
+    s = np.asarray(switch_px, np.float64).reshape(-1)
+    if s.size and (np.any(s <= 0) or np.any(np.diff(s) >= 0)):
+        raise ValueError(f"switch_px {switch_px!r} must be positive and decreasing")
+    return s
+
+
 def cloud_levels(height_px, switch_px, fade: float = 0.2) -> tuple[np.ndarray, np.ndarray]:
     """Level of each plant in its cloud LOD chain, from its projected height in pixels.
 
@@ -68,9 +76,7 @@ def cloud_levels(height_px, switch_px, fade: float = 0.2) -> tuple[np.ndarray, n
     int, f (N,) float in [0, 1)), f = 0 outside the bands.
     """
     h = np.maximum(np.asarray(height_px, np.float64), 1e-6)
-    s = np.asarray(switch_px, np.float64).reshape(-1)
-    if s.size and (np.any(s <= 0) or np.any(np.diff(s) >= 0)):
-        raise ValueError(f"switch_px {switch_px!r} must be positive and decreasing")
+    s = _switches(switch_px)
     if not 0 < fade < 1:
         raise ValueError(f"fade {fade!r} must be in (0, 1)")
     if s.size and np.any(s[1:] * (1 + fade) > s[:-1] / (1 + fade)):
@@ -101,9 +107,7 @@ def timed_cloud_levels(height_px, switch_px, hysteresis: float, duration: float,
     (level, prev, since)).
     """
     h = np.asarray(height_px, np.float64)
-    s = np.asarray(switch_px, np.float64).reshape(-1)
-    if s.size and (np.any(s <= 0) or np.any(np.diff(s) >= 0)):
-        raise ValueError(f"switch_px {switch_px!r} must be positive and decreasing")
+    s = _switches(switch_px)
     if not hysteresis >= 0:
         raise ValueError(f"hysteresis {hysteresis!r} must be >= 0")
     if not duration > 0:

@@ -61,21 +61,27 @@ def test_stale_temp_files_are_removed_on_start_live_ones_kept(tmp_path):
     assert not stale.exists() and live.exists()
 
 
+class CountingBake:
+    """A bake that takes ``seconds`` and counts how often it ran (``calls``)."""
+
+    def __init__(self, result: bytes, seconds: float):
+        self.result, self.seconds, self.calls = result, seconds, 0
+
+    async def __call__(self) -> bytes:
+        self.calls += 1
+        await asyncio.sleep(self.seconds)
+        return self.result
+
+
 def test_single_flight_under_50_concurrent_requests(tmp_path):
     c = AssetCache(tmp_path)
-    calls = 0
-
-    async def bake():
-        nonlocal calls
-        calls += 1
-        await asyncio.sleep(0.05)
-        return b"baked"
+    bake = CountingBake(b"baked", 0.05)
 
     async def main():
         return await asyncio.gather(*(c.get_or_bake(AID, bake) for _ in range(50)))
 
     results = asyncio.run(main())
-    assert calls == 1 and c.bakes == 1 and all(r == b"baked" for r in results)
+    assert bake.calls == 1 and c.bakes == 1 and all(r == b"baked" for r in results)
     assert c.get(AID) == b"baked"
 
 
@@ -145,13 +151,7 @@ def test_a_request_back_within_the_grace_gets_the_bake_its_cancelled_one_started
     """A websocket camera update cancels the one bake its producer awaited; the next producer
     (the camera barely moved, or the client asked again) finds that bake still going."""
     c = AssetCache(tmp_path, abandon_grace=0.5)
-    calls = 0
-
-    async def bake():
-        nonlocal calls
-        calls += 1
-        await asyncio.sleep(0.3)
-        return b"baked once"
+    bake = CountingBake(b"baked once", 0.3)
 
     async def main():
         first = asyncio.create_task(c.get_or_bake(AID, bake))
@@ -163,7 +163,7 @@ def test_a_request_back_within_the_grace_gets_the_bake_its_cancelled_one_started
         return await c.get_or_bake(AID, bake)
 
     assert asyncio.run(main()) == b"baked once"
-    assert calls == 1 and c.bakes == 1 and c.get(AID) == b"baked once"
+    assert bake.calls == 1 and c.bakes == 1 and c.get(AID) == b"baked once"
 
 
 def test_a_bake_nobody_comes_back_for_is_stopped_after_the_grace(tmp_path):
