@@ -260,6 +260,8 @@ def main():
                     help="override the LOD config's slice_fade on the client (the band where plants fade into slices)")
     ap.add_argument("--cloud-fade-s", type=float, default=None,
                     help="override the LOD config's cloud_fade_s on the client (0: chain levels crossfade by size)")
+    ap.add_argument("--slice-fade-s", type=float, default=None,
+                    help="override the LOD config's slice_fade_s on the client (0: plants and slices crossfade by distance)")
     ap.add_argument("--path", default=None, help="fly this camera path file instead of each world's own")
     ap.add_argument("--surfaces", action="store_true", help="canopy surfaces for tiles looked down on (opt-in)")
     ap.add_argument("--motion", type=float, default=0.0,
@@ -283,6 +285,8 @@ def main():
                 client.scene.lod = replace(client.scene.lod, slice_fade=args.slice_fade)
             if args.cloud_fade_s is not None:
                 client.scene.lod = replace(client.scene.lod, cloud_fade_s=args.cloud_fade_s)
+            if args.slice_fade_s is not None:
+                client.scene.lod = replace(client.scene.lod, slice_fade_s=args.slice_fade_s)
             if args.cloud_switch:
                 client.scene.lod = replace(client.scene.lod,
                                            cloud_switch_px=tuple(float(v) for v in args.cloud_switch.split(",")))

@@ -317,7 +317,7 @@ class ForestRenderer:
                             count.add(self.horizon_pass.draw(g, camera, light, aspect, alpha_cutoff=threshold,
                                                              mode="color" if mode == "prelit" else mode,
                                                              fog=fog, debug_color=dbg("horizon"),
-                                                             slice_ramp=frame.slice_ramp if key in frame.sliced else None,
+                                                             slice_cut=frame.slice_cut if key in frame.sliced else None,
                                                              clip_cards=lines),
                                       g.n_indices // 3)
                         st.tiles["horizon"] += 1

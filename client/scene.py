@@ -17,6 +17,7 @@ import numpy as np
 from shared.wire.messages import TileRef
 from shared.world.tiles import NEAR, LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction, timed_cloud_levels
+from shared.render.slice_cut import SliceCut, follow_eye
 from shared.plant.species import get_species
 from shared.world.far_tile import far_species_mask
 
@@ -48,8 +49,8 @@ class Frame:
     crossfade, and each fragment's share of the crossfade with the plants follows its distance
     and dip over ``surface_ramp`` (``LodConfig.surface_ramp``, ``surface_fade_t``);
     ``terrain`` lists (level, x, z) keys. A base tile that meets the slice band comes as its plants
-    and its slices: each plant fades out by its distance and each slice fragment in by its own,
-    over ``slice_ramp``; ``sliced`` holds those slices' refs.
+    and its slices: each plant and each slice fragment shows by its share of ``slice_cut``
+    (:class:`shared.render.slice_cut.SliceCut`); ``sliced`` holds those slices' refs.
     """
 
     geometry: list        # per species (N, 7) float32 or None
@@ -59,8 +60,8 @@ class Frame:
     horizon: list = field(default_factory=list)
     surfaces: list = field(default_factory=list)
     surface_ramp: tuple = (0.0, 1.0, 0.0, 1.0)
-    sliced: set = field(default_factory=set)  # horizon TileRefs whose fragments fade in by distance over slice_ramp
-    slice_ramp: tuple = (0.0, 0.0)            # the slice band's start and width (m), LodConfig.slice_fade_t
+    sliced: set = field(default_factory=set)  # horizon TileRefs whose fragments show by their share of slice_cut
+    slice_cut: SliceCut | None = None         # where the sliced tiles' plants give way to their slices
     terrain: list = field(default_factory=list)
     plants: dict = field(default_factory=dict)
     casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
@@ -106,6 +107,7 @@ class Scene:
         self.in_surface = far_species_mask(self.heights, 0)
         self.band = np.maximum(lod.plant_band_ratio * self.near, 3.0)
         self.bytes = 0
+        self._cut_state = None          # the slice cut's (old centre, new centre, since): _slice_cut
 
     # ---- tiles ---------------------------------------------------------------------
     def put(self, ref: TileRef, lod: int, payload, nbytes: int, bounds: np.ndarray, canopy=None,
@@ -196,6 +198,19 @@ class Scene:
             p["cloud_state"] = tuple(parts)
         return lo, fade
 
+    def _slice_cut(self, eye, focal_px: float, now: float) -> SliceCut:
+        """This frame's cut between the sliced tiles' plants and slices (``LodConfig.slice_fade_s``
+        in time, its state kept here; else the band by distance)."""
+        lod, ts = self.lod, self.world.tile_size
+        step = lod.slice_cut_step(focal_px, ts)
+        if lod.slice_fade_s <= 0 or step <= 0:
+            lo, hi = lod.slice_band(focal_px, ts)
+            self._cut_state = None
+            return SliceCut.by_distance(eye, lo, hi - lo)
+        cut, self._cut_state = follow_eye(self._cut_state, eye, lod.far_boundary(focal_px, ts), step,
+                                          lod.slice_fade_s, now)
+        return cut
+
     def frame(self, camera_pos, view_proj: np.ndarray, focal_px: float, occluded=None,
               surfaces=None, slices: bool = True, now: float | None = None) -> Frame:
         """Split the tiles in view into per-species instance rows and tile lists.
@@ -208,15 +223,18 @@ class Scene:
         their tile's plants or far tile where :meth:`surface_tiles` says. ``slices`` False: the plants
         of tiles the slice band meets are drawn whole and those tiles' slices not at all (the
         benchmarks' geometry references). ``now``: the clock (seconds; default
-        ``time.monotonic()``) that times the cloud levels' crossfades (``LodConfig.cloud_fade_s``).
+        ``time.monotonic()``) that times the cloud levels' and the slice cut's crossfades
+        (``LodConfig.cloud_fade_s``, ``slice_fade_s``).
         All plants of the visible instance tiles go through one vectorised pass.
         """
+        now = time.monotonic() if now is None else float(now)
         surfaces = surfaces or {}
         planes = frustum_planes(view_proj)
         n_species, n_levels = len(self.heights), self.levels
         out = Frame([None] * n_species, [[None] * n_levels for _ in range(n_species)])
         counts = {"near": 0, "band": 0, "middle": 0}
         cam = np.asarray(camera_pos, np.float32)
+        cut = out.slice_cut = self._slice_cut(cam, focal_px, now)
         inst = [(k, lod) for k, lod, _ in self.wanted if k.kind == "instances" and k in self.tiles]
         # a tile's plants give way to its slices only once those are on hand (else: a hole)
         slices_of = {k: h for k, _ in inst if (h := k._replace(kind="horizon")) in self.wanted_keys and h in self.tiles}
@@ -258,11 +276,11 @@ class Scene:
                 top[:, 1] += self.heights[sp[ws]] * scale[ws]
                 t_p[ws] = self.lod.surface_fade_t(np.linalg.norm(top - cam, axis=1), cam[1] - top[:, 1],
                                                   focal_px, self.world.tile_size)
-            # and to their tile's slices by their distance, as the slices' fragments fade in
+            # and to their tile's slices by their share of the cut, as the slices' fragments show
             t_s = np.zeros(len(pos))
             fs = np.flatnonzero(np.repeat(fading_tile, n_tile))
             if len(fs):
-                t_s[fs] = self.lod.slice_fade_t(dist[fs], focal_px, self.world.tile_size)
+                t_s[fs] = cut.share(pos[fs])
             floor = 0.5 + 0.5 * np.maximum(t_p, t_s)
             size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
             alive = (size_px >= self.lod.min_pixels) & (t_p < 1.0) & (t_s < 1.0)
@@ -274,7 +292,7 @@ class Scene:
             counts["band"] = int(np.count_nonzero(geo & (state > 0)))
             counts["middle"] = int(np.count_nonzero(bb & (state == 5)))
             base = np.maximum(alpha_threshold(state), floor)
-            level, fade = self._cloud_levels(tiles, size_px, time.monotonic() if now is None else float(now))
+            level, fade = self._cloud_levels(tiles, size_px, now)
             both = bb & (fade > 0)  # crossfading between two chain levels
             i_geo, i_bb, i_next = np.flatnonzero(geo), np.flatnonzero(bb), np.flatnonzero(both)
             idx = np.concatenate([i_geo, i_bb, i_next])
@@ -321,8 +339,6 @@ class Scene:
                 thr = 0.5 if k.key not in both else (0.5 + 0.5 * f if kind == "far" else 1.0 - 0.5 * f)
                 lst.append((k, float(thr)))
         out.sliced = sliced
-        lo, hi = self.lod.slice_band(focal_px, self.world.tile_size)
-        out.slice_ramp = (lo, hi - lo)
         out.surface_ramp = self.lod.surface_ramp(focal_px, self.world.tile_size)
         out.terrain = [k.key for k, _, _ in self.wanted]
         out.plants = counts

@@ -27,7 +27,9 @@ uniform mat3 m_model_normal;  // rotation part of m_model (uniform scale)
 #ifdef SLICE_SETS
 in vec3 v_fog;                // fog per vertex (billboard.vert)
 in vec3 v_air;
-uniform vec3 slice_ramp;      // start, width (m), 1 when on: a fragment shows by its distance (its tile's plants fade out)
+uniform vec3 slice_ramp;      // start, width (m), 1 when on: a fragment shows by its share of the cut
+uniform vec3 slice_old;       // (shared/render/slice_cut.py; its tile's plants by the rest): the ramp
+uniform vec4 slice_new;       // about the old centre and the new one (xyz), mixed by w
 #endif
 
 uniform vec4 debug_color;      // rgb, and how much of it replaces the shading (LOD view)
@@ -54,7 +56,7 @@ void main() {
 #ifdef SLICE_SETS
     // Horizon slices, two sets each a whole picture of the tile: a set keeps the share w of its
     // texels by how squarely it faces the eye (SLICE_SET_POWER in billboards.py), times the share
-    // the distance ramp gives where the tile's plants are drawn too. Which texels, a hash of the
+    // the slice cut gives where the tile's plants are drawn too. Which texels, a hash of the
     // texel of the mip level in use decides: the coverage's own dither would not do, the
     // coverage-keeping mips average it away. Before any fetch: most of a near slice's fragments
     // end here.
@@ -72,8 +74,12 @@ void main() {
     h = (h ^ (h >> 16)) * 0x7feb352du;
     h = (h ^ (h >> 15)) * 0x846ca68bu;
     h ^= h >> 16;
-    if (slice_ramp.z > 0.5)
-        w *= clamp((length(camera_pos - v_world) - slice_ramp.x) / max(slice_ramp.y, 1e-6), 0.0, 1.0);
+    if (slice_ramp.z > 0.5) {
+        float width = max(slice_ramp.y, 1e-6);   // 0: a step
+        float a = clamp((length(slice_old - v_world) - slice_ramp.x) / width, 0.0, 1.0);
+        float b = clamp((length(slice_new.xyz - v_world) - slice_ramp.x) / width, 0.0, 1.0);
+        w *= mix(a, b, slice_new.w);
+    }
     if (float(h) * (1.0 / 4294967296.0) >= w) discard;
 #endif
     // Coverage first: everything below is wasted on a fragment the alpha test drops. With

@@ -163,6 +163,13 @@ class LodConfig:
     horizon_texels: int = 128
     slice_texel_px: float = 5.0
     slice_fade: float = 0.2
+    # With ``slice_fade_s`` > 0 the client cuts plants from slices in time, not over the band: a
+    # sphere of the boundary's radius about a centre that follows the eye in steps of a quarter of
+    # the band, the shell between two such spheres crossfading over at most ``slice_fade_s``
+    # seconds (shared.render.slice_cut). A still camera draws each point once, as plant or as
+    # slice; by distance every plant in the band was drawn whole beside its slices. The server
+    # still streams both across the whole band (which holds both centres). 0 (or no band): by distance.
+    slice_fade_s: float = 0.4
     # Canopy surfaces (the client's, shared/render/surface.py): seen from above, a tile's crowns
     # become one opaque height field with the colour, normal and visibility of their top, baked
     # at ``surface_texels`` texels a side. A plant (or a fragment of the surface) gives way from
@@ -203,6 +210,8 @@ class LodConfig:
             raise ValueError(f"horizon_texels {self.horizon_texels!r} must be an int in 8..4096")
         if not 0 <= self.slice_fade < 1:
             raise ValueError(f"slice_fade {self.slice_fade!r} must be in [0, 1)")
+        if not (math.isfinite(self.slice_fade_s) and 0 <= self.slice_fade_s <= 10):
+            raise ValueError(f"slice_fade_s {self.slice_fade_s!r} must be in [0, 10] seconds")
         if not isinstance(self.surface_level, int) or self.surface_level < 0:
             raise ValueError(f"surface_level {self.surface_level!r} must be an int >= 0")
         if not isinstance(self.surface_texels, int) or not 16 <= self.surface_texels <= 2048:
@@ -267,6 +276,12 @@ class LodConfig:
         """Start and end (m) of the crossfade to slices: ``slice_fade`` x :meth:`far_boundary`, centred on it."""
         b = self.far_boundary(focal_px, tile_size)
         return (b * (1 - self.slice_fade / 2), b * (1 + self.slice_fade / 2))
+
+    def slice_cut_step(self, focal_px: float, tile_size: float) -> float:
+        """How far (m) the eye moves before the cut in time follows it: a quarter of the slice band,
+        so that both of its centres stay within the band of the eye."""
+        lo, hi = self.slice_band(focal_px, tile_size)
+        return (hi - lo) / 4.0
 
     def slice_fade_t(self, distance, focal_px: float, tile_size: float):
         """(N,) crossfade of far tiles to slices: 0 far tile only, 1 slices only (arrays broadcast)."""

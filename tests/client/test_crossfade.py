@@ -264,17 +264,88 @@ def test_timed_levels_jump_at_once_across_more_than_one_level():
         timed_cloud_levels(np.array([30.0]), switch, 0.12, 0.0, 5.0, *state)
 
 
+def _sliced_tile_scene(lod, d):
+    """A scene with one tile of spruce at half size (96 to 144 px tall here, inside one chain level:
+    no level crossfade) at distances ``d`` along z from an eye at z = -1, streamed as plants and
+    slices; and the view and a reader of each plant's threshold."""
+    from client.scene import Scene, Tile
+    from shared.wire.messages import TileRef
+    from shared.world.spec import load_world
+
+    world = load_world("forest-1000")
+    s = 0
+    pos = np.column_stack([np.zeros(len(d)), np.zeros(len(d)), d - 1.0]).astype(np.float32)  # eye at z = -1
+    n = len(d)
+    payload = {"pos": pos, "scale": np.full(n, 0.5, np.float32), "cos": np.ones(n, np.float32),
+               "sin": np.zeros(n, np.float32), "species": np.full(n, s)}
+    box = np.array([[-5.0, -5.0, 0.0], [5.0, 50.0, d.max() + 5]])
+    plants, slices = TileRef(0, 0, 0, "instances"), TileRef(0, 0, 0, "horizon")
+    scene = Scene(world, lod, levels=4)
+    scene.tiles[plants] = Tile(plants, 2, payload, 0, box)
+    scene.tiles[slices] = Tile(slices, 2, None, 0, box)
+    scene.set_tileset([[0, 0, 0, "instances", 2, 0.0], [0, 0, 0, "horizon", 2, 0.0]])
+
+    def thresholds(frame):
+        out = {}
+        for r in frame.billboards[s]:
+            for z, t in ([] if r is None else zip(r[:, 2], r[:, 6])):
+                out[round(float(z) + 1.0, 3)] = max(out.get(round(float(z) + 1.0, 3), 0.0), float(t))
+        return out
+    return scene, slices, thresholds
+
+
+def test_plants_of_a_sliced_tile_give_way_to_its_slices_in_time():
+    """The cut in time: a still eye draws each plant whole or not at all; once it has moved more than
+    half a step the plants between the old sphere and the new one fade in over slice_fade_s, and
+    then are whole; the slices are handed the same cut."""
+    from shared.render.camera import Camera
+    from shared.world.tiles import LodConfig
+
+    lod = LodConfig()
+    focal = 665.0
+    scene0, _, _ = _sliced_tile_scene(lod, np.array([1.0]))
+    b = lod.far_boundary(focal, scene0.world.tile_size)
+    step = lod.slice_cut_step(focal, scene0.world.tile_size)
+    assert step == pytest.approx(lod.slice_fade * b / 4)
+    d = np.array([b - 3.0, b - 0.5 * step, b + 0.5, b + 3.0])
+    scene, slices, thresholds = _sliced_tile_scene(lod, d)
+
+    def frame(z, now):
+        view = Camera(position=(0.0, 0.0, z), target=(0.0, 0.0, 10.0), fov=60.0, far=5000.0)
+        return scene.frame(view.position, view.projection(1.0) @ view.view(), focal, now=now)
+    f = frame(-1.0, 0.0)
+    assert thresholds(f) == {round(float(d[0]), 3): 0.5, round(float(d[1]), 3): 0.5}  # nearer than b: whole
+    assert f.slice_cut.t == 1.0 and f.slice_cut.width == 0.0 and f.slice_cut.start == pytest.approx(b)
+    assert f.sliced == {slices}
+    assert thresholds(frame(-1.0, 10.0)) == thresholds(f)          # still: settled
+    # 0.8 step toward the plants: the one just beyond b comes in over the fade, the others stay
+    z = -1.0 + 0.8 * step
+    thr = [thresholds(frame(z, 20.0 + dt)) for dt in (0.0, 0.5 * lod.slice_fade_s, 2 * lod.slice_fade_s)]
+    key = round(float(d[2]), 3)
+    assert key not in thr[0]
+    assert thr[1][key] == pytest.approx(0.75)
+    assert thr[2][key] == 0.5 and round(float(d[3]), 3) not in thr[2]
+    assert all(t[round(float(d[0]), 3)] == 0.5 for t in thr)
+    # by distance (slice_fade_s 0): the band's ramp about the eye, as before
+    from dataclasses import replace
+    scene.lod = replace(lod, slice_fade_s=0.0)
+    f = frame(-1.0, 30.0)
+    lo, hi = lod.slice_band(focal, scene.world.tile_size)
+    assert (f.slice_cut.start, f.slice_cut.width, f.slice_cut.t) == pytest.approx((lo, hi - lo, 1.0))
+
+
 def test_plants_of_a_tile_the_slice_band_meets_fade_into_its_slices():
-    """Streamed as plants and slices: each plant's threshold rises over the band by its distance,
-    none is drawn beyond it, the slices are marked for the per-fragment ramp; and without the
-    slices on hand (or for the benchmarks' references) the plants stay whole."""
+    """By distance (slice_fade_s 0): streamed as plants and slices, each plant's threshold rises
+    over the band by its distance, none is drawn beyond it, the slices are marked for the
+    per-fragment ramp; and without the slices on hand (or for the benchmarks' references) the
+    plants stay whole."""
     from client.scene import Scene, Tile
     from shared.wire.messages import TileRef
     from shared.world.spec import load_world
     from shared.world.tiles import LodConfig
 
     world = load_world("forest-1000")
-    lod = LodConfig()
+    lod = LodConfig(slice_fade_s=0.0)
     focal = 665.0
     b = lod.far_boundary(focal, world.tile_size)
     w = lod.slice_fade * b
@@ -310,7 +381,9 @@ def test_plants_of_a_tile_the_slice_band_meets_fade_into_its_slices():
     for di, ti in zip(d[:4], t[:4]):
         assert thr[round(float(di), 3)] == pytest.approx(max(0.5 + 0.5 * ti, 0.5), abs=1e-6)
     assert round(float(d[4]), 3) not in thr  # beyond the band: slices only
-    assert frame.sliced == {slices} and frame.slice_ramp == pytest.approx((b - w / 2, w))
+    assert frame.sliced == {slices}
+    assert (frame.slice_cut.start, frame.slice_cut.width) == pytest.approx((b - w / 2, w))
+    assert frame.slice_cut.new == pytest.approx(view.position) and frame.slice_cut.t == 1.0
     assert dict(frame.horizon)[slices] == 0.5  # the ramp is per fragment, not the tile's threshold
     # the references: plants whole, the slices left out
     ref = scene.frame(view.position, vp, focal, slices=False)

@@ -270,24 +270,26 @@ class BillboardPass:
 
     def draw(self, gpu: GpuCloud, camera: Camera, light: Light, aspect: float,
              model_matrix: np.ndarray | None = None, alpha_cutoff: float = 0.5, mode: str = "normal",
-             fog: tuple | None = None, debug_color=NO_DEBUG, slice_ramp: tuple | None = None,
+             fog: tuple | None = None, debug_color=NO_DEBUG, slice_cut=None,
              clip_cards=None) -> int:
         """Draw one cloud. ``fog`` is (colour, density per metre); returns the draw calls issued.
 
         ``clip_cards``: (N,) NDC y below which each billboard is cut off, while GL_CLIP_DISTANCE0
         is enabled (:mod:`shared.render.hidden_rows`); the first :data:`MAX_CLIPPED_CARDS` only.
 
-        ``slice_ramp`` (start, width) metres, slice sets only: each fragment shows by its distance
-        from the eye, none before ``start``, all beyond ``start + width`` (the tile's plants fade
-        out over the same ramp).
+        ``slice_cut`` (a :class:`shared.render.slice_cut.SliceCut`), slice sets only: each fragment
+        shows by its share of the cut (the tile's plants by the rest).
         """
         if self.instanced:
             raise ValueError("an instanced BillboardPass draws with draw_instances()")
-        if slice_ramp is not None and not self.slice_sets:
-            raise ValueError(f"slice_ramp {slice_ramp!r} needs a BillboardPass made with slice_sets=True")
+        if slice_cut is not None and not self.slice_sets:
+            raise ValueError(f"slice_cut {slice_cut!r} needs a BillboardPass made with slice_sets=True")
         m = np.eye(4) if model_matrix is None else np.asarray(model_matrix, np.float64)
         rot = m[:3, :3] / np.cbrt(abs(np.linalg.det(m[:3, :3])) or 1.0)
-        ramp = (0.0, 0.0, 0.0) if slice_ramp is None else (float(slice_ramp[0]), float(slice_ramp[1]), 1.0)
+        cut = {"slice_ramp": (0.0, 0.0, 0.0), "slice_old": (0.0, 0.0, 0.0), "slice_new": (0.0, 0.0, 0.0, 1.0)}
+        if slice_cut is not None:
+            cut = {"slice_ramp": (slice_cut.start, slice_cut.width, 1.0), "slice_old": slice_cut.old,
+                   "slice_new": (*slice_cut.new, slice_cut.t)}
         if self.relights:
             self._last_light = light
         if mode == "normal" and gpu.lit is not None:
@@ -296,7 +298,7 @@ class BillboardPass:
                 raise ValueError("a relit cloud is drawn without rotation (its lighting atlas is in its own frame)")
             mode = "relit"
         prog = self._begin(gpu, mode, {**view_uniforms(camera, light, aspect, fog, debug_color, m),
-                                        "alpha_cutoff": float(alpha_cutoff), "slice_ramp": ramp})
+                                        "alpha_cutoff": float(alpha_cutoff), **cut})
         if "clip_cards" in prog:
             lines = np.full(MAX_CLIPPED_CARDS, NO_CLIP, np.float32)
             if clip_cards is not None:

@@ -8,6 +8,7 @@ from shared.render.camera import Camera
 from shared.render.lighting import Light
 from client.profiler import PassProfiler
 from shared.render.passes.billboards import BillboardPass, slice_cut_ratio
+from shared.render.slice_cut import SliceCut
 
 SIZE = (192, 128)
 
@@ -25,16 +26,19 @@ def slice_sets(bake_oak_horizon):
     return h, subset(across_x), subset(~across_x)
 
 
-def coverage(ctx, cloud, cam, sets: bool, layers: bool = False, ramp=None) -> float:
+def coverage(ctx, cloud, cam, sets: bool, layers: bool = False, ramp=None, cut=None) -> float:
     """Share of the picture the cloud covers, drawn by a pass with or without the set crossfade;
-    ``layers``: the fragments that survive the alpha test instead, per pixel (no depth test)."""
+    ``layers``: the fragments that survive the alpha test instead, per pixel (no depth test).
+    ``ramp`` (start, width): a slice cut by distance from the eye; ``cut`` any SliceCut."""
+    if ramp is not None:
+        cut = SliceCut.by_distance(cam.position, *ramp)
     bp = BillboardPass(ctx, slice_sets=sets)
     q = ctx.query(samples=True)
     with OffscreenTarget(ctx, SIZE, samples=0) as t:
         t.use()
         ctx.depth_func = "1" if layers else "<"
         with q:
-            bp.draw(bp.upload(cloud), cam, Light(), SIZE[0] / SIZE[1], slice_ramp=ramp)
+            bp.draw(bp.upload(cloud), cam, Light(), SIZE[0] / SIZE[1], slice_cut=cut)
         ctx.depth_func = "<"
         img = t.read()
     bp.release_all()
@@ -131,13 +135,34 @@ def test_the_distance_ramp_hides_slices_nearer_than_its_start(gl_ctx, slice_sets
     assert 0.25 * full < wide < 0.75 * full
 
 
+def test_a_cut_in_time_shows_by_its_old_sphere_then_its_new_one(gl_ctx, slice_sets):
+    """The cut in time: a step at the radius about the old centre and the new one, mixed by t. With
+    the new centre 10 m nearer the tile, the slices between the spheres show at t = 0 and not at 1
+    (they are plants then), about half of them half way."""
+    whole, _, _ = slice_sets
+    eye = np.array([25.0, 20.0, -60.0])
+    view = Camera(position=tuple(eye), target=(25, 8, 25), fov=50, near=5, far=1000)
+    full = coverage(gl_ctx, whole, view, sets=True, layers=True)
+    d = np.linalg.norm(whole.corners.reshape(-1, 3) - eye, axis=1)
+    radius = (d.min() + d.max()) / 2
+    ahead = eye + 10.0 * np.array([0.0, -12.0, 85.0]) / np.linalg.norm([0.0, -12.0, 85.0])   # toward the tile
+
+    def shown(t):
+        return coverage(gl_ctx, whole, view, sets=True, layers=True, cut=SliceCut(radius, 0.0, eye, ahead, t))
+    old, mid, new = shown(0.0), shown(0.5), shown(1.0)
+    print(f"whole {full:.3f}: t = 0 {old:.3f}, 0.5 {mid:.3f}, 1 {new:.3f}")
+    assert old == pytest.approx(coverage(gl_ctx, whole, view, sets=True, layers=True, ramp=(radius, 0.0)))
+    assert 0.05 * full < new < old < 0.95 * full   # the new sphere reaches further into the tile
+    assert new + 0.3 * (old - new) < mid < new + 0.7 * (old - new)
+
+
 def test_a_ramp_for_a_pass_without_slice_sets_is_refused(gl_ctx, slice_sets):
     whole, _, _ = slice_sets
     bp = BillboardPass(gl_ctx)
     try:
         with pytest.raises(ValueError, match="slice_sets"):
             bp.draw(bp.upload(whole), Camera(position=(25, 20, -60), target=(25, 8, 25)), Light(), 1.5,
-                    slice_ramp=(50.0, 10.0))
+                    slice_cut=SliceCut.by_distance((25, 20, -60), 50.0, 10.0))
     finally:
         bp.release_all()
 

@@ -1,0 +1,96 @@
+"""Where a tile's plants give way to its slices: a cut around the eye that follows it in steps.
+
+A base tile that meets the slice band comes as its plants and its slices (``Selection.sliced``).
+By distance, each plant fades out and each slice fragment fades in over the band (``slice_fade``
+x the boundary, 10 m at 1024 x 768): every plant in it is drawn whole beside its slices, whatever
+the camera does, and on a CPU rasteriser a dithered share costs nearly a full draw. In time, the
+cut is a sphere of the boundary's radius about a centre that stays put until the eye has moved
+``step`` from it; then the centre moves to the eye and what lies between the old sphere and the new
+one crossfades over ``duration`` seconds (sooner, as the eye moves on: the fade is done by the time
+the eye is ``step`` from the new centre, so the next can begin). A still camera draws each point
+once, as plant or as slice; in flight only the shell between two spheres at most ``step`` apart
+fades. Both centres stay within ``2 step`` of the eye, inside the band the server streams both
+for when ``step`` is a quarter of the band.
+
+Pure data and numpy; the scene keeps the state, the billboard shader evaluates :meth:`SliceCut.share`
+per slice fragment (``slice_ramp``, ``slice_old``, ``slice_new`` in ``billboard.frag``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SliceCut:
+    """The slices' share at a point p: ``(1 - t) ramp(|p - old|) + t ramp(|p - new|)`` with
+    ``ramp(d) = clip((d - start) / width, 0, 1)`` (a step at ``start`` when ``width`` is 0); the
+    plants' share is one minus it."""
+
+    start: float
+    width: float
+    old: tuple
+    new: tuple
+    t: float = 1.0
+
+    def __post_init__(self):
+        for name in ("start", "width", "t"):
+            v = getattr(self, name)
+            if not math.isfinite(v):
+                raise ValueError(f"{name} {v!r} must be finite")
+        if self.width < 0 or not 0.0 <= self.t <= 1.0:
+            raise ValueError(f"need width >= 0 and t in [0, 1], got width={self.width!r}, t={self.t!r}")
+        for name in ("old", "new"):
+            c = tuple(float(v) for v in getattr(self, name))
+            if len(c) != 3 or not all(math.isfinite(v) for v in c):
+                raise ValueError(f"{name} {getattr(self, name)!r} must be a finite (3,) point")
+            object.__setattr__(self, name, c)
+
+    @classmethod
+    def by_distance(cls, eye, start: float, width: float) -> "SliceCut":
+        """The ramp centred on the eye itself: the crossfade by distance."""
+        return cls(float(start), float(width), tuple(eye), tuple(eye), 1.0)
+
+    def ramp(self, distance) -> np.ndarray:
+        """(N,) ramp of (N,) distances."""
+        d = np.asarray(distance, np.float64)
+        if self.width <= 0:
+            return (d > self.start).astype(np.float64)
+        return np.clip((d - self.start) / self.width, 0.0, 1.0)
+
+    def share(self, points) -> np.ndarray:
+        """(N,) slices' share at (N, 3) ``points`` (0: plants only, 1: slices only)."""
+        p = np.asarray(points, np.float64).reshape(-1, 3)
+        near = self.ramp(np.linalg.norm(p - np.asarray(self.new), axis=1))
+        if self.t >= 1.0:
+            return near
+        return (1.0 - self.t) * self.ramp(np.linalg.norm(p - np.asarray(self.old), axis=1)) + self.t * near
+
+
+def follow_eye(state, eye, radius: float, step: float, duration: float, now: float) -> tuple[SliceCut, tuple]:
+    """This frame's cut in time, and the state for the next (``state`` None on the first frame).
+
+    ``radius`` (m) the cut's (the slice boundary), ``step`` (m) how far the eye moves before the
+    centre follows (half of it after a fade has ended), ``duration`` (s) the longest a fade takes;
+    ``now`` seconds on any steady clock. ``state`` is (old, new, since). An eye more than ``2 step``
+    from the centre (a jump) takes the cut at once.
+    """
+    if not (math.isfinite(radius) and radius > 0 and math.isfinite(step) and step > 0):
+        raise ValueError(f"need radius > 0 and step > 0, got radius={radius!r}, step={step!r}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration {duration!r} must be > 0 (seconds)")
+    eye = np.asarray(eye, np.float64).reshape(3)
+    if state is None or np.linalg.norm(eye - state[1]) > 2.0 * step:
+        old = new = eye
+        since = -math.inf
+    else:
+        old, new, since = state
+    moved = float(np.linalg.norm(eye - new))
+    t = min(1.0, max((now - since) / duration, moved / step))
+    if t >= 1.0 and moved > 0.5 * step:   # the last fade is over and the eye has gone on: the next
+        old, new, since = new, eye, now
+        t = 0.0
+    cut = SliceCut(float(radius), 0.0, tuple(old), tuple(new), float(t))
+    return cut, (np.array(old), np.array(new), since)
