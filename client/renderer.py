@@ -96,7 +96,7 @@ class FrameStats:
     tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "surface": 0, "terrain": 0})
     # cloud plants, horizon, far and middle-ring tiles left out as wholly hidden by the last frame's
     # depth (client/row_clip.py)
-    clipped: dict = field(default_factory=lambda: {"plants": 0, "horizon": 0, "far": 0, "middle": 0})
+    clipped: dict = field(default_factory=lambda: {"plants": 0, "horizon": 0, "far": 0, "middle": 0, "terrain": 0})
 
 
 class _Counter:
@@ -327,6 +327,12 @@ class ForestRenderer:
                 self.terrain_pass.begin({**common, "debug_color": dbg("terrain")})
                 canopy = opt.shadows and not opt.debug_lod
                 drawn = [(key, g) for key in frame.terrain if (g := self.terrain.get(key)) is not None]
+                # ground the last frame's depth hides whole (under a canopy seen from above): its
+                # triangles, not its early-z-rejected fragments, were the cost
+                if opt.occlusion and drawn:
+                    hidden = self.row_clip.boxes(*np.array([g.bounds for _, g in drawn]).transpose(1, 0, 2))
+                    st.clipped["terrain"] += int(hidden.sum())
+                    drawn = [d for d, h in zip(drawn, hidden) if not h]
                 fit = self.shadow_map.fit if common.get("shadow_on") else None
                 ring = fit.radius if fit is not None else 0.0
                 near = in_ring(camera.position, np.array([g.bounds for _, g in drawn]).reshape(-1, 2, 3), ring)

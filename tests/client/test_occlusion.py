@@ -139,3 +139,38 @@ def test_the_renderer_offers_the_scene_the_test_of_the_last_frame(gl_ctx, setup)
         lo = np.array([[-1.0, 0.0, -11.0], [-1.0, 5.0, -11.0]])
         assert test(lo, lo + 2.0).tolist() == [True, False]
         assert setup.occluded(CAM, 1.0, RenderOptions(occlusion=False, **OPT)) is None, "off: no test"
+
+
+def test_ground_the_last_frame_hides_whole_is_not_drawn_and_the_picture_is_the_same(gl_ctx, setup):
+    """Four terrain tiles about the eye, a wall filling the view: the two tiles ahead, wholly behind
+    it in the last frame's depth, are left out of the second frame; the two the eye stands on are
+    drawn; the picture is the one drawn without the test. Without the wall every tile is drawn."""
+    from shared.world.terrain import height
+    world = load_world("mixed-300")
+    keys = [(0, x, z) for x in (-1, 0) for z in (-1, 0)]      # x and z in -50 .. 50 m, the eye at z = 10
+    try:
+        for k in keys:
+            setup.upload("terrain", k, (world, *k))
+        y = float(height(world, 0.0, 10.0)) + 1.5
+        cam = Camera(position=(0.0, y, 10.0), target=(0.0, y, 0.0), fov=40, near=0.1, far=300)
+        wall = np.array([[0.0, y - 11.1, 5.0, 6.0, 1.0, 0.0, 1.0]], np.float32)   # its top 3 m over the eye, 0.8 m ahead
+
+        def frame_with(rows, occlusion):
+            f = Frame([None, rows], [[None], [None]], terrain=list(keys))
+            opt = RenderOptions(occlusion=occlusion, **{**OPT, "terrain": True})
+            with OffscreenTarget(gl_ctx, SIZE, samples=0) as t:
+                for _ in range(2):
+                    t.use(clear=(0, 0, 0, 1))
+                    st = setup.draw(f, cam, Light(), 1.0, opt)
+                return t.read()[..., :3].astype(int), st
+        whole, st_whole = frame_with(wall, False)
+        cut, st = frame_with(wall, True)
+        print(f"terrain tiles drawn {st_whole.tiles['terrain']} -> {st.tiles['terrain']}; clipped {st.clipped}")
+        assert st_whole.tiles["terrain"] == 4 and st_whole.clipped["terrain"] == 0
+        assert st.clipped["terrain"] == 2 and st.tiles["terrain"] == 2, "the tiles ahead, behind the wall"
+        assert np.array_equal(cut, whole)
+        _, open_view = frame_with(np.zeros((0, 7), np.float32), True)
+        assert open_view.tiles["terrain"] == 4 and open_view.clipped["terrain"] == 0
+    finally:
+        for k in keys:
+            setup.release("terrain", k)
