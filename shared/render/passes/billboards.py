@@ -70,6 +70,36 @@ def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarra
             cards.card.astype("f4"))
 
 
+SLAB_SIDES = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))   # the eye's side of the tile's centre, in x and z
+
+
+def slab_orders(corners: np.ndarray, normals: np.ndarray, triangles: np.ndarray, card: np.ndarray) -> np.ndarray:
+    """(4, T, 3) the (T, 3) ``triangles`` of slices' billboards, nearest billboard first, for an eye
+    on each side (:data:`SLAB_SIDES`) of the centre of their (N, 4, 3) ``corners``.
+
+    A slab whose normal (N, 3) lies along x is nearer the eye on the +x side the larger its x, and
+    so for z; ``card`` (V,) is each vertex's billboard. On a CPU rasteriser a slice fragment costs
+    its whole shader whenever the depth test lets it through, discarded or not, so a slab drawn
+    behind another that is then drawn over it was paid for in full.
+    """
+    corners = np.asarray(corners, np.float64).reshape(-1, 4, 3)
+    normals = np.asarray(normals, np.float64).reshape(-1, 3)
+    tris = np.asarray(triangles).reshape(-1, 3)
+    if len(corners) != len(normals):
+        raise ValueError(f"corners {corners.shape} and normals {normals.shape} must have one row a billboard")
+    centre = corners.reshape(-1, 3).mean(axis=0) if len(corners) else np.zeros(3)
+    offset = corners.mean(axis=1) - centre                       # (N, 3) each billboard's centre
+    along_x = np.abs(normals[:, 0]) >= np.abs(normals[:, 2])
+    tri_card = np.asarray(card)[tris[:, 0]].astype(np.int64) if len(tris) else np.zeros(0, np.int64)
+    out = []
+    for sx, sz in SLAB_SIDES:
+        key = np.where(along_x, sx * offset[:, 0], sz * offset[:, 2])  # larger: nearer the eye
+        rank = np.empty(len(key), np.int64)
+        rank[np.argsort(-key, kind="stable")] = np.arange(len(key))
+        out.append(tris[np.argsort(rank[tri_card], kind="stable")] if len(tris) else tris)
+    return np.stack(out) if out else np.zeros((4, 0, 3), tris.dtype)
+
+
 def _placeholder(ctx: moderngl.Context) -> moderngl.Texture:
     """A 1 x 1 texture where a program declares a sampler that the cloud does not feed."""
     return upload_texture(ctx, np.zeros((1, 1, 4), np.uint8), repeat=False, mipmaps=False)
@@ -161,7 +191,9 @@ class BillboardPass:
         """Quads and the atlases (colour, normal, pre-lit, back, visibility) of ``cloud``."""
         verts, tris, card = cloud_vertices(cloud, self.tight)
         vbo = self.ctx.buffer(verts.tobytes())
-        ibo = self.ctx.buffer(tris.tobytes())
+        # slices: the triangles in four orders, nearest slab first for each side the eye may be on
+        ibo = self.ctx.buffer((slab_orders(cloud.corners, cloud.normals, tris, card) if self.slice_sets
+                               else tris).astype("u4").tobytes())
         # clouds are clipped card by card (shared.render.hidden_rows): each vertex knows its billboard
         buffers = [vbo, ibo, self.ctx.buffer(card.tobytes())]
         inst = InstanceBuffer(self.ctx, floats=CLIPPED_INSTANCE_FLOATS) if self.instanced else None
@@ -311,7 +343,12 @@ class BillboardPass:
             self.ctx.enable_direct(GL_CLIP_DISTANCE1)
             self.ctx.enable_direct(GL_CLIP_DISTANCE2)
         try:
-            self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices)
+            first = 0
+            if self.slice_sets and gpu.bounds is not None:
+                c = gpu.bounds.mean(axis=0)
+                eye = np.linalg.solve(m, np.append(np.asarray(camera.position, np.float64), 1.0))[:3]  # in the cloud's frame
+                first = SLAB_SIDES.index((1.0 if eye[0] >= c[0] else -1.0, 1.0 if eye[2] >= c[2] else -1.0)) * gpu.n_indices
+            self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices, first=first)
         finally:
             if self.slice_sets:
                 self.ctx.disable_direct(GL_CLIP_DISTANCE1)

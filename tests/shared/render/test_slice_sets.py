@@ -286,3 +286,29 @@ def test_relight_is_refused_where_it_cannot_hold(gl_ctx, slice_sets):
             bp.relight(bp.upload(whole), Light())
     finally:
         bp.release_all()
+
+
+def test_slabs_are_drawn_nearest_first_from_each_side():
+    """Three slabs across x and three across z: for an eye on each side of the centre, the x slabs
+    come in order of x toward the eye, the z slabs of z, whatever order the cloud lists them in."""
+    from shared.render.passes.billboards import SLAB_SIDES, slab_orders
+    quads, normals = [], []
+    for k, x in enumerate((40.0, 10.0, 25.0)):      # x slabs, listed out of order
+        quads.append([[x, 0, 0], [x, 0, 50], [x, 20, 50], [x, 20, 0]])
+        normals.append([1.0, 0.0, 0.0])
+    for z in (25.0, 40.0, 10.0):                    # z slabs
+        quads.append([[0, 0, z], [50, 0, z], [50, 20, z], [0, 20, z]])
+        normals.append([0.0, 0.0, -1.0])
+    corners, normals = np.array(quads), np.array(normals)
+    tris = (np.array([[0, 1, 2], [0, 2, 3]])[None] + 4 * np.arange(6)[:, None, None]).reshape(-1, 3)
+    card = np.repeat(np.arange(6), 4)
+    orders = slab_orders(corners, normals, tris, card)
+    assert orders.shape == (4, 12, 3)
+    for (sx, sz), order in zip(SLAB_SIDES, orders):
+        cards = card[order[::2, 0]]                   # each billboard's first triangle, in draw order
+        xs = [corners[c, 0, 0] for c in cards if c < 3]
+        zs = [corners[c, 0, 2] for c in cards if c >= 3]
+        assert xs == sorted(xs, reverse=sx > 0) and zs == sorted(zs, reverse=sz > 0)
+        assert sorted(map(tuple, order)) == sorted(map(tuple, tris))   # every triangle once
+    with pytest.raises(ValueError, match="normals"):
+        slab_orders(corners, normals[:5], tris, card)
