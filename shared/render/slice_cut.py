@@ -87,6 +87,7 @@ def follow_eye(state, eye, radius: float, step: float, duration: float, now: flo
         since = -math.inf
     else:
         old, new, since = state
+        since = min(since, now)   # a clock that went back (another caller's): the fade goes on from now
     moved = float(np.linalg.norm(eye - new))
     t = min(1.0, max((now - since) / duration, moved / step))
     if t >= 1.0 and moved > 0.5 * step:   # the last fade is over and the eye has gone on: the next

@@ -64,6 +64,15 @@ def test_a_fast_eye_ends_each_fade_by_moving_and_keeps_both_centres_near():
     assert np.abs(np.diff(shares)).max() <= 0.1 / STEP + 1e-6
 
 
+def test_a_clock_that_goes_back_does_not_hold_a_fade():
+    _, state = follow_eye(None, (0, 0, 0), R, STEP, DUR, 1000.0)
+    cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 1000.0)   # a fade begins
+    assert cut.t == 0.0
+    cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 5.0)      # another clock, far behind
+    cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 5.0 + DUR)
+    assert cut.t == 1.0
+
+
 def test_a_jump_takes_the_cut_at_once_and_bad_arguments_are_refused():
     _, state = follow_eye(None, (0, 0, 0), R, STEP, DUR, 0.0)
     cut, _ = follow_eye(state, (0, 0, 100), R, STEP, DUR, 0.1)
