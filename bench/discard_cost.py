@@ -74,6 +74,12 @@ def main(argv=None) -> int:
     ctx.enable(moderngl.DEPTH_TEST)
     ctx.depth_func = "<"
     rows = []
+    # what every timing below includes: the colour and depth clear before each draw
+    t0 = time.perf_counter()
+    for _ in range(args.repeat):
+        fbo.clear(depth=1.0)
+    ctx.finish()
+    clear_ns = (time.perf_counter() - t0) / (args.repeat * w * h) * 1e9
     for depth, where in ((1.0, "passes the depth test"), (0.2, "fails the depth test")):
         for name, body in VARIANTS.items():
             fs = ("#version 330 core\nuniform sampler2D tex0;\nuniform bool kill;\nin vec2 v_uv;\nout vec4 f;\n"
@@ -96,6 +102,7 @@ def main(argv=None) -> int:
             print(f"  {where}: {name} ...", flush=True)
             vao.release()
             prog.release()
+    print(f"\nEach timing includes a clear, {clear_ns:.1f} ns a pixel (wall) alone.")
     print(f"\n| fragment | shader | ns / px wall | ns / px CPU | CPU / body's |\n|---|---|---:|---:|---:|")
     body_cpu = {where: cpu for where, name, _, cpu in rows if name == "body"}
     for where, name, wall, cpu in rows:

@@ -94,8 +94,8 @@ class FrameStats:
     triangles: int = 0
     plants: dict = field(default_factory=lambda: {"near": 0, "band": 0, "middle": 0})
     tiles: dict = field(default_factory=lambda: {"far": 0, "horizon": 0, "surface": 0, "terrain": 0})
-    # cloud plants, horizon, far and middle-ring tiles left out as wholly hidden by the last frame's
-    # depth (client/row_clip.py)
+    # cloud plants, horizon, far, middle-ring and terrain tiles left out as wholly hidden by the last
+    # frame's depth (client/row_clip.py)
     clipped: dict = field(default_factory=lambda: {"plants": 0, "horizon": 0, "far": 0, "middle": 0, "terrain": 0})
 
 

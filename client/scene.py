@@ -67,6 +67,36 @@ class Frame:
     casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
 
 
+def on_slabs(pos: np.ndarray, height: np.ndarray, eye, slices: list, tile_of: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) where (N, 3) plants at ``pos`` of ``height`` (N,) stand in their tile's slices, for the
+    slice cut: the middle of the crown, moved along the set that faces the eye (x or z) onto the
+    plane of the slab that holds it. A slice texel lies on its slab's plane at its leaf's height, up
+    to half a slab (8 m for a 50 m tile) from the leaf: tested at its own base a plant just inside
+    the cut would show twice, one just beyond it not at all. ``slices``: a BillboardCloud (None:
+    the plants where they stand) per tile, ``tile_of`` (N,) each plant's tile (default: all the first)."""
+    p = np.asarray(pos, np.float64).copy()
+    p[:, 1] += 0.5 * np.asarray(height, np.float64)
+    eye = np.asarray(eye, np.float64)
+    tile_of = np.zeros(len(p), np.int64) if tile_of is None else np.asarray(tile_of)
+    along_x = np.abs(eye[0] - p[:, 0]) >= np.abs(eye[2] - p[:, 2])   # the x set faces the eye
+    for i in np.unique(tile_of):
+        cloud = slices[i]
+        if cloud is None or getattr(cloud, "corners", None) is None or not len(cloud.corners):
+            continue
+        n = np.abs(np.asarray(cloud.normals, np.float64))
+        c = np.asarray(cloud.corners, np.float64).mean(axis=1)
+        mine = tile_of == i
+        for axis, coords, sel in ((0, np.sort(c[n[:, 0] >= n[:, 2], 0]), mine & along_x),
+                                  (2, np.sort(c[n[:, 0] < n[:, 2], 2]), mine & ~along_x)):
+            if len(coords) and sel.any():
+                v = p[sel, axis]
+                j = np.clip(np.searchsorted(coords, v), 1, len(coords) - 1) if len(coords) > 1 else np.zeros(len(v), int)
+                if len(coords) > 1:   # the nearer of the planes either side
+                    j = np.where(np.abs(coords[j - 1] - v) <= np.abs(coords[j] - v), j - 1, j)
+                p[sel, axis] = coords[j]
+    return p
+
+
 def frustum_planes(vp: np.ndarray) -> np.ndarray:
     """(6, 4) inward planes (a, b, c, d) of a view-projection matrix (Gribb-Hartmann)."""
     r = vp
@@ -241,6 +271,7 @@ class Scene:
         sliced = set(slices_of.values()) if slices else set()
         left_out = set() if slices else set(slices_of.values())
         tiles, per_tile = [], []  # payloads; (plants, surface drawn, fading into slices) of each
+        slab_src = []             # each of those tiles' slices (a BillboardCloud), if it fades into them
         if inst:
             lo = np.array([self.tiles[k].bounds[0] for k, _ in inst])
             hi = np.array([self.tiles[k].bounds[1] for k, _ in inst])
@@ -261,6 +292,7 @@ class Scene:
                 else:
                     tiles.append(self.tiles[k].payload)
                     per_tile.append((len(self.tiles[k].payload["pos"]), bool(d), slices_of.get(k) in sliced))
+                    slab_src.append(self.tiles[slices_of[k]].payload if slices_of.get(k) in sliced else None)
         if tiles:
             pos, scale, cos, sin, sp = (np.concatenate([p[f] for p in tiles])
                                         for f in ("pos", "scale", "cos", "sin", "species"))
@@ -280,7 +312,8 @@ class Scene:
             t_s = np.zeros(len(pos))
             fs = np.flatnonzero(np.repeat(fading_tile, n_tile))
             if len(fs):
-                t_s[fs] = cut.share(pos[fs])
+                tile_of = np.repeat(np.arange(len(n_tile)), n_tile)[fs]
+                t_s[fs] = cut.share(on_slabs(pos[fs], self.heights[sp[fs]] * scale[fs], cam, slab_src, tile_of))
             floor = 0.5 + 0.5 * np.maximum(t_p, t_s)
             size_px = self.heights[sp] * scale * focal_px / np.maximum(dist, 1e-3)
             alive = (size_px >= self.lod.min_pixels) & (t_p < 1.0) & (t_s < 1.0)

@@ -5,12 +5,12 @@ By distance, each plant fades out and each slice fragment fades in over the band
 x the boundary, 10 m at 1024 x 768): every plant in it is drawn whole beside its slices, whatever
 the camera does, and on a CPU rasteriser a dithered share costs nearly a full draw. In time, the
 cut is a sphere of the boundary's radius about a centre that stays put until the eye has moved
-``step`` from it; then the centre moves to the eye and what lies between the old sphere and the new
-one crossfades over ``duration`` seconds (sooner, as the eye moves on: the fade is done by the time
-the eye is ``step`` from the new centre, so the next can begin). A still camera draws each point
-once, as plant or as slice; in flight only the shell between two spheres at most ``step`` apart
-fades. Both centres stay within ``2 step`` of the eye, inside the band the server streams both
-for when ``step`` is a quarter of the band.
+half a ``step`` from it and the last fade has ended (or a whole step); then the centre moves to the
+eye and what lies between the old sphere and the new one crossfades over ``duration`` seconds
+(sooner, as the eye moves on: the fade is done by the time the eye is ``step`` from the new centre,
+so the next can begin). A still camera draws each point once, as plant or as slice; in flight only
+the shell between two spheres about a step apart fades. Every centre with a weight stays within
+two steps of the eye (:data:`JUMP_STEPS`), inside the band the server streams both for.
 
 Pure data and numpy; the scene keeps the state, the billboard shader evaluates :meth:`SliceCut.share`
 per slice fragment (``slice_ramp``, ``slice_old``, ``slice_new`` in ``billboard.frag``).
@@ -69,29 +69,41 @@ class SliceCut:
         return (1.0 - self.t) * self.ramp(np.linalg.norm(p - np.asarray(self.old), axis=1)) + self.t * near
 
 
+# The centre follows once the eye is FOLLOW_AT steps from it and the last fade has ended, or a
+# full step from it (which ends the fade); a fade's old centre counts for nothing once the eye is
+# JUMP_STEPS steps from it, and an eye that far from the new one (a jump) takes the cut at once. So
+# every centre with a weight lies within JUMP_STEPS steps of the eye: LodConfig.slice_cut_step is
+# the band's half depth over JUMP_STEPS, so that both stay inside the band the server streams both for.
+FOLLOW_AT = 0.5
+JUMP_STEPS = 2.0
+
+
 def follow_eye(state, eye, radius: float, step: float, duration: float, now: float) -> tuple[SliceCut, tuple]:
     """This frame's cut in time, and the state for the next (``state`` None on the first frame).
 
     ``radius`` (m) the cut's (the slice boundary), ``step`` (m) how far the eye moves before the
-    centre follows (half of it after a fade has ended), ``duration`` (s) the longest a fade takes;
-    ``now`` seconds on any steady clock. ``state`` is (old, new, since). An eye more than ``2 step``
-    from the centre (a jump) takes the cut at once.
+    centre follows (:data:`FOLLOW_AT` of it once a fade has ended), ``duration`` (s) the longest a
+    fade takes; ``now`` seconds on any steady clock (one that goes back shifts the fade with it).
+    ``state`` is (old, new, since, last now).
     """
     if not (math.isfinite(radius) and radius > 0 and math.isfinite(step) and step > 0):
         raise ValueError(f"need radius > 0 and step > 0, got radius={radius!r}, step={step!r}")
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration {duration!r} must be > 0 (seconds)")
     eye = np.asarray(eye, np.float64).reshape(3)
-    if state is None or np.linalg.norm(eye - state[1]) > 2.0 * step:
+    if state is None or np.linalg.norm(eye - state[1]) > JUMP_STEPS * step:
         old = new = eye
         since = -math.inf
     else:
-        old, new, since = state
-        since = min(since, now)   # a clock that went back (another caller's): the fade goes on from now
+        old, new, since, last = state
+        if now < last:   # another caller's clock, behind: the fade keeps its progress
+            since -= last - now
     moved = float(np.linalg.norm(eye - new))
     t = min(1.0, max((now - since) / duration, moved / step))
-    if t >= 1.0 and moved > 0.5 * step:   # the last fade is over and the eye has gone on: the next
+    if np.linalg.norm(eye - old) > JUMP_STEPS * step:
+        t = 1.0          # the old sphere is too far behind to be streamed: its part is over
+    if t >= 1.0 and moved > FOLLOW_AT * step:   # the last fade is over and the eye has gone on: the next
         old, new, since = new, eye, now
         t = 0.0
     cut = SliceCut(float(radius), 0.0, tuple(old), tuple(new), float(t))
-    return cut, (np.array(old), np.array(new), since)
+    return cut, (np.array(old), np.array(new), since, now)

@@ -294,6 +294,29 @@ def _sliced_tile_scene(lod, d):
     return scene, slices, thresholds
 
 
+def test_a_plant_is_tested_where_its_slices_hold_it():
+    """The middle of its crown, moved onto the plane of the slab of the set facing the eye that
+    holds it; without slices on hand, where it stands."""
+    from types import SimpleNamespace
+    from client.scene import on_slabs
+    xs, zs = [8.3, 25.0, 41.7], [8.3, 25.0, 41.7]
+    corners = [np.array([[x, 0, 0], [x, 0, 50], [x, 20, 50], [x, 20, 0]]) for x in xs] + \
+              [np.array([[0, 0, z], [50, 0, z], [50, 20, z], [0, 20, z]]) for z in zs]
+    normals = [[-1.0, 0, 0]] * 3 + [[0, 0, 1.0]] * 3
+    slices = SimpleNamespace(corners=np.array(corners), normals=np.array(normals))
+    pos = np.array([[20.0, 1.0, 30.0], [20.0, 1.0, 30.0], [3.0, 0.0, 47.0]])
+    eyes = np.array([[-60.0, 5.0, 28.0], [22.0, 5.0, -70.0], [-60.0, 5.0, 28.0]])
+    out = np.array([on_slabs(p[None], np.array([10.0]), e, [slices])[0] for p, e in zip(pos, eyes)])
+    # all at once, from two tiles (the second without slices): the same, and the second's as they stand
+    both = on_slabs(np.vstack([pos[:1], pos[:1]]), np.array([10.0, 10.0]), eyes[0], [slices, None], np.array([0, 1]))
+    assert both[0] == pytest.approx(out[0]) and both[1] == pytest.approx([20.0, 6.0, 30.0])
+    # seen along x: x onto the middle slab's plane (25); along z: z onto the one at 25; the third
+    # plant, near the tile's edge, onto the first slab (8.3)
+    assert out[0] == pytest.approx([25.0, 6.0, 30.0]) and out[1] == pytest.approx([20.0, 6.0, 25.0])
+    assert out[2] == pytest.approx([8.3, 5.0, 47.0])
+    assert on_slabs(pos[:1], np.array([10.0]), eyes[0], [None])[0] == pytest.approx([20.0, 6.0, 30.0])
+
+
 def test_plants_of_a_sliced_tile_give_way_to_its_slices_in_time():
     """The cut in time: a still eye draws each plant whole or not at all; once it has moved more than
     half a step the plants between the old sphere and the new one fade in over slice_fade_s, and
@@ -376,8 +399,9 @@ def test_plants_of_a_tile_the_slice_band_meets_fade_into_its_slices():
     scene.tiles[slices] = Tile(slices, 2, None, 0, box)
     frame = scene.frame(view.position, vp, focal)
     thr = thresholds(frame)
-    t = lod.slice_fade_t(d, focal, world.tile_size)
-    assert list(t) == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
+    assert list(lod.slice_fade_t(d, focal, world.tile_size)) == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
+    # each plant is tested at the middle of its crown (client.scene.on_slabs; no slabs on hand here)
+    t = lod.slice_fade_t(np.hypot(d, 0.25 * scene.heights[s]), focal, world.tile_size)
     for di, ti in zip(d[:4], t[:4]):
         assert thr[round(float(di), 3)] == pytest.approx(max(0.5 + 0.5 * ti, 0.5), abs=1e-6)
     assert round(float(d[4]), 3) not in thr  # beyond the band: slices only

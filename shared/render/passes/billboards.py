@@ -32,7 +32,8 @@ class GpuCloud:
     ``vaos``: one vertex array per lighting mode's program, made when first drawn.
     """
 
-    buffers: list                     # vertex buffer, index buffer, each vertex's billboard index
+    buffers: list                     # vertex buffer, index buffer, each vertex's billboard index; a
+                                      # slices' index buffer holds 4 x n_indices (slab_orders: draw one)
     textures: list
     n_indices: int
     materials: dict
@@ -71,6 +72,13 @@ def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarra
 
 
 SLAB_SIDES = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))   # the eye's side of the tile's centre, in x and z
+
+
+def slab_side(eye, corners: np.ndarray) -> int:
+    """Which of :data:`SLAB_SIDES` (its index) the ``eye`` (3,) is on, about the centre of the
+    slices' (N, 4, 3) ``corners``, the centre :func:`slab_orders` orders them about."""
+    c = np.asarray(corners, np.float64).reshape(-1, 3).mean(axis=0)
+    return SLAB_SIDES.index((1.0 if eye[0] >= c[0] else -1.0, 1.0 if eye[2] >= c[2] else -1.0))
 
 
 def slab_orders(corners: np.ndarray, normals: np.ndarray, triangles: np.ndarray, card: np.ndarray) -> np.ndarray:
@@ -344,10 +352,9 @@ class BillboardPass:
             self.ctx.enable_direct(GL_CLIP_DISTANCE2)
         try:
             first = 0
-            if self.slice_sets and gpu.bounds is not None:
-                c = gpu.bounds.mean(axis=0)
+            if self.slice_sets and gpu.card_corners is not None and len(gpu.card_corners):
                 eye = np.linalg.solve(m, np.append(np.asarray(camera.position, np.float64), 1.0))[:3]  # in the cloud's frame
-                first = SLAB_SIDES.index((1.0 if eye[0] >= c[0] else -1.0, 1.0 if eye[2] >= c[2] else -1.0)) * gpu.n_indices
+                first = slab_side(eye, gpu.card_corners) * gpu.n_indices
             self._vao(gpu, mode).render(moderngl.TRIANGLES, vertices=gpu.n_indices, first=first)
         finally:
             if self.slice_sets:

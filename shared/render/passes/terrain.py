@@ -64,6 +64,8 @@ class TerrainPass:
         vbo = self.ctx.buffer(np.hstack([pos, nrm]).astype("f4").tobytes())
         ibo = self.ctx.buffer(tris.astype("u4").tobytes())
         bounds = np.stack([pos.min(0), pos.max(0)]) if len(pos) else np.zeros((2, 3))
+        if wet:   # the vertex shader lifts drowned ground to the water: the box holds the surface drawn
+            bounds[1, 1] = max(bounds[1, 1], self.water_level)
         gpu = GpuTerrainTile(vbo, ibo, tris.size, wet, bounds)
         self._uploaded.append(gpu)
         return gpu

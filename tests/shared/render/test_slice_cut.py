@@ -43,15 +43,20 @@ def test_the_centre_follows_in_steps_and_fades_over_the_duration():
 
 
 def test_a_fast_eye_ends_each_fade_by_moving_and_keeps_both_centres_near():
-    """At 40 m/s (0.4 m a frame at 100 frames a second) no fade ends by time; each ends as the eye
-    gets a step from its centre, and both centres stay within two steps (and the frames' moves
-    past them) of the eye, inside the band."""
+    """At 40 m/s (0.4 m a frame at 100 frames a second, and 2.4 m a frame at 5) no fade ends by
+    time; each ends as the eye gets a step from its centre, and every centre with a weight stays
+    within two steps of the eye, inside the band."""
+    for move, dt in ((0.4, 0.01), (2.4, 0.2)):
+        state = None
+        for i in range(60):
+            eye = (0.0, 0.0, move * i)
+            cut, state = follow_eye(state, eye, R, STEP, DUR, i * dt)
+            assert np.linalg.norm(np.subtract(eye, cut.new)) <= 2 * STEP + 1e-9
+            if cut.t < 1.0:
+                assert np.linalg.norm(np.subtract(eye, cut.old)) <= 2 * STEP + 1e-9
     state, ts = None, []
     for i in range(60):
-        eye = (0.0, 0.0, 0.4 * i)
-        cut, state = follow_eye(state, eye, R, STEP, DUR, i * 0.01)
-        for c in (cut.old, cut.new):
-            assert np.linalg.norm(np.subtract(eye, c)) <= 2 * STEP + 2 * 0.4 + 1e-9
+        cut, state = follow_eye(state, (0.0, 0.0, 0.4 * i), R, STEP, DUR, i * 0.01)
         ts.append(cut.t)
     assert min(ts) == 0.0 and 0.0 < np.mean(ts) < 1.0
     # the share at a point never jumps by more than the eye's move over a step allows
@@ -64,12 +69,15 @@ def test_a_fast_eye_ends_each_fade_by_moving_and_keeps_both_centres_near():
     assert np.abs(np.diff(shares)).max() <= 0.1 / STEP + 1e-6
 
 
-def test_a_clock_that_goes_back_does_not_hold_a_fade():
+def test_a_clock_that_goes_back_keeps_the_fade_where_it_was():
     _, state = follow_eye(None, (0, 0, 0), R, STEP, DUR, 1000.0)
     cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 1000.0)   # a fade begins
     assert cut.t == 0.0
+    cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 1000.0 + DUR / 2)
+    assert cut.t == pytest.approx(0.5)
     cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 5.0)      # another clock, far behind
-    cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 5.0 + DUR)
+    assert cut.t == pytest.approx(0.5)
+    cut, state = follow_eye(state, (0, 0, 1.5), R, STEP, DUR, 5.0 + DUR / 2)
     assert cut.t == 1.0
 
 

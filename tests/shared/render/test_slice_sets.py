@@ -312,3 +312,10 @@ def test_slabs_are_drawn_nearest_first_from_each_side():
         assert sorted(map(tuple, order)) == sorted(map(tuple, tris))   # every triangle once
     with pytest.raises(ValueError, match="normals"):
         slab_orders(corners, normals[:5], tris, card)
+    # the order a draw takes for an eye: the one that puts the slab nearest that eye first
+    from shared.render.passes.billboards import slab_side
+    for eye in ([80.0, 5, 80.0], [-30.0, 5, 80.0], [80.0, 5, -30.0], [-30.0, 5, -30.0]):
+        first = card[orders[slab_side(np.array(eye), corners)][::2, 0]]
+        nearest_x = min(range(3), key=lambda c: abs(corners[c, 0, 0] - eye[0]))
+        nearest_z = 3 + min(range(3), key=lambda c: abs(corners[3 + c, 0, 2] - eye[2]))
+        assert [c for c in first if c < 3][0] == nearest_x and [c for c in first if c >= 3][0] == nearest_z
