@@ -17,7 +17,7 @@ import numpy as np
 from shared.wire.messages import TileRef
 from shared.world.tiles import NEAR, LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction, timed_cloud_levels
-from shared.render.slice_cut import SliceCut, follow_eye
+from shared.render.slice_cut import SliceCut, cut_step, follow_eye
 from shared.plant.species import get_species
 from shared.world.far_tile import far_species_mask
 
@@ -232,7 +232,7 @@ class Scene:
         """This frame's cut between the sliced tiles' plants and slices (``LodConfig.slice_fade_s``
         in time, its state kept here; else the band by distance)."""
         lod, ts = self.lod, self.world.tile_size
-        step = lod.slice_cut_step(focal_px, ts)
+        step = cut_step(lod, focal_px, ts)
         if lod.slice_fade_s <= 0 or step <= 0:
             lo, hi = lod.slice_band(focal_px, ts)
             self._cut_state = None

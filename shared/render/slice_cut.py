@@ -72,10 +72,17 @@ class SliceCut:
 # The centre follows once the eye is FOLLOW_AT steps from it and the last fade has ended, or a
 # full step from it (which ends the fade); a fade's old centre counts for nothing once the eye is
 # JUMP_STEPS steps from it, and an eye that far from the new one (a jump) takes the cut at once. So
-# every centre with a weight lies within JUMP_STEPS steps of the eye: LodConfig.slice_cut_step is
-# the band's half depth over JUMP_STEPS, so that both stay inside the band the server streams both for.
+# every centre with a weight lies within JUMP_STEPS steps of the eye: cut_step is the band's half
+# depth over JUMP_STEPS, so that they stay inside the band the server streams both for.
 FOLLOW_AT = 0.5
 JUMP_STEPS = 2.0
+
+
+def cut_step(lod, focal_px: float, tile_size: float) -> float:
+    """How far (m) the eye moves before the cut in time follows it, for a
+    :class:`shared.world.tiles.LodConfig`: half its slice band's depth over :data:`JUMP_STEPS`."""
+    lo, hi = lod.slice_band(focal_px, tile_size)
+    return (hi - lo) / 2.0 / JUMP_STEPS
 
 
 def follow_eye(state, eye, radius: float, step: float, duration: float, now: float) -> tuple[SliceCut, tuple]:

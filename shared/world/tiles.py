@@ -277,14 +277,6 @@ class LodConfig:
         b = self.far_boundary(focal_px, tile_size)
         return (b * (1 - self.slice_fade / 2), b * (1 + self.slice_fade / 2))
 
-    def slice_cut_step(self, focal_px: float, tile_size: float) -> float:
-        """How far (m) the eye moves before the cut in time follows it: half the slice band's depth
-        over ``shared.render.slice_cut.JUMP_STEPS``, so that every centre with a weight stays within
-        the band of the eye (a quarter of the band)."""
-        from shared.render.slice_cut import JUMP_STEPS
-        lo, hi = self.slice_band(focal_px, tile_size)
-        return (hi - lo) / 2.0 / JUMP_STEPS
-
     def slice_fade_t(self, distance, focal_px: float, tile_size: float):
         """(N,) crossfade of far tiles to slices: 0 far tile only, 1 slices only (arrays broadcast)."""
         lo, hi = self.slice_band(focal_px, tile_size)

@@ -328,7 +328,8 @@ def test_plants_of_a_sliced_tile_give_way_to_its_slices_in_time():
     focal = 665.0
     scene0, _, _ = _sliced_tile_scene(lod, np.array([1.0]))
     b = lod.far_boundary(focal, scene0.world.tile_size)
-    step = lod.slice_cut_step(focal, scene0.world.tile_size)
+    from shared.render.slice_cut import cut_step
+    step = cut_step(lod, focal, scene0.world.tile_size)
     assert step == pytest.approx(lod.slice_fade * b / 4)
     d = np.array([b - 3.0, b - 0.5 * step, b + 0.5, b + 3.0])
     scene, slices, thresholds = _sliced_tile_scene(lod, d)
@@ -362,41 +363,26 @@ def test_plants_of_a_tile_the_slice_band_meets_fade_into_its_slices():
     over the band by its distance, none is drawn beyond it, the slices are marked for the
     per-fragment ramp; and without the slices on hand (or for the benchmarks' references) the
     plants stay whole."""
-    from client.scene import Scene, Tile
-    from shared.wire.messages import TileRef
-    from shared.world.spec import load_world
     from shared.world.tiles import LodConfig
 
-    world = load_world("forest-1000")
     lod = LodConfig(slice_fade_s=0.0)
     focal = 665.0
+    scene0, _, _ = _sliced_tile_scene(lod, np.array([1.0]))
+    world = scene0.world
     b = lod.far_boundary(focal, world.tile_size)
     w = lod.slice_fade * b
-    s = 0  # spruce at half size: 96 to 144 px tall here, inside one chain level (no level crossfade)
+    s = 0
     d = np.array([b - w, b - 0.25 * w, b, b + 0.25 * w, b + w])  # before, in and beyond the band
-    pos = np.column_stack([np.zeros(len(d)), np.zeros(len(d)), d - 1.0]).astype(np.float32)  # eye at z = -1
     n = len(d)
-    payload = {"pos": pos, "scale": np.full(n, 0.5, np.float32), "cos": np.ones(n, np.float32),
-               "sin": np.zeros(n, np.float32), "species": np.full(n, s)}
-    box = np.array([[-5.0, -5.0, 0.0], [5.0, 50.0, d.max() + 5]])
-    plants, slices = TileRef(0, 0, 0, "instances"), TileRef(0, 0, 0, "horizon")
-    scene = Scene(world, lod, levels=4)
-    scene.tiles[plants] = Tile(plants, 2, payload, 0, box)
-    scene.set_tileset([[0, 0, 0, "instances", 2, 0.0], [0, 0, 0, "horizon", 2, 0.0]])
+    scene, slices, thresholds = _sliced_tile_scene(lod, d)
+    on_hand = scene.tiles.pop(slices)
     view = Camera(position=(0.0, 0.0, -1.0), target=(0.0, 0.0, 10.0), fov=60.0, far=5000.0)
     vp = view.projection(1.0) @ view.view()
-
-    def thresholds(frame):
-        out = {}
-        for r in frame.billboards[s]:
-            for z, t in ([] if r is None else zip(r[:, 2], r[:, 6])):
-                out[round(float(z) + 1.0, 3)] = max(out.get(round(float(z) + 1.0, 3), 0.0), float(t))
-        return out
 
     # the slices not yet on hand: every plant whole, no ramp
     alone = scene.frame(view.position, vp, focal)
     assert len(thresholds(alone)) == n and not alone.sliced
-    scene.tiles[slices] = Tile(slices, 2, None, 0, box)
+    scene.tiles[slices] = on_hand
     frame = scene.frame(view.position, vp, focal)
     thr = thresholds(frame)
     assert list(lod.slice_fade_t(d, focal, world.tile_size)) == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
