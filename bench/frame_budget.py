@@ -281,15 +281,12 @@ def main():
         for name in args.worlds.split(","):
             client = ForestClient(server.url, ctx, world=name, surfaces=args.surfaces)
             client.wait_ready(timeout=900)
-            if args.slice_fade is not None:
-                client.scene.lod = replace(client.scene.lod, slice_fade=args.slice_fade)
-            if args.cloud_fade_s is not None:
-                client.scene.lod = replace(client.scene.lod, cloud_fade_s=args.cloud_fade_s)
-            if args.slice_fade_s is not None:
-                client.scene.lod = replace(client.scene.lod, slice_fade_s=args.slice_fade_s)
+            overrides = {k: v for k, v in (("slice_fade", args.slice_fade), ("cloud_fade_s", args.cloud_fade_s),
+                                           ("slice_fade_s", args.slice_fade_s)) if v is not None}
             if args.cloud_switch:
-                client.scene.lod = replace(client.scene.lod,
-                                           cloud_switch_px=tuple(float(v) for v in args.cloud_switch.split(",")))
+                overrides["cloud_switch_px"] = tuple(float(v) for v in args.cloud_switch.split(","))
+            if overrides:
+                client.scene.lod = replace(client.scene.lod, **overrides)
             for size in sizes:
                 r, p = fly(ctx, client, name, size, args.frames, not args.no_reference, args.far, pictures,
                            shadows=not args.no_shadows, path=args.path, surfaces=args.surfaces,

@@ -329,13 +329,14 @@ class ForestRenderer:
                 drawn = [(key, g) for key in frame.terrain if (g := self.terrain.get(key)) is not None]
                 # ground the last frame's depth hides whole (under a canopy seen from above): its
                 # triangles, not its early-z-rejected fragments, were the cost
+                boxes = np.array([g.bounds for _, g in drawn]).reshape(-1, 2, 3)
                 if opt.occlusion and drawn:
-                    hidden = self.row_clip.boxes(*np.array([g.bounds for _, g in drawn]).transpose(1, 0, 2))
+                    hidden = self.row_clip.boxes(boxes[:, 0], boxes[:, 1])
                     st.clipped["terrain"] += int(hidden.sum())
-                    drawn = [d for d, h in zip(drawn, hidden) if not h]
+                    drawn, boxes = [d for d, h in zip(drawn, hidden) if not h], boxes[~hidden]
                 fit = self.shadow_map.fit if common.get("shadow_on") else None
                 ring = fit.radius if fit is not None else 0.0
-                near = in_ring(camera.position, np.array([g.bounds for _, g in drawn]).reshape(-1, 2, 3), ring)
+                near = in_ring(camera.position, boxes, ring)
                 for (key, g), shadowed in zip(drawn, near):
                     c = (self.canopy.get(("far", key)) or self.canopy.get(("horizon", key))) if canopy else None
                     count.add(self.terrain_pass.draw(g, c, shadowed=bool(shadowed)), g.n_indices // 3)

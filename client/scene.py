@@ -17,7 +17,7 @@ import numpy as np
 from shared.wire.messages import TileRef
 from shared.world.tiles import NEAR, LodConfig
 from shared.render.crossfade import alpha_threshold, band_state, cloud_levels, keep_fraction, timed_cloud_levels
-from shared.render.slice_cut import SliceCut, cut_step, follow_eye
+from shared.render.slice_cut import SliceCut, cut_step, follow_eye, on_slabs
 from shared.plant.species import get_species
 from shared.world.far_tile import far_species_mask
 
@@ -67,36 +67,6 @@ class Frame:
     casters: ShadowCasters | None = None  # the sun shadow map's plants (all near and middle ones on hand)
 
 
-def on_slabs(pos: np.ndarray, height: np.ndarray, eye, slices: list, tile_of: np.ndarray | None = None) -> np.ndarray:
-    """(N, 3) where (N, 3) plants at ``pos`` of ``height`` (N,) stand in their tile's slices, for the
-    slice cut: the middle of the crown, moved along the set that faces the eye (x or z) onto the
-    plane of the slab that holds it. A slice texel lies on its slab's plane at its leaf's height, up
-    to half a slab (8 m for a 50 m tile) from the leaf: tested at its own base a plant just inside
-    the cut would show twice, one just beyond it not at all. ``slices``: a BillboardCloud (None:
-    the plants where they stand) per tile, ``tile_of`` (N,) each plant's tile (default: all the first)."""
-    p = np.asarray(pos, np.float64).copy()
-    p[:, 1] += 0.5 * np.asarray(height, np.float64)
-    eye = np.asarray(eye, np.float64)
-    tile_of = np.zeros(len(p), np.int64) if tile_of is None else np.asarray(tile_of)
-    along_x = np.abs(eye[0] - p[:, 0]) >= np.abs(eye[2] - p[:, 2])   # the x set faces the eye
-    for i in np.unique(tile_of):
-        cloud = slices[i]
-        if cloud is None or getattr(cloud, "corners", None) is None or not len(cloud.corners):
-            continue
-        n = np.abs(np.asarray(cloud.normals, np.float64))
-        c = np.asarray(cloud.corners, np.float64).mean(axis=1)
-        mine = tile_of == i
-        for axis, coords, sel in ((0, np.sort(c[n[:, 0] >= n[:, 2], 0]), mine & along_x),
-                                  (2, np.sort(c[n[:, 0] < n[:, 2], 2]), mine & ~along_x)):
-            if len(coords) and sel.any():
-                v = p[sel, axis]
-                j = np.clip(np.searchsorted(coords, v), 1, len(coords) - 1) if len(coords) > 1 else np.zeros(len(v), int)
-                if len(coords) > 1:   # the nearer of the planes either side
-                    j = np.where(np.abs(coords[j - 1] - v) <= np.abs(coords[j] - v), j - 1, j)
-                p[sel, axis] = coords[j]
-    return p
-
-
 def frustum_planes(vp: np.ndarray) -> np.ndarray:
     """(6, 4) inward planes (a, b, c, d) of a view-projection matrix (Gribb-Hartmann)."""
     r = vp
@@ -137,7 +107,7 @@ class Scene:
         self.in_surface = far_species_mask(self.heights, 0)
         self.band = np.maximum(lod.plant_band_ratio * self.near, 3.0)
         self.bytes = 0
-        self._cut_state = None          # the slice cut's (old centre, new centre, since): _slice_cut
+        self._cut_state = None          # the slice cut's state (slice_cut.follow_eye): _slice_cut
 
     # ---- tiles ---------------------------------------------------------------------
     def put(self, ref: TileRef, lod: int, payload, nbytes: int, bounds: np.ndarray, canopy=None,

@@ -114,3 +114,36 @@ def follow_eye(state, eye, radius: float, step: float, duration: float, now: flo
         t = 0.0
     cut = SliceCut(float(radius), 0.0, tuple(old), tuple(new), float(t))
     return cut, (np.array(old), np.array(new), since, now)
+
+
+def across_x(normals) -> np.ndarray:
+    """(N,) bool: which of the slices' billboards, of (N, 3) ``normals``, are the set of slabs
+    across x (their normal along x); the others are across z."""
+    n = np.abs(np.asarray(normals, np.float64).reshape(-1, 3))
+    return n[:, 0] >= n[:, 2]
+
+
+def on_slabs(pos: np.ndarray, height: np.ndarray, eye, slices: list, tile_of: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) where (N, 3) plants at ``pos`` of ``height`` (N,) stand in their tile's slices, for the
+    slice cut: the middle of the crown, moved along the set that faces the eye (x or z) onto the
+    plane of the slab that holds it. A slice texel lies on its slab's plane at its leaf's height, up
+    to half a slab (8 m for a 50 m tile) from the leaf: tested at its own base a plant just inside
+    the cut would show twice, one just beyond it not at all. ``slices``: a BillboardCloud (None:
+    the plants where they stand) per tile, ``tile_of`` (N,) each plant's tile (default: all the first)."""
+    p = np.asarray(pos, np.float64).copy()
+    p[:, 1] += 0.5 * np.asarray(height, np.float64)
+    eye = np.asarray(eye, np.float64)
+    tile_of = np.zeros(len(p), np.int64) if tile_of is None else np.asarray(tile_of)
+    facing_x = np.abs(eye[0] - p[:, 0]) >= np.abs(eye[2] - p[:, 2])   # the set across x faces the eye
+    for i in np.unique(tile_of):
+        cloud = slices[i]
+        if cloud is None or getattr(cloud, "corners", None) is None or not len(cloud.corners):
+            continue
+        centres = np.asarray(cloud.corners, np.float64).mean(axis=1)
+        x_set = across_x(cloud.normals)
+        mine = tile_of == i
+        for axis, planes, sel in ((0, centres[x_set, 0], mine & facing_x), (2, centres[~x_set, 2], mine & ~facing_x)):
+            if len(planes) and sel.any():   # the nearest of a set's few planes
+                v = p[sel, axis]
+                p[sel, axis] = planes[np.argmin(np.abs(v[:, None] - planes[None, :]), axis=1)]
+    return p

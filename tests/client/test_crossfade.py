@@ -298,7 +298,7 @@ def test_a_plant_is_tested_where_its_slices_hold_it():
     """The middle of its crown, moved onto the plane of the slab of the set facing the eye that
     holds it; without slices on hand, where it stands."""
     from types import SimpleNamespace
-    from client.scene import on_slabs
+    from shared.render.slice_cut import on_slabs
     xs, zs = [8.3, 25.0, 41.7], [8.3, 25.0, 41.7]
     corners = [np.array([[x, 0, 0], [x, 0, 50], [x, 20, 50], [x, 20, 0]]) for x in xs] + \
               [np.array([[0, 0, z], [50, 0, z], [50, 20, z], [0, 20, z]]) for z in zs]
@@ -386,7 +386,7 @@ def test_plants_of_a_tile_the_slice_band_meets_fade_into_its_slices():
     frame = scene.frame(view.position, vp, focal)
     thr = thresholds(frame)
     assert list(lod.slice_fade_t(d, focal, world.tile_size)) == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
-    # each plant is tested at the middle of its crown (client.scene.on_slabs; no slabs on hand here)
+    # each plant is tested at the middle of its crown (shared.render.slice_cut.on_slabs; no slabs on hand here)
     t = lod.slice_fade_t(np.hypot(d, 0.25 * scene.heights[s]), focal, world.tile_size)
     for di, ti in zip(d[:4], t[:4]):
         assert thr[round(float(di), 3)] == pytest.approx(max(0.5 + 0.5 * ti, 0.5), abs=1e-6)

@@ -19,6 +19,7 @@ from shared.render.camera import Camera
 from shared.render.lighting import Light
 from shared.render.materials import cloud_material_uniforms
 from shared.render.hidden_rows import NO_CLIP
+from shared.render.slice_cut import across_x
 from shared.render.passes.instances import (CARD_CLIPS, CLIPPED_INSTANCE_FLOATS, CLIPPED_INSTANCE_LAYOUT,
                                             CLIPPED_INSTANCE_NAMES, INSTANCE_FLOATS, InstanceBuffer)
 from shared.render.passes.shadow_map import snap_sun
@@ -74,10 +75,16 @@ def cloud_vertices(cloud: BillboardCloud, tight: bool = True) -> tuple[np.ndarra
 SLAB_SIDES = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))   # the eye's side of the tile's centre, in x and z
 
 
+def _slabs_centre(corners) -> np.ndarray:
+    """(3,) the centre of the slices' (N, 4, 3) ``corners``, which the orders are made about."""
+    c = np.asarray(corners, np.float64).reshape(-1, 3)
+    return c.mean(axis=0) if len(c) else np.zeros(3)
+
+
 def slab_side(eye, corners: np.ndarray) -> int:
     """Which of :data:`SLAB_SIDES` (its index) the ``eye`` (3,) is on, about the centre of the
     slices' (N, 4, 3) ``corners``, the centre :func:`slab_orders` orders them about."""
-    c = np.asarray(corners, np.float64).reshape(-1, 3).mean(axis=0)
+    c = _slabs_centre(corners)
     return SLAB_SIDES.index((1.0 if eye[0] >= c[0] else -1.0, 1.0 if eye[2] >= c[2] else -1.0))
 
 
@@ -95,9 +102,8 @@ def slab_orders(corners: np.ndarray, normals: np.ndarray, triangles: np.ndarray,
     tris = np.asarray(triangles).reshape(-1, 3)
     if len(corners) != len(normals):
         raise ValueError(f"corners {corners.shape} and normals {normals.shape} must have one row a billboard")
-    centre = corners.reshape(-1, 3).mean(axis=0) if len(corners) else np.zeros(3)
-    offset = corners.mean(axis=1) - centre                       # (N, 3) each billboard's centre
-    along_x = np.abs(normals[:, 0]) >= np.abs(normals[:, 2])
+    offset = corners.mean(axis=1) - _slabs_centre(corners)      # (N, 3) each billboard's centre
+    along_x = across_x(normals)
     tri_card = np.asarray(card)[tris[:, 0]].astype(np.int64) if len(tris) else np.zeros(0, np.int64)
     out = []
     for sx, sz in SLAB_SIDES:
