@@ -376,6 +376,8 @@ def test_slice_switch_follows_the_resolution_and_crossfades():
     (dict(cloud_fade=0.0), "cloud_fade"), (dict(horizon_texels=4), "horizon_texels"),
     (dict(horizon_texels=128.0), "horizon_texels"), (dict(slice_fade=1.5), "slice_fade"),
     (dict(slice_texel_px=0.0), "slice_texel_px"),
+    (dict(cloud_fade_s=-0.1), "cloud_fade_s"), (dict(slice_fade_s=float("nan")), "slice_fade_s"),
+    (dict(slice_fade_s=20.0), "slice_fade_s"),
     (dict(plant_near=40.0), "plant_near"), (dict(min_pixels=-1.0), "min_pixels"),
 ])
 def test_bad_lod_settings_name_the_field(kw, word):
